@@ -1,0 +1,2 @@
+"""Euler–Lagrange dynamics: symbolic derivation (:mod:`.derive`), generated per-section
+kernels (:mod:`._generated`) and the evaluated model (:mod:`.model`)."""

@@ -1,0 +1,234 @@
+"""The public robot object: kinematics and dynamics of one robot description.
+
+Example
+-------
+>>> import numpy as np, hrcr
+>>> robot = hrcr.ContinuumRobot.paper()
+>>> robot.n_sections, robot.n_q
+(2, 4)
+>>> robot.section_tips(np.zeros(4)).round(3)
+array([[0. , 0. , 0.5],
+       [0. , 0. , 1. ]])
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import kinematics as kin
+from .dynamics.model import ModelArrays, batch_forward, batch_terms, pack
+from .params import RobotParams, paper, paper_consistent
+
+__all__ = ["ContinuumRobot"]
+
+
+class ContinuumRobot:
+    """Kinematics and dynamics of a multi-section PCC continuum robot.
+
+    Parameters
+    ----------
+    params : RobotParams
+        The robot description (see :mod:`hrcr.params`).
+
+    Notes
+    -----
+    q = [θ1, φ1, …, θN, φN] (rad). Every method accepts one configuration ``(2N,)`` or a
+    batch ``(..., 2N)`` and returns arrays with the same leading axes.
+    """
+
+    def __init__(self, params: RobotParams) -> None:
+        if not isinstance(params, RobotParams):
+            raise TypeError(f"params must be a RobotParams, got {type(params).__name__}")
+        self.params = params
+        self.arrays: ModelArrays = pack(params)
+        self._L = self.arrays.length
+
+    # --- construction ---------------------------------------------------------------
+    @classmethod
+    def paper(cls, n_sections: int = 2) -> ContinuumRobot:
+        """Table 3 robot (:func:`hrcr.params.paper`) with ``n_sections`` sections."""
+        return cls(paper(n_sections))
+
+    @classmethod
+    def paper_consistent(cls, n_sections: int = 2) -> ContinuumRobot:
+        """Table 3 robot with A_P consistent with I_P (:func:`hrcr.params.paper_consistent`)."""
+        return cls(paper_consistent(n_sections))
+
+    def __repr__(self) -> str:
+        return f"ContinuumRobot(n_sections={self.n_sections}, mass={self.mass:.4g} kg)"
+
+    @property
+    def n_sections(self) -> int:
+        """Number of sections N."""
+        return self.params.n_sections
+
+    @property
+    def n_q(self) -> int:
+        """Number of generalised coordinates, 2N."""
+        return 2 * self.n_sections
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """Section lengths, (N,) m."""
+        return self._L.copy()
+
+    @property
+    def mass(self) -> float:
+        """Total mass, kg."""
+        return float(sum(s.mass for s in self.params.sections))
+
+    # --- kinematics -----------------------------------------------------------------
+    def section_tips(self, q: np.ndarray) -> np.ndarray:
+        """Tip positions O_i of all sections in frame 0, (..., N, 3) m."""
+        return kin.section_tips(q, self._L)
+
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        """End-effector (last section tip) position, (..., 3) m."""
+        return self.section_tips(q)[..., -1, :]
+
+    def backbone(self, q: np.ndarray, n: int = 50) -> np.ndarray:
+        """Backbone points from base to tip, (..., N·n + 1, 3) m; joints appear once."""
+        return kin.backbone_points(q, self._L, n)
+
+    def disk_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Disk centres (..., D, 3) m and orientations (..., D, 3, 3) for all D disks."""
+        sec, arc = [], []
+        for i, s in enumerate(self.params.sections):
+            sec += [i] * s.n_disks
+            arc += list(s.disk_positions)
+        sec_a, arc_a = np.asarray(sec, np.int64), np.asarray(arc, np.float64)
+        x, _, _ = kin.point_jacobians(q, self._L, sec_a, arc_a, jacobian=False)
+        return x, kin.backbone_frames(q, self._L, sec_a, arc_a)
+
+    def cable_lengths(self, q: np.ndarray) -> np.ndarray:
+        """Cable lengths of eq. 18, (..., N, C) m (C = 3 for the paper).
+
+        ``l_ij = l_i − α_i θ_i cos(offset_j − Σ_{k≤i} φ_k)`` with offsets (0, 120°, −120°).
+        """
+        Q, shape = kin.as_batch(q, self.n_q)
+        th = Q[:, 0::2]
+        Phi = np.cumsum(Q[:, 1::2], axis=1)
+        A = self.arrays
+        out = A.length[None, :, None] - A.cab_alpha[None, :, None] * th[..., None] * np.cos(
+            A.cab_off[None] - Phi[..., None]
+        )
+        if np.any(A.cab_m == 0):
+            out = np.where(A.cab_m[None] == 0, np.nan, out)
+        return out.reshape(shape + out.shape[1:])
+
+    def inverse_kinematics(self, tips: np.ndarray, *, tol: float = 1e-9) -> np.ndarray:
+        """Geometric IK from the section tips (eq. 7–9): (..., N, 3) m → (..., 2N) rad.
+
+        Returns θ_i ∈ [0, 2π), φ_i ∈ (−π, π]. Raises ValueError when a tip does not lie
+        on a PCC arc of its section's length (reconstruction error above ``tol`` m).
+        """
+        O = np.asarray(tips, dtype=np.float64)
+        if O.ndim < 2 or O.shape[-2:] != (self.n_sections, 3):
+            raise ValueError(f"tips has shape {O.shape}: expected (..., {self.n_sections}, 3)")
+        q = kin.inverse_kinematics(O)
+        err = np.linalg.norm(self.section_tips(q) - O, axis=-1)
+        if np.any(err > tol):
+            idx = np.unravel_index(int(np.argmax(err)), err.shape)
+            raise ValueError(
+                f"tips[{', '.join(map(str, idx))}] = {O[idx].tolist()} is not reachable by a "
+                f"constant-curvature section of length {self._L[idx[-1]]:g} m "
+                f"(error {err[idx]:.3g} m > tol {tol:g} m)"
+            )
+        return q
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Jacobian of the stacked section tips, (..., 3N, 2N) m/rad (eq. 11)."""
+        N = self.n_sections
+        _, J, _ = kin.point_jacobians(q, self._L, np.arange(N), self._L)
+        return J.reshape(J.shape[:-3] + (3 * N, self.n_q))
+
+    def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Jacobian of the end tip, (..., 3, 2N) m/rad."""
+        N = self.n_sections
+        _, J, _ = kin.point_jacobians(q, self._L, np.array([N - 1]), self._L[-1:])
+        return J[..., 0, :, :]
+
+    def jacobian_dot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """J̇q̇ of the stacked section tips, (..., 3N) m/s² (eq. 13)."""
+        N = self.n_sections
+        _, _, a = kin.point_jacobians(q, self._L, np.arange(N), self._L, qd)
+        return a.reshape(a.shape[:-2] + (3 * N,))
+
+    def tip_jacobian_dot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """J̇q̇ of the end tip, (..., 3) m/s²."""
+        N = self.n_sections
+        _, _, a = kin.point_jacobians(q, self._L, np.array([N - 1]), self._L[-1:], qd)
+        return a[..., 0, :]
+
+    # --- dynamics -------------------------------------------------------------------
+    def _terms(self, q, qd=None, want_C=False):
+        Q, shape = kin.as_batch(q, self.n_q)
+        if qd is None:
+            QD = np.zeros_like(Q)
+        else:
+            QD = kin.as_batch(np.broadcast_to(qd, shape + (self.n_q,)), self.n_q, "qd")[0]
+        M, h, G, C, pe = batch_terms(Q, QD, self.arrays, want_C)
+        return shape, M, h, G, C, pe
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Mass matrix M(q), (..., 2N, 2N) kg·m²; symmetric positive definite."""
+        shape, M, *_ = self._terms(q)
+        return M.reshape(shape + M.shape[1:])
+
+    def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Christoffel-form Coriolis matrix V(q, q̇), (..., 2N, 2N); Ṁ − 2V is skew."""
+        shape, _, _, _, C, _ = self._terms(q, qd, want_C=True)
+        return C.reshape(shape + C.shape[1:])
+
+    def coriolis(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Centrifugal and Coriolis torques V(q, q̇)q̇, (..., 2N) N·m."""
+        shape, _, h, *_ = self._terms(q, qd)
+        return h.reshape(shape + h.shape[1:])
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """G(q) = ∂PE/∂q, gravity and elasticity, (..., 2N) N·m."""
+        shape, _, _, G, *_ = self._terms(q)
+        return G.reshape(shape + G.shape[1:])
+
+    def elastic(self, q: np.ndarray) -> np.ndarray:
+        """Elastic part of G (eq. 24), (..., 2N) N·m."""
+        Q, shape = kin.as_batch(q, self.n_q)
+        out = np.zeros_like(Q)
+        out[:, 0::2] = self.arrays.stiffness * Q[:, 0::2]
+        return out.reshape(shape + (self.n_q,))
+
+    def damping_torque(self, qd: np.ndarray) -> np.ndarray:
+        """Viscous damping torque D q̇, (..., 2N) N·m."""
+        return np.asarray(qd, dtype=np.float64) * self.arrays.damping
+
+    def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
+        Q, shape = kin.as_batch(q, self.n_q)
+        full = shape + (self.n_q,)
+        QD = kin.as_batch(np.broadcast_to(qd, full), self.n_q, "qd")[0]
+        TAU = kin.as_batch(np.broadcast_to(tau, full), self.n_q, "tau")[0]
+        return batch_forward(Q, QD, TAU, self.arrays).reshape(full)
+
+    def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """τ = M q̈ + V q̇ + G + D q̇, (..., 2N) N·m."""
+        shape, M, h, G, _, _ = self._terms(q, qd)
+        full = shape + (self.n_q,)
+        QDD = kin.as_batch(np.broadcast_to(qdd, full), self.n_q, "qdd")[0]
+        QD = kin.as_batch(np.broadcast_to(qd, full), self.n_q, "qd")[0]
+        tau = np.einsum("bij,bj->bi", M, QDD) + h + G + QD * self.arrays.damping
+        return tau.reshape(full)
+
+    def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """½ q̇ᵀ M q̇, (...,) J."""
+        shape, M, *_ = self._terms(q)
+        QD = kin.as_batch(np.broadcast_to(qd, shape + (self.n_q,)), self.n_q, "qd")[0]
+        return (0.5 * np.einsum("bi,bij,bj->b", QD, M, QD)).reshape(shape)
+
+    def potential_energy(self, q: np.ndarray) -> np.ndarray:
+        """Gravitational (eq. 22–23) plus elastic (eq. 24) potential energy, (...,) J."""
+        shape, *_, pe = self._terms(q)
+        return pe.reshape(shape)
+
+    def energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Total mechanical energy KE + PE, (...,) J."""
+        return self.kinetic_energy(q, qd) + self.potential_energy(q)
