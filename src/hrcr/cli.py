@@ -1,0 +1,97 @@
+"""Command-line interface. Thin: parses arguments and calls the library."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["main"]
+
+STEP_TARGET_DEG = (80.0, 90.0, 110.0, 180.0)
+
+
+def model_summary(robot) -> str:
+    """Text summary of a robot: masses, stiffness, M and G at the §7.1 step target."""
+
+    lines = [f"hrcr robot model: {robot.n_sections} sections, {robot.n_q} coordinates"]
+    lines.append(
+        f"{'section':>7} {'length m':>9} {'backbone kg':>12} {'cables kg':>10} "
+        f"{'disks kg':>9} {'total kg':>9} {'k N·m/rad':>10}"
+    )
+    for i, s in enumerate(robot.params.sections, 1):
+        bb = s.backbone.line_density * s.length
+        cb = s.n_cables * s.cable.line_density * s.length
+        dk = s.n_disks * s.disk_mass
+        lines.append(
+            f"{i:>7} {s.length:>9.4g} {bb:>12.5g} {cb:>10.4g} {dk:>9.4g} {s.mass:>9.5g} "
+            f"{s.stiffness:>10.4g}"
+        )
+    lines.append(f"total mass {robot.mass:.5g} kg; gravity {robot.params.gravity} m/s²")
+    if robot.n_sections == 2:
+        q = np.deg2rad(STEP_TARGET_DEG)
+        label = "q = [80°, 90°, 110°, 180°] (step target of §7.1)"
+    else:
+        q = np.tile(np.deg2rad([80.0, 90.0]), robot.n_sections)
+        label = "q = [80°, 90°] per section"
+    np.set_printoptions(precision=6, suppress=False, linewidth=110)
+    lines.append(f"at {label}:")
+    lines.append("M(q) [kg·m²] =")
+    lines.append(str(robot.mass_matrix(q)))
+    lines.append(f"G(q) [N·m] (gravity + elastic) = {robot.gravity(q)}")
+    lines.append(f"  elastic part = {robot.elastic(q)}")
+    lines.append(f"section tips [m] =\n{robot.section_tips(q)}")
+    return "\n".join(lines)
+
+
+def _robot_from_args(args):
+    from .params import load_robot
+    from .robot import ContinuumRobot
+
+    if getattr(args, "robot", None):
+        return ContinuumRobot(load_robot(args.robot))
+    preset = getattr(args, "preset", "paper")
+    n = getattr(args, "sections", 2)
+    if preset == "paper_consistent":
+        return ContinuumRobot.paper_consistent(n)
+    return ContinuumRobot.paper(n)
+
+
+def _add_robot_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--robot", help="robot parameter file (TOML); default: the paper() preset")
+    p.add_argument(
+        "--preset", choices=["paper", "paper_consistent"], default="paper", help="robot preset"
+    )
+    p.add_argument("--sections", type=int, default=2, help="number of sections of the preset")
+
+
+def _cmd_model(args) -> int:
+    print(model_summary(_robot_from_args(args)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``hrcr`` argument parser."""
+    ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
+    sub = ap.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("model", help="print the robot model summary")
+    _add_robot_args(p)
+    p.set_defaults(func=_cmd_model)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``hrcr`` command."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as exc:
+        print(f"hrcr: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
