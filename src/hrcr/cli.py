@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -72,6 +73,36 @@ def _cmd_model(args) -> int:
     return 0
 
 
+def _progress(total: int, desc: str, quiet: bool):
+    """A tqdm progress bar on stderr (disabled with ``quiet``)."""
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="run", disable=quiet, file=sys.stderr, leave=False)
+
+
+def _cmd_step(args) -> int:
+    import json
+
+    from .scenario import load_scenario
+    from .studies import format_table4, run_scenario, step_summary, write_step_outputs
+
+    sc = load_scenario(args.scenario)
+    ctrls = args.controller or list(sc.controllers)
+    bar = _progress(len(ctrls), "step study", args.json)
+    results = run_scenario(sc, ctrls, progress=lambda name: bar.update(1))
+    bar.close()
+    summary = step_summary(results)
+    out = args.out if args.out else (None if args.json else "hrcr-out/step")
+    if out:
+        written = write_step_outputs(results, Path(out), figures=not args.no_figures)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(format_table4(summary))
+    print(f"\nwrote {len(written)} figures and the data to {out}/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
@@ -79,6 +110,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("model", help="print the robot model summary")
     _add_robot_args(p)
     p.set_defaults(func=_cmd_model)
+
+    p = sub.add_parser("step", help="the step study of section 7.1 (Table 4, Figs. 6-13)")
+    p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
+    p.add_argument("--out", help="output folder for figures and data (default hrcr-out/step)")
+    p.add_argument("--scenario", default="step", help="scenario name or TOML file")
+    p.add_argument("--controller", action="append", choices=["pid", "flc", "smc", "amouri_pid"],
+                   help="run only this controller (repeatable)")
+    p.add_argument("--no-figures", action="store_true", help="write data only")
+    p.set_defaults(func=_cmd_step)
     return ap
 
 

@@ -49,12 +49,8 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
     derivatives. All in frame 0.
     """
     N = L.shape[0]
-    p = np.empty(3)
-    dp = np.empty(6)
-    ddp = np.empty(12)
-    R = np.empty(9)
-    om = np.empty(6)
-    dom = np.empty(12)
+    pt = np.empty(21)
+    fr = np.empty(27)
     tmp = np.empty(3)
     tmp2 = np.empty(3)
     for a in range(3):
@@ -68,8 +64,8 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
         ph = q[2 * k + 1]
         thd = qd[2 * k]
         phd = qd[2 * k + 1]
-        section_point(th, ph, L[k], L[k], p, dp, ddp)
-        section_frame(th, ph, R, om, dom)
+        section_point(th, ph, L[k], L[k], pt)
+        section_frame(th, ph, fr)
         Rk = Rp[k]
         # u, w and their local rates
         for j in range(2):
@@ -79,10 +75,10 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
                 sud = 0.0
                 swd = 0.0
                 for b in range(3):
-                    su += Rk[a, b] * dp[2 * b + j]
-                    sw += Rk[a, b] * om[2 * b + j]
-                    sud += Rk[a, b] * (ddp[4 * b + 2 * j] * thd + ddp[4 * b + 2 * j + 1] * phd)
-                    swd += Rk[a, b] * (dom[4 * b + 2 * j] * thd + dom[4 * b + 2 * j + 1] * phd)
+                    su += Rk[a, b] * pt[3 + 2 * b + j]
+                    sw += Rk[a, b] * fr[9 + 2 * b + j]
+                    sud += Rk[a, b] * (pt[9 + 4 * b + 2 * j] * thd + pt[10 + 4 * b + 2 * j] * phd)
+                    swd += Rk[a, b] * (fr[15 + 4 * b + 2 * j] * thd + fr[16 + 4 * b + 2 * j] * phd)
                 u[k, a, j] = su
                 w[k, a, j] = sw
                 ud[k, a, j] = sud
@@ -100,7 +96,7 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
         for a in range(3):
             rp = 0.0
             for b in range(3):
-                rp += Rk[a, b] * p[b]
+                rp += Rk[a, b] * pt[b]
             tmp[a] = rp
         _cross(Om[k], tmp, tmp2)
         for a in range(3):
@@ -110,7 +106,7 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
             for b in range(3):
                 acc = 0.0
                 for c in range(3):
-                    acc += Rk[a, c] * R[3 * c + b]
+                    acc += Rk[a, c] * fr[3 * c + b]
                 Rp[k + 1, a, b] = acc
 
 
@@ -119,73 +115,90 @@ def point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, s, x, J, Jd, scratch):
     """World position x (3), Jacobian J (3, 2N) and J̇ (3, 2N) of the point at arc
     length s of section i (0-based), given the chain of :func:`chain`.
 
-    ``scratch`` is a work array of at least 27 floats.
+    ``scratch`` is a work array of at least 21 floats. Written without array views
+    (they cost reference counting on this hot path).
     """
     n = J.shape[1]
-    p = scratch[0:3]
-    dp = scratch[3:9]
-    ddp = scratch[9:21]
-    tmp = scratch[21:24]
-    tmp2 = scratch[24:27]
     th = q[2 * i]
     ph = q[2 * i + 1]
     thd = qd[2 * i]
     phd = qd[2 * i + 1]
-    section_point(th, ph, s, L[i], p, dp, ddp)
-    Ri = Rp[i]
+    section_point(th, ph, s, L[i], scratch)
     for a in range(3):
         acc = Pp[i, a]
         for b in range(3):
-            acc += Ri[a, b] * p[b]
+            acc += Rp[i, a, b] * scratch[b]
         x[a] = acc
-    for c in range(n):
+    ncol = 2 * (i + 1)
+    for c in range(ncol, n):
         for a in range(3):
             J[a, c] = 0.0
             Jd[a, c] = 0.0
-    # own section columns
+    ox = Om[i, 0]
+    oy = Om[i, 1]
+    oz = Om[i, 2]
+    # own section columns: c_j = R dp_j, ċ_j = Ω × c_j + R Σ_l ddp_jl q̇_l
     for j in range(2):
-        for a in range(3):
-            sc = 0.0
-            sd = 0.0
-            for b in range(3):
-                sc += Ri[a, b] * dp[2 * b + j]
-                sd += Ri[a, b] * (ddp[4 * b + 2 * j] * thd + ddp[4 * b + 2 * j + 1] * phd)
-            J[a, 2 * i + j] = sc
-            Jd[a, 2 * i + j] = sd
-            tmp[a] = sc
-        _cross(Om[i], tmp, tmp2)
-        for a in range(3):
-            Jd[a, 2 * i + j] += tmp2[a]
-    # upstream sections: rigid motion of frame k
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        d0 = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        for b in range(3):
+            dpb = scratch[3 + 2 * b + j]
+            ddb = scratch[9 + 4 * b + 2 * j] * thd + scratch[9 + 4 * b + 2 * j + 1] * phd
+            c0 += Rp[i, 0, b] * dpb
+            c1 += Rp[i, 1, b] * dpb
+            c2 += Rp[i, 2, b] * dpb
+            d0 += Rp[i, 0, b] * ddb
+            d1 += Rp[i, 1, b] * ddb
+            d2 += Rp[i, 2, b] * ddb
+        col = 2 * i + j
+        J[0, col] = c0
+        J[1, col] = c1
+        J[2, col] = c2
+        Jd[0, col] = d0 + oy * c2 - oz * c1
+        Jd[1, col] = d1 + oz * c0 - ox * c2
+        Jd[2, col] = d2 + ox * c1 - oy * c0
+    # upstream sections: rigid motion of frame k, col = u + w × (x − P_k)
     for k in range(i):
+        r0 = x[0] - Pp[k + 1, 0]
+        r1 = x[1] - Pp[k + 1, 1]
+        r2 = x[2] - Pp[k + 1, 2]
         for j in range(2):
-            for a in range(3):
-                tmp[a] = x[a] - Pp[k + 1, a]
+            col = 2 * k + j
             wx = w[k, 0, j]
             wy = w[k, 1, j]
             wz = w[k, 2, j]
-            J[0, 2 * k + j] = u[k, 0, j] + wy * tmp[2] - wz * tmp[1]
-            J[1, 2 * k + j] = u[k, 1, j] + wz * tmp[0] - wx * tmp[2]
-            J[2, 2 * k + j] = u[k, 2, j] + wx * tmp[1] - wy * tmp[0]
-    # velocity of the point
-    for a in range(3):
-        acc = 0.0
-        for c in range(2 * (i + 1)):
-            acc += J[a, c] * qd[c]
-        tmp2[a] = acc  # x_dot
+            J[0, col] = u[k, 0, j] + wy * r2 - wz * r1
+            J[1, col] = u[k, 1, j] + wz * r0 - wx * r2
+            J[2, col] = u[k, 2, j] + wx * r1 - wy * r0
+    xd0 = 0.0
+    xd1 = 0.0
+    xd2 = 0.0
+    for c in range(ncol):
+        xd0 += J[0, c] * qd[c]
+        xd1 += J[1, c] * qd[c]
+        xd2 += J[2, c] * qd[c]
     for k in range(i):
+        r0 = x[0] - Pp[k + 1, 0]
+        r1 = x[1] - Pp[k + 1, 1]
+        r2 = x[2] - Pp[k + 1, 2]
+        v0 = xd0 - Vp[k + 1, 0]
+        v1 = xd1 - Vp[k + 1, 1]
+        v2 = xd2 - Vp[k + 1, 2]
         for j in range(2):
-            for a in range(3):
-                tmp[a] = x[a] - Pp[k + 1, a]
-            r0, r1, r2 = tmp[0], tmp[1], tmp[2]
-            v0 = tmp2[0] - Vp[k + 1, 0]
-            v1 = tmp2[1] - Vp[k + 1, 1]
-            v2 = tmp2[2] - Vp[k + 1, 2]
-            wx, wy, wz = w[k, 0, j], w[k, 1, j], w[k, 2, j]
-            ax, ay, az = wd[k, 0, j], wd[k, 1, j], wd[k, 2, j]
-            Jd[0, 2 * k + j] = ud[k, 0, j] + ay * r2 - az * r1 + wy * v2 - wz * v1
-            Jd[1, 2 * k + j] = ud[k, 1, j] + az * r0 - ax * r2 + wz * v0 - wx * v2
-            Jd[2, 2 * k + j] = ud[k, 2, j] + ax * r1 - ay * r0 + wx * v1 - wy * v0
+            col = 2 * k + j
+            wx = w[k, 0, j]
+            wy = w[k, 1, j]
+            wz = w[k, 2, j]
+            ax = wd[k, 0, j]
+            ay = wd[k, 1, j]
+            az = wd[k, 2, j]
+            Jd[0, col] = ud[k, 0, j] + ay * r2 - az * r1 + wy * v2 - wz * v1
+            Jd[1, col] = ud[k, 1, j] + az * r0 - ax * r2 + wz * v0 - wx * v2
+            Jd[2, col] = ud[k, 2, j] + ax * r1 - ay * r0 + wx * v1 - wy * v0
 
 
 @njit(cache=True)
@@ -216,7 +229,7 @@ def _points_batch(Q, QD, L, sec, s, want_jac):
     J = np.empty((3, n))
     Jd = np.empty((3, n))
     x = np.empty(3)
-    scratch = np.empty(27)
+    scratch = np.empty(21)
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
     for b in range(B):
         chain(Q[b], QD[b], L, Rp, Pp, Om, Vp, u, w, ud, wd)
@@ -242,21 +255,19 @@ def _frames_batch(Q, L, sec, s):
     N = n // 2
     P = sec.shape[0]
     out = np.empty((B, P, 3, 3))
-    R = np.empty(9)
-    om = np.empty(6)
-    dom = np.empty(12)
+    fr = np.empty(27)
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
     zero = np.zeros(n)
     for b in range(B):
         chain(Q[b], zero, L, Rp, Pp, Om, Vp, u, w, ud, wd)
         for m in range(P):
             i = sec[m]
-            section_frame(Q[b, 2 * i] * s[m] / L[i], Q[b, 2 * i + 1], R, om, dom)
+            section_frame(Q[b, 2 * i] * s[m] / L[i], Q[b, 2 * i + 1], fr)
             for a in range(3):
                 for c in range(3):
                     acc = 0.0
                     for d in range(3):
-                        acc += Rp[i, a, d] * R[3 * d + c]
+                        acc += Rp[i, a, d] * fr[3 * d + c]
                     out[b, m, a, c] = acc
     return out
 

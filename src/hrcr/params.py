@@ -256,7 +256,9 @@ class RobotParams:
 
 # --- presets -----------------------------------------------------------------------------
 
-_PAPER_BACKBONE = Material(youngs_modulus=65e9, density=5000.0, area=28.26e-4, second_moment=5.15e-14)
+_PAPER_BACKBONE = Material(
+    youngs_modulus=65e9, density=5000.0, area=28.26e-4, second_moment=5.15e-14
+)
 _PAPER_CABLE = Material(youngs_modulus=65e9, density=5000.0, area=7.85e-7, second_moment=4.91e-14)
 
 

@@ -66,15 +66,33 @@ def g2(x):
 
 
 @njit(cache=True, inline='always')
-def section_point(theta, phi, s, l, p, dp, ddp):
-    """Backbone point at arc length s (m) of a section of length l (m), base frame."""
+def fg_all(x):
+    """(f0, f1, f2, g0, g1, g2)(x) with one sin/cos evaluation."""
+    if abs(x) < SERIES_RADIUS:
+        x2 = x * x
+        F0 = (0.5 + x2 * (-0.041666666666666664 + x2 * (0.001388888888888889 + x2 * (-2.48015873015873e-05 + x2 * (2.755731922398589e-07 + x2 * (-2.08767569878681e-09 + x2 * (1.1470745597729725e-11 + x2 * (-4.779477332387385e-14 + x2 * 1.5619206968586225e-16)))))))) * x
+        F1 = (0.5 + x2 * (-0.125 + x2 * (0.006944444444444444 + x2 * (-0.00017361111111111112 + x2 * (2.48015873015873e-06 + x2 * (-2.296443268665491e-08 + x2 * (1.4911969277048643e-10 + x2 * (-7.169215998581078e-13 + x2 * 2.6552651846596585e-15))))))))
+        F2 = (-0.25 + x2 * (0.027777777777777776 + x2 * (-0.0010416666666666667 + x2 * (1.984126984126984e-05 + x2 * (-2.296443268665491e-07 + x2 * (1.789436313245837e-09 + x2 * (-1.0036902398013508e-11 + x2 * (4.2484242954554536e-14 + x2 * -1.4057286271727604e-16)))))))) * x
+        G0 = (1.0 + x2 * (-0.16666666666666666 + x2 * (0.008333333333333333 + x2 * (-0.0001984126984126984 + x2 * (2.7557319223985893e-06 + x2 * (-2.505210838544172e-08 + x2 * (1.6059043836821613e-10 + x2 * (-7.647163731819816e-13 + x2 * 2.8114572543455206e-15))))))))
+        G1 = (-0.3333333333333333 + x2 * (0.03333333333333333 + x2 * (-0.0011904761904761906 + x2 * (2.2045855379188714e-05 + x2 * (-2.505210838544172e-07 + x2 * (1.9270852604185937e-09 + x2 * (-1.0706029224547743e-11 + x2 * (4.498331606952833e-14 + x2 * -1.4797143443923793e-16)))))))) * x
+        G2 = (-0.3333333333333333 + x2 * (0.1 + x2 * (-0.005952380952380952 + x2 * (0.00015432098765432098 + x2 * (-2.2546897546897547e-06 + x2 * (2.1197937864604532e-08 + x2 * (-1.3917837991912066e-10 + x2 * (6.74749741042925e-13 + x2 * -2.515514385467045e-15))))))))
+    else:
+        sx = sin(x)
+        cx = cos(x)
+        F0 = (1 - cx)/x
+        F1 = (cx + sx*x - 1)/x**2
+        F2 = (cx*x**2 - 2*cx - 2*sx*x + 2)/x**3
+        G0 = sx/x
+        G1 = (cx*x - sx)/x**2
+        G2 = (-2*cx*x - sx*x**2 + 2*sx)/x**3
+    return F0, F1, F2, G0, G1, G2
+
+
+@njit(cache=True, inline='always')
+def section_point(theta, phi, s, l, out):
+    """Point at arc length s (m) of a section of length l (m), base frame; out[0:3] = p, out[3:9] = ∂p/∂(θ,φ) (3×2), out[9:21] = ∂²p (3×2×2)."""
     x = s * theta / l
-    F0 = f0(x)
-    F1 = f1(x)
-    F2 = f2(x)
-    G0 = g0(x)
-    G1 = g1(x)
-    G2 = g2(x)
+    F0, F1, F2, G0, G1, G2 = fg_all(x)
     c0 = cos(phi)
     c1 = F0*s
     c2 = c0*c1
@@ -88,64 +106,64 @@ def section_point(theta, phi, s, l, p, dp, ddp):
     c10 = s**3/l**2
     c11 = F2*c10
     c12 = -c9
-    p[0] = c2
-    p[1] = c4
-    p[2] = G0*s
-    dp[0] = c7
-    dp[1] = c8
-    dp[2] = c9
-    dp[3] = c2
-    dp[4] = G1*c5
-    dp[5] = 0
-    ddp[0] = c0*c11
-    ddp[1] = c12
-    ddp[2] = c12
-    ddp[3] = -c2
-    ddp[4] = c11*c3
-    ddp[5] = c7
-    ddp[6] = c7
-    ddp[7] = c8
-    ddp[8] = G2*c10
-    ddp[9] = 0
-    ddp[10] = 0
-    ddp[11] = 0
+    out[0] = c2
+    out[1] = c4
+    out[2] = G0*s
+    out[3] = c7
+    out[4] = c8
+    out[5] = c9
+    out[6] = c2
+    out[7] = G1*c5
+    out[8] = 0
+    out[9] = c0*c11
+    out[10] = c12
+    out[11] = c12
+    out[12] = -c2
+    out[13] = c11*c3
+    out[14] = c7
+    out[15] = c7
+    out[16] = c8
+    out[17] = G2*c10
+    out[18] = 0
+    out[19] = 0
+    out[20] = 0
 
 
 @njit(cache=True, inline='always')
-def section_frame(theta, phi, R, om, dom):
-    """Tip rotation Rz(φ)Ry(θ), angular-velocity Jacobian (3×2) and its partials."""
+def section_frame(theta, phi, out):
+    """out[0:9] = Rz(φ)Ry(θ), out[9:15] = ω Jacobian (3×2), out[15:27] = its partials."""
     c0 = cos(phi)
     c1 = cos(theta)
     c2 = sin(phi)
     c3 = -c2
     c4 = sin(theta)
-    R[0] = c0*c1
-    R[1] = c3
-    R[2] = c0*c4
-    R[3] = c1*c2
-    R[4] = c0
-    R[5] = c2*c4
-    R[6] = -c4
-    R[7] = 0
-    R[8] = c1
-    om[0] = c3
-    om[1] = 0
-    om[2] = c0
-    om[3] = 0
-    om[4] = 0
-    om[5] = 1
-    dom[0] = 0
-    dom[1] = -c0
-    dom[2] = 0
-    dom[3] = 0
-    dom[4] = 0
-    dom[5] = c3
-    dom[6] = 0
-    dom[7] = 0
-    dom[8] = 0
-    dom[9] = 0
-    dom[10] = 0
-    dom[11] = 0
+    out[0] = c0*c1
+    out[1] = c3
+    out[2] = c0*c4
+    out[3] = c1*c2
+    out[4] = c0
+    out[5] = c2*c4
+    out[6] = -c4
+    out[7] = 0
+    out[8] = c1
+    out[9] = c3
+    out[10] = 0
+    out[11] = c0
+    out[12] = 0
+    out[13] = 0
+    out[14] = 1
+    out[15] = 0
+    out[16] = -c0
+    out[17] = 0
+    out[18] = 0
+    out[19] = 0
+    out[20] = c3
+    out[21] = 0
+    out[22] = 0
+    out[23] = 0
+    out[24] = 0
+    out[25] = 0
+    out[26] = 0
 
 
 @njit(cache=True, inline='always')

@@ -56,7 +56,7 @@ def _rename_derivatives(expr: sp.Expr) -> sp.Expr:
         repl[fn(_x)] = sp.Symbol(f"{name}0")
     out = expr
     for order in (2, 1, 0):
-        for name, fn in (("f", _F), ("g", _G)):
+        for fn in (_F, _G):
             key = fn(_x) if order == 0 else sp.Derivative(fn(_x), (_x, order))
             out = out.subs(key, repl[key])
     return out
@@ -146,15 +146,15 @@ def _emit_function(
     def pr(e: sp.Expr) -> str:
         return printer.doprint(e).replace("math.", "")
 
-    lines = [f"@njit(cache=True, inline='always')", f"def {name}({', '.join(args)}):"]
+    lines = ["@njit(cache=True, inline='always')", f"def {name}({', '.join(args)}):"]
     lines.append(f'    """{doc}"""')
     lines += ["    " + p for p in preamble]
     for sym, e in subs:
         lines.append(f"    {sym} = {pr(e)}")
     k = 0
     for out_name, group in outputs:
-        for i in range(len(group)):
-            lines.append(f"    {out_name}[{i}] = {pr(reduced[k])}")
+        for _ in range(len(group)):
+            lines.append(f"    {out_name}[{k}] = {pr(reduced[k])}")
             k += 1
     lines.append("")
     return "\n".join(lines)
@@ -208,27 +208,56 @@ def generate() -> str:
             "",
             "",
         ]
-    pre_point = ["x = s * theta / l", "F0 = f0(x)", "F1 = f1(x)", "F2 = f2(x)",
-                 "G0 = g0(x)", "G1 = g1(x)", "G2 = g2(x)"]
+    # all six at once: one sin/cos pair per point (the hot path of the model)
+    names = ("f0", "f1", "f2", "g0", "g1", "g2")
+    sx, cx = sp.symbols("sx cx")
+    series_lines, closed_lines = [], []
+    for name in names:
+        c = coeffs[name]
+        k0 = next(k for k, v in enumerate(c) if v != 0)
+        terms = [c[k] for k in range(k0, SERIES_ORDER, 2)]
+        horner = repr(float(terms[-1]))
+        for t in reversed(terms[:-1]):
+            horner = f"({float(t)!r} + x2 * {horner})"
+        pre = "" if k0 == 0 else (" * x" if k0 == 1 else f" * x**{k0}")
+        series_lines.append(f"        {name.upper()} = {horner}{pre}")
+        cf = closed[name].subs({sp.sin(_x): sx, sp.cos(_x): cx})
+        closed_lines.append(f"        {name.upper()} = {printer.doprint(cf)}")
+    body += [
+        "@njit(cache=True, inline='always')",
+        "def fg_all(x):",
+        '    """(f0, f1, f2, g0, g1, g2)(x) with one sin/cos evaluation."""',
+        "    if abs(x) < SERIES_RADIUS:",
+        "        x2 = x * x",
+        *series_lines,
+        "    else:",
+        "        sx = sin(x)",
+        "        cx = cos(x)",
+        *closed_lines,
+        "    return F0, F1, F2, G0, G1, G2",
+        "",
+        "",
+    ]
+    pre_point = ["x = s * theta / l", "F0, F1, F2, G0, G1, G2 = fg_all(x)"]
     ren = {sp.Symbol(f"{n}{o}"): sp.Symbol(f"{n.upper()}{o}") for n in "fg" for o in range(3)}
     body.append(
         _emit_function(
             "section_point",
-            ["theta", "phi", "s", "l", "p", "dp", "ddp"],
-            [("p", [e.subs(ren) for e in p]), ("dp", [e.subs(ren) for e in dp]),
-             ("ddp", [e.subs(ren) for e in ddp])],
+            ["theta", "phi", "s", "l", "out"],
+            [("out", [e.subs(ren) for e in (*p, *dp, *ddp)])],
             pre_point,
-            "Backbone point at arc length s (m) of a section of length l (m), base frame.",
+            "Point at arc length s (m) of a section of length l (m), base frame; "
+            "out[0:3] = p, out[3:9] = ∂p/∂(θ,φ) (3×2), out[9:21] = ∂²p (3×2×2).",
         )
     )
     body.append("")
     body.append(
         _emit_function(
             "section_frame",
-            ["theta", "phi", "R", "om", "dom"],
-            [("R", R), ("om", om), ("dom", dom)],
+            ["theta", "phi", "out"],
+            [("out", [*R, *om, *dom])],
             [],
-            "Tip rotation Rz(φ)Ry(θ), angular-velocity Jacobian (3×2) and its partials.",
+            "out[0:9] = Rz(φ)Ry(θ), out[9:15] = ω Jacobian (3×2), out[15:27] = its partials.",
         )
     )
     body.append("")

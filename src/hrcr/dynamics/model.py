@@ -131,12 +131,30 @@ def _accumulate(mass, J, Jd, qd, M, h, C, want_C, rows, ncols):
 
 
 @njit(cache=True)
+def make_workspace(n):
+    """Work arrays for :func:`eval_model_ws` (n = 2N coordinates)."""
+    N = n // 2
+    Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
+    return (
+        Rp, Pp, Om, Vp, u, w, ud, wd,
+        np.zeros((3, n)), np.zeros((3, n)), np.empty(3), np.empty(21),
+        np.zeros((1, n)), np.zeros((1, n)), np.empty(7), np.empty((n, n)),
+    )
+
+
+@njit(cache=True)
 def eval_model(q, qd, A, M, h, G, C, want_C):
     """Fill M (n, n), h = C(q, q̇)q̇ (n,), G = ∂PE/∂q (n,) and, if ``want_C``, C (n, n).
 
     Returns the gravitational + elastic potential energy (J).
     ``A`` is a :class:`ModelArrays`.
     """
+    return eval_model_ws(q, qd, A, M, h, G, C, want_C, make_workspace(q.shape[0]))
+
+
+@njit(cache=True)
+def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
+    """:func:`eval_model` with preallocated work arrays ``ws`` (:func:`make_workspace`)."""
     n = q.shape[0]
     N = n // 2
     L = A.length
@@ -147,12 +165,8 @@ def eval_model(q, qd, A, M, h, G, C, want_C):
             M[r, c] = 0.0
             if want_C:
                 C[r, c] = 0.0
-    Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
+    Rp, Pp, Om, Vp, u, w, ud, wd, J, Jd, x, scratch, Jc, Jcd, out, _ = ws
     chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd)
-    J = np.zeros((3, n))
-    Jd = np.zeros((3, n))
-    x = np.empty(3)
-    scratch = np.empty(27)
     g = A.gravity
     pe = 0.0
     P = A.pts_s.shape[1]
@@ -170,9 +184,6 @@ def eval_model(q, qd, A, M, h, G, C, want_C):
                 for c in range(ncols):
                     G[c] -= mg * (J[0, c] * g[0] + J[1, c] * g[1] + J[2, c] * g[2])
     # cables, part 2 (eq. 19): lengths l_ij(θ_i, Φ_i), Φ_i = Σ_{k≤i} φ_k
-    Jc = np.zeros((1, n))
-    Jcd = np.zeros((1, n))
-    out = np.empty(7)
     Phi = 0.0
     Phid = 0.0
     for i in range(N):
@@ -212,8 +223,13 @@ def cho_solve_inplace(M, b):
 
     Returns False when M is not positive definite (b is then left unspecified).
     """
+    return cho_solve_ws(M, b, np.empty(M.shape))
+
+
+@njit(cache=True)
+def cho_solve_ws(M, b, Lc):
+    """:func:`cho_solve_inplace` with a preallocated (n, n) factor array ``Lc``."""
     n = M.shape[0]
-    Lc = np.empty((n, n))
     for j in range(n):
         s = M[j, j]
         for k in range(j):
@@ -241,12 +257,12 @@ def cho_solve_inplace(M, b):
 
 
 @njit(cache=True)
-def forward_dynamics_one(q, qd, tau, A, M, h, G, C, qdd):
+def forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws):
     """q̈ = M⁻¹(τ − h − G − D q̇) by a Cholesky solve. Returns False if M is not SPD."""
-    eval_model(q, qd, A, M, h, G, C, False)
+    eval_model_ws(q, qd, A, M, h, G, ws[15], False, ws)
     for r in range(q.shape[0]):
         qdd[r] = tau[r] - h[r] - G[r] - A.damping[r] * qd[r]
-    return cho_solve_inplace(M, qdd)
+    return cho_solve_ws(M, qdd, ws[15])
 
 
 @njit(cache=True)
@@ -259,11 +275,12 @@ def batch_terms(Q, QD, A, want_C):
     Cs = np.empty((B if want_C else 0, n, n))
     Cw = np.empty((n, n))
     pe = np.empty(B)
+    ws = make_workspace(n)
     for b in range(B):
         if want_C:
-            pe[b] = eval_model(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], True)
+            pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], True, ws)
         else:
-            pe[b] = eval_model(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cw, False)
+            pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cw, False, ws)
     return Ms, hs, Gs, Cs, pe
 
 
@@ -275,9 +292,9 @@ def batch_forward(Q, QD, TAU, A):
     M = np.empty((n, n))
     h = np.empty(n)
     G = np.empty(n)
-    C = np.empty((n, n))
+    ws = make_workspace(n)
     for b in range(B):
-        ok = forward_dynamics_one(Q[b], QD[b], TAU[b], A, M, h, G, C, out[b])
+        ok = forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws)
         if not ok:
             raise ValueError("mass matrix is not positive definite")
     return out

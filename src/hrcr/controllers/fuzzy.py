@@ -1,0 +1,76 @@
+"""Fuzzy-logic controller with inverse dynamics (paper eq. 32, Table 1).
+
+τ = M̂ q̈_f + V̂q̇ + Ĝ, where q̈_f = FLC(e, ė) per coordinate: Mamdani inference over the
+rule base of Table 1 with centroid defuzzification (:mod:`.fuzzy_engine`). There is
+no feed-forward of q̈_d (as in the paper). The membership functions of Fig. 6 are lost;
+the default sets come from the documented tuning in :mod:`.fuzzy_tuning`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..robot import ContinuumRobot
+from .base import Controller
+from .fuzzy_engine import RULES, FuzzySets, flc_eval
+
+__all__ = ["FuzzyLogic"]
+
+
+class FuzzyLogic(Controller):
+    """Fuzzy-logic inverse-dynamics controller.
+
+    Parameters
+    ----------
+    model : ContinuumRobot
+        Controller model.
+    sets : FuzzySets, optional
+        Membership functions and scaling gains (default :meth:`FuzzySets.paper_tuned`),
+        the same for every coordinate.
+    """
+
+    kind = 2
+    name = "flc"
+
+    def __init__(self, model: ContinuumRobot, sets: FuzzySets | None = None) -> None:
+        super().__init__(model)
+        self.sets = FuzzySets.paper_tuned() if sets is None else sets
+        if not isinstance(self.sets, FuzzySets):
+            raise TypeError(f"sets must be FuzzySets, got {type(self.sets).__name__}")
+        s = self.sets
+        self._packed = np.concatenate(
+            [
+                [s.k_e, s.k_edot, s.k_u],
+                np.ravel(s.e_mf),
+                np.ravel(s.edot_mf),
+                np.ravel(s.u_mf),
+                np.ravel(RULES).astype(np.float64),
+            ]
+        )
+
+    def packed(self) -> np.ndarray:
+        return self._packed
+
+    def describe(self) -> dict:
+        s = self.sets
+        return {
+            "controller": self.name,
+            "e_peaks": list(s.e_peaks),
+            "edot_peaks": list(s.edot_peaks),
+            "u_peaks": list(s.u_peaks),
+            "k_e": s.k_e,
+            "k_edot": s.k_edot,
+            "k_u": s.k_u,
+        }
+
+
+@njit(cache=True)
+def flc_law(g, e, edot, qdd_d, z, a, zdot):
+    """a_j = FLC(e_j, ė_j) for every coordinate; g from :meth:`FuzzyLogic.packed`."""
+    e_mf = g[3:23].reshape((5, 4))
+    edot_mf = g[23:43].reshape((5, 4))
+    u_mf = g[43:63].reshape((5, 4))
+    rules = g[63:88].reshape((5, 5)).astype(np.int64)
+    for j in range(e.shape[0]):
+        a[j] = flc_eval(e[j], edot[j], e_mf, edot_mf, u_mf, rules, g[0], g[1], g[2])

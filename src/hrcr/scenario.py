@@ -1,0 +1,246 @@
+"""Scenarios (the paper's studies) as TOML data files, read strictly.
+
+Every quantity carries its unit in its key (``t_final_s``, ``q0_deg``, ``radius_m``);
+the loader converts to SI (angles to rad) and strips the suffix. Unknown keys, a
+value without its unit in the key, and missing fields raise ValueError naming the
+key and the file. The paper's scenarios ship in ``hrcr/scenarios/``.
+
+Example
+-------
+>>> from hrcr.scenario import load_scenario
+>>> sc = load_scenario("step")
+>>> sc.kind, sc.t_final
+('step', 10.0)
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .params import RobotParams, load_robot, paper, paper_consistent
+
+__all__ = ["Scenario", "builtin_scenarios", "load_scenario"]
+
+#: unit suffix → (factor to SI, SI unit)
+UNITS: dict[str, tuple[float, str]] = {
+    "_deg": (math.pi / 180.0, "rad"),
+    "_rad": (1.0, "rad"),
+    "_deg_s": (math.pi / 180.0, "rad/s"),
+    "_rad_s": (1.0, "rad/s"),
+    "_mm": (1e-3, "m"),
+    "_m": (1.0, "m"),
+    "_s": (1.0, "s"),
+    "_m_s2": (1.0, "m/s²"),
+    "_nm": (1.0, "N·m"),
+}
+
+# allowed names per table: name → "unitless" or the set of dimensions it may take
+_TOP = {
+    "name": "text", "title": "text", "kind": "text", "description": "text",
+    "controllers": "list", "t_final": "s", "dt": "s",
+    "torque_limit": "N·m",
+}
+_ROBOT = {"preset": "text", "n_sections": "int", "file": "text"}
+_STEP = {"q0": "rad", "q_target": "rad"}
+_PATH = {
+    # shared
+    "duration": "s", "center": "m", "plane": "text", "ramp": "s",
+    # circle
+    "diameter": "m",
+    # sine (eq. 39-40)
+    "n_waves": "int", "length": "m", "amplitude": "m", "incline": "rad",
+    # helix
+    "radius_start": "m", "radius_end": "m", "height": "m", "turns": "float",
+    # csv
+    "file": "text",
+    # redundancy resolution / initial condition
+    "q_guess": "rad", "branch": "text",
+}
+_REQUIRED = {
+    "step": {"step": {"q0", "q_target"}},
+    "circle": {"path": {"duration", "center", "diameter"}},
+    "sine": {"path": {"duration", "center", "n_waves", "length", "amplitude", "incline"}},
+    "helix": {"path": {"duration", "center", "radius_start", "radius_end", "height", "turns"}},
+    "csv": {"path": {"file"}},
+}
+_TOP_REQUIRED = {"name", "kind", "t_final", "controllers"}
+_CONTROLLERS = ("pid", "flc", "smc", "amouri_pid")
+
+
+def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            raise ValueError(f"{where}: unexpected table [{key}]")
+        name, factor, unit = key, None, None
+        for suf in sorted(UNITS, key=len, reverse=True):
+            if key.endswith(suf) and key[: -len(suf)] in schema:
+                name, (factor, unit) = key[: -len(suf)], UNITS[suf]
+                break
+        if name not in schema:
+            raise ValueError(
+                f"{where}: unknown key {key!r}; allowed keys are "
+                f"{sorted(_key_hint(k, d) for k, d in schema.items())}"
+            )
+        dim = schema[name]
+        if dim in ("text", "list", "int", "float"):
+            if factor is not None:
+                raise ValueError(f"{where}: key {key!r}: {name!r} takes no unit")
+            out[name] = value
+            continue
+        if factor is None:
+            raise ValueError(
+                f"{where}: key {key!r} has a value without its unit: write it as "
+                f"{_key_hint(name, dim)!r}"
+            )
+        if unit != dim:
+            raise ValueError(f"{where}: key {key!r} is in {unit}, but {name!r} is in {dim}")
+        arr = np.asarray(value, dtype=np.float64)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{where}: key {key!r} = {value!r} is not finite")
+        out[name] = float(arr) * factor if arr.ndim == 0 else arr * factor
+    return out
+
+
+def _key_hint(name: str, dim: str) -> str:
+    return {
+        "rad": f"{name}_deg", "s": f"{name}_s", "m": f"{name}_m", "N·m": f"{name}_nm",
+    }.get(dim, name)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One study: robot, reference, duration and controllers (SI units).
+
+    Attributes
+    ----------
+    name, title, kind : str — kind is ``step``, ``circle``, ``sine``, ``helix`` or ``csv``
+    t_final : float, s
+    dt : float or None, s — integrator step (None: the simulator default)
+    controllers : tuple of str
+    robot : RobotParams
+    step : dict — ``q0``, ``q_target`` (rad) for a step
+    path : dict — path parameters (SI) for a trajectory
+    source : str — where the scenario was read from
+    """
+
+    name: str
+    kind: str
+    t_final: float
+    controllers: tuple[str, ...]
+    robot: RobotParams
+    title: str = ""
+    description: str = ""
+    dt: float | None = None
+    torque_limit: float | None = None
+    step: dict[str, Any] = field(default_factory=dict)
+    path: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    def with_duration(self, t_final: float) -> Scenario:
+        """A copy with another duration (for shortened studies)."""
+        from dataclasses import replace
+
+        return replace(self, t_final=float(t_final))
+
+
+def scenario_from_dict(
+    data: dict, source: str = "<dict>", base_dir: Path | None = None
+) -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML document."""
+    where = f"scenario {source}"
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    flat = {k: v for k, v in data.items() if not isinstance(v, dict)}
+    top = _parse_table(flat, _TOP, where)
+    missing = _TOP_REQUIRED - set(top)
+    if missing:
+        keys = sorted(_key_hint(m, _TOP[m]) for m in missing)
+        raise ValueError(f"{where}: missing field(s) {keys}")
+    kind = top["kind"]
+    if kind not in _REQUIRED:
+        raise ValueError(f"{where}: kind = {kind!r} is invalid: allowed are {sorted(_REQUIRED)}")
+    for t in tables:
+        if t not in ("robot", "step", "path"):
+            raise ValueError(f"{where}: unknown table [{t}]; allowed are [robot], [step], [path]")
+    robot_tab = _parse_table(tables.get("robot", {}), _ROBOT, f"{where} [robot]")
+    n = int(robot_tab.get("n_sections", 2))
+    if "file" in robot_tab:
+        p = Path(robot_tab["file"])
+        if base_dir is not None and not p.is_absolute():
+            p = base_dir / p
+        robot = load_robot(p)
+    else:
+        preset = robot_tab.get("preset", "paper")
+        if preset not in ("paper", "paper_consistent"):
+            raise ValueError(
+                f"{where} [robot]: preset = {preset!r} is invalid: allowed are paper, "
+                "paper_consistent"
+            )
+        robot = paper(n) if preset == "paper" else paper_consistent(n)
+    parsed = {
+        "step": _parse_table(tables.get("step", {}), _STEP, f"{where} [step]"),
+        "path": _parse_table(tables.get("path", {}), _PATH, f"{where} [path]"),
+    }
+    for tab, req in _REQUIRED[kind].items():
+        miss = req - set(parsed[tab])
+        if miss:
+            schema = _STEP if tab == "step" else _PATH
+            raise ValueError(
+                f"{where} [{tab}]: missing field(s) {sorted(_key_hint(m, schema[m]) for m in miss)}"
+            )
+    nq = robot.n_sections * 2
+    for key in ("q0", "q_target"):
+        if key in parsed["step"] and np.shape(parsed["step"][key]) != (nq,):
+            raise ValueError(
+                f"{where} [step]: {key} has {np.size(parsed['step'][key])} values: the robot "
+                f"has {nq} coordinates"
+            )
+    ctrls = top["controllers"]
+    if not isinstance(ctrls, list) or not ctrls or any(c not in _CONTROLLERS for c in ctrls):
+        raise ValueError(f"{where}: controllers = {ctrls!r} is invalid: allowed are {_CONTROLLERS}")
+    for key in ("t_final", "dt"):
+        if key in top and not top[key] > 0:
+            raise ValueError(f"{where}: {key} = {top[key]} s is invalid: allowed range is (0, inf)")
+    if kind == "csv" and base_dir is not None:
+        p = Path(parsed["path"]["file"])
+        parsed["path"]["file"] = str(p if p.is_absolute() else base_dir / p)
+    return Scenario(
+        name=str(top["name"]), kind=kind, t_final=float(top["t_final"]),
+        controllers=tuple(ctrls), robot=robot, title=str(top.get("title", "")),
+        description=str(top.get("description", "")), dt=top.get("dt"),
+        torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
+        source=source,
+    )
+
+
+def builtin_scenarios() -> list[str]:
+    """Names of the scenarios shipped with hrcr."""
+    root = resources.files("hrcr") / "scenarios"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a built-in scenario by name (``step``, ``circle``, …) or a TOML file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        if not p.exists():
+            raise ValueError(f"scenario file {str(p)!r} does not exist")
+        with open(p, "rb") as fh:
+            try:
+                data = tomllib.load(fh)
+            except tomllib.TOMLDecodeError as exc:
+                raise ValueError(f"scenario {p}: not valid TOML: {exc}") from exc
+        return scenario_from_dict(data, str(p), p.parent)
+    names = builtin_scenarios()
+    if str(name_or_path) not in names:
+        raise ValueError(f"scenario {str(name_or_path)!r} is unknown: built-in are {names}")
+    res = resources.files("hrcr") / "scenarios" / f"{name_or_path}.toml"
+    data = tomllib.loads(res.read_text())
+    return scenario_from_dict(data, f"hrcr/scenarios/{name_or_path}.toml")

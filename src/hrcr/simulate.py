@@ -1,0 +1,541 @@
+"""Closed-loop simulation: plant + controller, integrated together, one entry point.
+
+``simulate(robot, controller, reference, t_final=..., dt=...)`` returns a
+:class:`Result`. The default integrator is a compiled fixed-step RK4 in which the
+plant, the controller's model and its outer law run in one compiled loop (no Python
+per stage); the controller's states (PID integral, SMC boundary layer) are integrated
+with the plant. ``method="adaptive"`` uses SciPy's DOP853 (tolerances ``rtol``/``atol``)
+as a reference solution.
+
+Default step: ``dt = 2 ms``. On the paper's step study every controller agrees with an
+adaptive DOP853 solution at rtol = 1e-10 to better than 1e-6 rad in all joints
+(``benchmarks/bench_simulate.py`` checks this); halving it changes nothing visible.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from .controllers._laws import outer_law
+from .controllers.base import Controller
+from .dynamics.model import cho_solve_ws, eval_model_ws, make_workspace
+from .params import write_atomic
+from .robot import ContinuumRobot
+from .trajectories import Reference
+
+__all__ = ["DivergenceError", "Result", "simulate"]
+
+DEFAULT_DT = 2e-3
+DEFAULT_QD_BOUND = 1e3  # rad/s
+
+_STATUS = {
+    1: "a non-finite state",
+    2: "|q̇| beyond the bound",
+    3: "a mass matrix that is not positive definite",
+}
+
+
+class DivergenceError(RuntimeError):
+    """The simulation diverged; the message says when (s), which coordinate and why."""
+
+    def __init__(self, message: str, t: float, coordinate: str) -> None:
+        super().__init__(message)
+        self.t = t
+        self.coordinate = coordinate
+
+
+def coordinate_names(n_sections: int) -> list[str]:
+    """['theta1', 'phi1', …, 'thetaN', 'phiN']."""
+    return [f"{a}{i}" for i in range(1, n_sections + 1) for a in ("theta", "phi")]
+
+
+# --- compiled closed loop ------------------------------------------------------------
+
+
+@njit(cache=True)
+def _stage(kind, g, Ac, Ap, same, q, qd, z, rq, rqd, rqdd, tau_lo, tau_hi, W, qdd, zdot, tau):
+    """One evaluation of the closed loop: τ from the controller, q̈ from the plant."""
+    wsc, wsp, Mc, hc, Gc, Mp, hp, Gp, e, ed, a = W
+    n = q.shape[0]
+    eval_model_ws(q, qd, Ac, Mc, hc, Gc, wsc[15], False, wsc)
+    for j in range(n):
+        e[j] = rq[j] - q[j]
+        ed[j] = rqd[j] - qd[j]
+    outer_law(kind, g, e, ed, rqdd, z, a, zdot)
+    clipped = False
+    for r in range(n):
+        acc = hc[r] + Gc[r] + Ac.damping[r] * qd[r]
+        for c in range(n):
+            acc += Mc[r, c] * a[c]
+        if acc > tau_hi[r]:
+            acc = tau_hi[r]
+            clipped = True
+        elif acc < tau_lo[r]:
+            acc = tau_lo[r]
+            clipped = True
+        tau[r] = acc
+    if same and not clipped:
+        # plant = controller model: the same M, h, G (evaluated once per stage)
+        for r in range(n):
+            qdd[r] = tau[r] - hc[r] - Gc[r] - Ac.damping[r] * qd[r]
+        return cho_solve_ws(Mc, qdd, wsc[15])
+    if same:
+        Mq, hq, Gq = Mc, hc, Gc
+    else:
+        eval_model_ws(q, qd, Ap, Mp, hp, Gp, wsp[15], False, wsp)
+        Mq, hq, Gq = Mp, hp, Gp
+    for r in range(n):
+        qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+    return cho_solve_ws(Mq, qdd, wsp[15])
+
+
+@njit(cache=True)
+def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
+              tau_lo, tau_hi, qd_bound):
+    """Fixed-step RK4 of (q, q̇, z). ``ref`` is (2·nsteps + 1, 3, n) at half steps.
+
+    Returns (Q, QD, Z, TAU, status, fail_step, fail_coord).
+    """
+    n = q0.shape[0]
+    nz = z0.shape[0]
+    W = (make_workspace(n), make_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
+         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    S = nsteps // save_every + 1
+    Q = np.empty((S, n))
+    QD = np.empty((S, n))
+    Z = np.empty((S, nz))
+    TAU = np.empty((S, n))
+    q = q0.copy()
+    qd = qd0.copy()
+    z = z0.copy()
+    k1q = np.empty(n)
+    k2q = np.empty(n)
+    k3q = np.empty(n)
+    k4q = np.empty(n)
+    k1v = np.empty(n)
+    k2v = np.empty(n)
+    k3v = np.empty(n)
+    k4v = np.empty(n)
+    k1z = np.empty(nz)
+    k2z = np.empty(nz)
+    k3z = np.empty(nz)
+    k4z = np.empty(nz)
+    tq = np.empty(n)
+    tv = np.empty(n)
+    tz = np.empty(nz)
+    tau = np.empty(n)
+    tau_dummy = np.empty(n)
+    si = 0
+    for k in range(nsteps + 1):
+        r0 = ref[2 * k]
+        ok = _stage(kind, g, Ac, Ap, same, q, qd, z, r0[0], r0[1], r0[2], tau_lo, tau_hi,
+                    W, k1v, k1z, tau)
+        if not ok:
+            return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0
+        if k % save_every == 0:
+            Q[si] = q
+            QD[si] = qd
+            Z[si] = z
+            TAU[si] = tau
+            si += 1
+        if k == nsteps:
+            break
+        h2 = 0.5 * dt
+        rm = ref[2 * k + 1]
+        r1 = ref[2 * k + 2]
+        for j in range(n):
+            k1q[j] = qd[j]
+            tq[j] = q[j] + h2 * k1q[j]
+            tv[j] = qd[j] + h2 * k1v[j]
+        for j in range(nz):
+            tz[j] = z[j] + h2 * k1z[j]
+        ok = _stage(kind, g, Ac, Ap, same, tq, tv, tz, rm[0], rm[1], rm[2], tau_lo, tau_hi,
+                    W, k2v, k2z, tau_dummy)
+        for j in range(n):
+            k2q[j] = tv[j]
+            tq[j] = q[j] + h2 * k2q[j]
+            tv[j] = qd[j] + h2 * k2v[j]
+        for j in range(nz):
+            tz[j] = z[j] + h2 * k2z[j]
+        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, rm[0], rm[1], rm[2], tau_lo,
+                           tau_hi, W, k3v, k3z, tau_dummy)
+        for j in range(n):
+            k3q[j] = tv[j]
+            tq[j] = q[j] + dt * k3q[j]
+            tv[j] = qd[j] + dt * k3v[j]
+        for j in range(nz):
+            tz[j] = z[j] + dt * k3z[j]
+        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, r1[0], r1[1], r1[2], tau_lo,
+                           tau_hi, W, k4v, k4z, tau_dummy)
+        if not ok:
+            return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k + 1, 0
+        for j in range(n):
+            k4q[j] = tv[j]
+            q[j] += dt / 6.0 * (k1q[j] + 2.0 * k2q[j] + 2.0 * k3q[j] + k4q[j])
+            qd[j] += dt / 6.0 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
+        for j in range(nz):
+            z[j] += dt / 6.0 * (k1z[j] + 2.0 * k2z[j] + 2.0 * k3z[j] + k4z[j])
+        for j in range(n):
+            if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, j
+            if abs(qd[j]) > qd_bound:
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 2, k + 1, j
+        for j in range(nz):
+            if not math.isfinite(z[j]):
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, n + j
+    return Q[:si], QD[:si], Z[:si], TAU[:si], 0, nsteps, 0
+
+
+@njit(cache=True)
+def _rhs(kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, tau_lo, tau_hi):
+    W = (make_workspace(n), make_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
+         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    out = np.empty(2 * n + nz)
+    qdd = np.empty(n)
+    zdot = np.empty(nz)
+    tau = np.empty(n)
+    ok = _stage(kind, g, Ac, Ap, same, y[:n].copy(), y[n:2 * n].copy(), y[2 * n:].copy(), rq,
+                rqd, rqdd, tau_lo, tau_hi, W, qdd, zdot, tau)
+    out[:n] = y[n:2 * n]
+    out[n:2 * n] = qdd
+    out[2 * n:] = zdot
+    return out, tau, ok
+
+
+# --- result --------------------------------------------------------------------------
+
+
+@dataclass
+class Result:
+    """Time series of one closed-loop run (all SI: s, rad, rad/s, N·m, m).
+
+    Attributes
+    ----------
+    t : (T,) s
+    q, qd : (T, 2N) rad, rad/s
+    q_ref, qd_ref, qdd_ref : (T, 2N) — the reference q_d, q̇_d, q̈_d
+    tau : (T, 2N) N·m — applied torque
+    states : (T, S) — controller states (``state_names``)
+    tips : (T, N, 3) m — section tips
+    meta : dict — controller, robot, scenario and integrator description
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_ref: np.ndarray
+    qd_ref: np.ndarray
+    qdd_ref: np.ndarray
+    tau: np.ndarray
+    states: np.ndarray
+    tips: np.ndarray
+    state_names: list[str] = field(default_factory=list)
+    coordinates: list[str] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def e(self) -> np.ndarray:
+        """Configuration error e = q_d − q (eq. 28), (T, 2N) rad."""
+        return self.q_ref - self.q
+
+    @property
+    def edot(self) -> np.ndarray:
+        """Error rate ė = q̇_d − q̇, (T, 2N) rad/s."""
+        return self.qd_ref - self.qd
+
+    @property
+    def tip(self) -> np.ndarray:
+        """End-tip positions, (T, 3) m."""
+        return self.tips[:, -1, :]
+
+    def metrics(self, **kwargs) -> dict:
+        """Step metrics per coordinate (:func:`hrcr.metrics.step_metrics`)."""
+        from .metrics import result_step_metrics
+
+        return result_step_metrics(self, **kwargs)
+
+    def plot(self, ax=None):
+        """Plot q and q_d over time (matplotlib); returns the figure."""
+        from .viz.figures import plot_result
+
+        return plot_result(self, ax=ax)
+
+    # --- I/O ---------------------------------------------------------------------------
+    _ARRAYS = ("t", "q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau", "states", "tips")
+
+    def save(self, path: str | Path) -> Path:
+        """Save as ``.npz`` (everything) or ``.csv`` (one row per time, named columns)."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            import io
+
+            buf = io.BytesIO()
+            np.savez_compressed(
+                buf,
+                **{k: getattr(self, k) for k in self._ARRAYS},
+                state_names=np.array(self.state_names, dtype=str),
+                coordinates=np.array(self.coordinates, dtype=str),
+                meta=np.array(json.dumps(self.meta)),
+            )
+            write_atomic(path, buf.getvalue())
+        elif path.suffix == ".csv":
+            write_atomic(path, self.to_csv().encode())
+        else:
+            raise ValueError(f"path suffix {path.suffix!r} is invalid: allowed are .npz, .csv")
+        return path
+
+    def csv_columns(self) -> tuple[list[str], np.ndarray]:
+        """Column names and the (T, K) table of :meth:`to_csv`."""
+        cols = ["t_s"]
+        blocks = [self.t[:, None]]
+        for label, arr, unit in (
+            ("q", self.q, "rad"),
+            ("qd", self.qd, "rad_s"),
+            ("q_ref", self.q_ref, "rad"),
+            ("qd_ref", self.qd_ref, "rad_s"),
+            ("qdd_ref", self.qdd_ref, "rad_s2"),
+            ("tau", self.tau, "N_m"),
+        ):
+            cols += [f"{label}_{c}_{unit}" for c in self.coordinates]
+            blocks.append(arr)
+        cols += [f"state_{s}" for s in self.state_names]
+        blocks.append(self.states)
+        N = self.tips.shape[1]
+        cols += [f"tip{i + 1}_{a}_m" for i in range(N) for a in "xyz"]
+        blocks.append(self.tips.reshape(len(self.t), -1))
+        return cols, np.hstack(blocks)
+
+    def to_csv(self) -> str:
+        """The result as CSV text with a header row; metadata as a leading # comment."""
+        import io
+
+        cols, table = self.csv_columns()
+        buf = io.StringIO()
+        buf.write("# " + json.dumps(self.meta) + "\n")
+        np.savetxt(buf, table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+        return buf.getvalue()
+
+    @classmethod
+    def load(cls, path: str | Path) -> Result:
+        """Load a result written by :meth:`save` (``.npz`` or ``.csv``)."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            with np.load(path, allow_pickle=False) as d:
+                arrays = {k: d[k] for k in cls._ARRAYS}
+                return cls(
+                    **arrays,
+                    state_names=[str(s) for s in d["state_names"]],
+                    coordinates=[str(s) for s in d["coordinates"]],
+                    meta=json.loads(str(d["meta"])),
+                )
+        if path.suffix == ".csv":
+            with open(path) as fh:
+                meta = json.loads(fh.readline()[1:].strip())
+                header = fh.readline().strip().split(",")
+            table = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
+            col = {c: i for i, c in enumerate(header)}
+            coords = [c[len("q_"): -len("_rad")] for c in header if c.startswith("q_")
+                      and not c.startswith("q_ref") and c.endswith("_rad")]
+
+            def block(label: str, unit: str) -> np.ndarray:
+                return table[:, [col[f"{label}_{c}_{unit}"] for c in coords]]
+
+            states = [c[len("state_"):] for c in header if c.startswith("state_")]
+            tip_cols = [c for c in header if c.startswith("tip")]
+            return cls(
+                t=table[:, col["t_s"]],
+                q=block("q", "rad"),
+                qd=block("qd", "rad_s"),
+                q_ref=block("q_ref", "rad"),
+                qd_ref=block("qd_ref", "rad_s"),
+                qdd_ref=block("qdd_ref", "rad_s2"),
+                tau=block("tau", "N_m"),
+                states=table[:, [col[f"state_{s}"] for s in states]].reshape(len(table), -1),
+                tips=table[:, [col[c] for c in tip_cols]].reshape(len(table), -1, 3),
+                state_names=states,
+                coordinates=coords,
+                meta=meta,
+            )
+        raise ValueError(f"path suffix {path.suffix!r} is invalid: allowed are .npz, .csv")
+
+
+# --- entry point ---------------------------------------------------------------------
+
+
+def _limits(torque_limit, n: int) -> tuple[np.ndarray, np.ndarray]:
+    if torque_limit is None:
+        return np.full(n, -np.inf), np.full(n, np.inf)
+    lim = np.asarray(torque_limit, dtype=np.float64)
+    lim = np.full(n, float(lim)) if lim.ndim == 0 else lim
+    if lim.shape != (n,) or np.any(~(lim > 0)):
+        raise ValueError(
+            f"torque_limit = {np.asarray(torque_limit).tolist()} is invalid: allowed is a "
+            f"positive scalar or ({n},) positive values (N·m)"
+        )
+    return -lim, lim
+
+
+def simulate(
+    robot: ContinuumRobot,
+    controller: Controller,
+    reference: Reference,
+    *,
+    t_final: float,
+    dt: float = DEFAULT_DT,
+    q0: np.ndarray | None = None,
+    qd0: np.ndarray | None = None,
+    method: str = "rk4",
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    torque_limit: float | np.ndarray | None = None,
+    qd_bound: float = DEFAULT_QD_BOUND,
+    save_every: int = 1,
+    meta: dict | None = None,
+) -> Result:
+    """Simulate the closed loop of ``robot`` (the plant) under ``controller``.
+
+    Parameters
+    ----------
+    robot : ContinuumRobot
+        The plant.
+    controller : Controller
+        The controller, with its own model (``controller.model``).
+    reference : Reference
+        Desired q_d(t), q̇_d(t), q̈_d(t) (see :mod:`hrcr.trajectories`).
+    t_final : float
+        Duration, s (> 0).
+    dt : float
+        RK4 step, s (default 2 ms); with ``method="adaptive"``, the output sampling.
+    q0, qd0 : (2N,) arrays, optional
+        Initial state (default: the reference at t = 0 for q, zero for q̇).
+    method : {"rk4", "adaptive"}
+        Compiled fixed-step RK4, or SciPy DOP853 with ``rtol``/``atol``.
+    torque_limit : float or (2N,) array, optional
+        Symmetric saturation of τ, N·m.
+    qd_bound : float
+        |q̇| above this (rad/s) counts as divergence.
+    save_every : int
+        Keep every k-th RK4 step.
+    meta : dict, optional
+        Extra metadata stored in the result (scenario name, ...).
+
+    Returns
+    -------
+    Result
+
+    Raises
+    ------
+    DivergenceError
+        On a non-finite state, |q̇| > ``qd_bound`` or a non-SPD mass matrix, naming the
+        time and the coordinate.
+    """
+    n = robot.n_q
+    if controller.n_q != n:
+        raise ValueError(f"controller acts on {controller.n_q} coordinates, the robot has {n}")
+    if not (isinstance(t_final, int | float) and math.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= t_final):
+        raise ValueError(f"dt = {dt!r} is invalid: allowed range is (0, t_final] s")
+    if not (isinstance(save_every, int) and save_every >= 1):
+        raise ValueError(f"save_every = {save_every!r} is invalid: allowed range is >= 1")
+    if method not in ("rk4", "adaptive"):
+        raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'adaptive'")
+    nsteps = int(round(t_final / dt))
+    if abs(nsteps * dt - t_final) > 1e-9 * t_final:
+        raise ValueError(f"t_final = {t_final} is not a multiple of dt = {dt}")
+    r0 = reference.evaluate(np.array([0.0]))
+    q0 = r0[0][0].copy() if q0 is None else np.asarray(q0, dtype=np.float64)
+    qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=np.float64)
+    for name, v in (("q0", q0), ("qd0", qd0)):
+        if v.shape != (n,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite values")
+    z0 = controller.initial_state()
+    lo, hi = _limits(torque_limit, n)
+    same = controller.model is robot or controller.model.params == robot.params
+    g = controller.packed()
+    names = coordinate_names(robot.n_sections)
+
+    if method == "rk4":
+        th = np.arange(2 * nsteps + 1) * (0.5 * dt)
+        rq, rqd, rqdd = reference.evaluate(th)
+        ref = np.ascontiguousarray(np.stack([rq, rqd, rqdd], axis=1))
+        Q, QD, Z, TAU, status, kfail, jfail = _rk4_loop(
+            controller.kind, g, controller.model.arrays, robot.arrays, same, q0, qd0, z0, ref,
+            float(dt), nsteps, save_every, lo, hi, float(qd_bound),
+        )
+        if status:
+            t_fail = kfail * dt
+            coord = names[jfail] if jfail < n else controller.state_names[0]
+            raise DivergenceError(
+                f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]} in {coord}"
+                f" (controller {controller.name})",
+                t_fail,
+                coord,
+            )
+        t = np.arange(Q.shape[0]) * dt * save_every
+        sel = slice(0, None, 2 * save_every)
+        q_ref, qd_ref, qdd_ref = rq[sel], rqd[sel], rqdd[sel]
+    else:
+        Q, QD, Z, TAU, t = _adaptive(robot, controller, reference, q0, qd0, z0, lo, hi, same,
+                                     t_final, dt * save_every, rtol, atol, qd_bound, names)
+        q_ref, qd_ref, qdd_ref = reference.evaluate(t)
+    tips = robot.section_tips(Q)
+    info = {
+        "controller": controller.describe(),
+        "integrator": {"method": method, "dt_s": dt, "rtol": rtol, "atol": atol}
+        if method == "adaptive"
+        else {"method": "rk4", "dt_s": dt},
+        "same_model": bool(same),
+        "torque_limit": None if torque_limit is None else hi.tolist(),
+        "t_final_s": t_final,
+    }
+    info.update(meta or {})
+    state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
+    return Result(
+        t=t, q=Q, qd=QD, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, tau=TAU, states=Z,
+        tips=tips, state_names=state_names, coordinates=names, meta=info,
+    )
+
+
+def _adaptive(robot, controller, reference, q0, qd0, z0, lo, hi, same, t_final, dt_out, rtol,
+              atol, qd_bound, names):
+    from scipy.integrate import solve_ivp
+
+    n = robot.n_q
+    nz = z0.shape[0]
+    g = controller.packed()
+    Ac, Ap = controller.model.arrays, robot.arrays
+
+    def f(t, y):
+        rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
+        out, _, ok = _rhs(controller.kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, lo, hi)
+        if not ok or not np.all(np.isfinite(out)):
+            raise DivergenceError(f"simulation diverged at t = {t:.6g} s", t, "all")
+        return out
+
+    t_eval = np.linspace(0.0, t_final, int(round(t_final / dt_out)) + 1)
+    sol = solve_ivp(f, (0.0, t_final), np.concatenate([q0, qd0, z0]), method="DOP853",
+                    t_eval=t_eval, rtol=rtol, atol=atol)
+    if not sol.success:
+        raise DivergenceError(f"adaptive integration failed: {sol.message}", sol.t[-1], "all")
+    Y = sol.y.T
+    Q, QD, Z = Y[:, :n], Y[:, n:2 * n], Y[:, 2 * n:]
+    bad = np.abs(QD) > qd_bound
+    if np.any(bad):
+        k, j = np.argwhere(bad)[0]
+        raise DivergenceError(
+            f"simulation diverged at t = {sol.t[k]:.6g} s: |q̇| beyond the bound in {names[j]}",
+            sol.t[k], names[j])
+    TAU = np.empty_like(Q)
+    rq, rqd, rqdd = reference.evaluate(sol.t)
+    for k in range(len(sol.t)):
+        _, TAU[k], _ = _rhs(controller.kind, g, Ac, Ap, same, Y[k], n, nz, rq[k], rqd[k],
+                            rqdd[k], lo, hi)
+    return Q, QD, Z, TAU, sol.t

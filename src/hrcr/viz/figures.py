@@ -1,0 +1,200 @@
+"""Static figures (matplotlib, Agg): the paper's Figs. 4, 6–19 redrawn from our runs.
+
+Every function returns a matplotlib Figure; :func:`save` writes it atomically as PNG.
+matplotlib is imported lazily so that ``import hrcr`` stays light.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from ..params import write_atomic
+
+__all__ = [
+    "control_surface",
+    "error_figure",
+    "membership_figure",
+    "plot_result",
+    "response_figure",
+    "save",
+    "sliding_surface_figure",
+    "validation_figure",
+]
+
+COLORS = {"pid": "tab:blue", "flc": "tab:green", "smc": "tab:red", "amouri_pid": "tab:purple"}
+LABELS = {"pid": "PID", "flc": "FLC", "smc": "SMC", "amouri_pid": "Amouri et al. PID"}
+COORD_TEX = {"theta": r"\theta", "phi": r"\varphi"}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def coord_label(name: str) -> str:
+    """'theta1' → r'$\\theta_1$'."""
+    base = name.rstrip("0123456789")
+    idx = name[len(base):]
+    return rf"${COORD_TEX.get(base, base)}_{{{idx}}}$"
+
+
+def save(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Write a figure as PNG (atomically) and close it."""
+    plt = _plt()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    plt.close(fig)
+    write_atomic(Path(path), buf.getvalue())
+    return Path(path)
+
+
+def plot_result(result, ax=None):
+    """q(t) and q_d(t) of one result, all coordinates."""
+    plt = _plt()
+    fig = ax.figure if ax is not None else plt.figure(figsize=(7, 4))
+    ax = ax or fig.add_subplot(111)
+    for j, name in enumerate(result.coordinates):
+        (line,) = ax.plot(result.t, np.rad2deg(result.q[:, j]), label=coord_label(name))
+        ax.plot(result.t, np.rad2deg(result.q_ref[:, j]), "--", color=line.get_color(), lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("q [deg]")
+    ax.legend(ncol=2, fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def response_figure(results: dict, title: str = "", order=("theta1", "theta2", "phi1", "phi2")):
+    """Fig. 9 / 15 / 17 / 19: each coordinate's response for every controller."""
+    plt = _plt()
+    first = next(iter(results.values()))
+    names = [c for c in order if c in first.coordinates] or first.coordinates
+    ncol = 2
+    nrow = int(np.ceil(len(names) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(10, 3.2 * nrow), squeeze=False)
+    for ax, name in zip(axes.ravel(), names, strict=False):
+        j = first.coordinates.index(name)
+        ax.plot(first.t, np.rad2deg(first.q_ref[:, j]), "k--", lw=1.0, label="desired")
+        for ctrl, res in results.items():
+            ax.plot(res.t, np.rad2deg(res.q[:, j]), color=COLORS.get(ctrl), lw=1.3,
+                    label=LABELS.get(ctrl, ctrl))
+        ax.set_title(f"{coord_label(name)} response")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(f"{coord_label(name)} [deg]")
+        ax.grid(alpha=0.3)
+    for ax in axes.ravel()[len(names):]:
+        ax.set_visible(False)
+    axes[0, 0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def error_figure(result, title: str = ""):
+    """Figs. 10–12: error e = q_d − q and error rate ė of one controller."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.6))
+    for j, name in enumerate(result.coordinates):
+        a1.plot(result.t, np.rad2deg(result.e[:, j]), label=coord_label(name))
+        a2.plot(result.t, np.rad2deg(result.edot[:, j]), label=coord_label(name))
+    a1.set_ylabel("e = q_d − q [deg]")
+    a2.set_ylabel("ė [deg/s]")
+    for a in (a1, a2):
+        a.set_xlabel("t [s]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8, ncol=2)
+    fig.suptitle(title or f"{LABELS.get(result.meta.get('controller', {}).get('controller'), '')}"
+                 " error and error rate")
+    fig.tight_layout()
+    return fig
+
+
+def sliding_surface_figure(result, lam: np.ndarray):
+    """Fig. 13: SMC sliding surface s = λe_s + ė_s with the boundary layer ±δ(t)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    s = -(np.asarray(lam) * result.e + result.edot)
+    n = len(result.coordinates)
+    delta = result.states[:, :n]
+    for j, name in enumerate(result.coordinates):
+        (line,) = ax.plot(result.t, s[:, j], label=f"s for {coord_label(name)}")
+        ax.fill_between(result.t, -delta[:, j], delta[:, j], color=line.get_color(), alpha=0.06)
+    ax.plot(result.t, delta[:, 0], "k:", lw=0.8, label="±δ(t)")
+    ax.plot(result.t, -delta[:, 0], "k:", lw=0.8)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("s [rad/s]")
+    ax.set_title("SMC sliding surface and boundary layer")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=3)
+    fig.tight_layout()
+    return fig
+
+
+def membership_figure(sets):
+    """Fig. 6: membership functions of e, ė and the output (normalised universes)."""
+    from ..controllers.fuzzy_engine import E_TERMS, EDOT_TERMS, U_TERMS, membership
+
+    plt = _plt()
+    x = np.linspace(-1, 1, 801)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.2))
+    for ax, which, terms, title in (
+        (axes[0], "e", E_TERMS, f"(a) error e, k_e = {sets.k_e:.4g} 1/rad"),
+        (axes[1], "edot", EDOT_TERMS, f"(b) error rate ė, k_ė = {sets.k_edot:.4g} s/rad"),
+        (axes[2], "u", U_TERMS, f"(c) output q̈_f, k_u = {sets.k_u:.4g} rad/s²"),
+    ):
+        mu = membership(x, which, sets)
+        for k, term in enumerate(terms):
+            ax.plot(x, mu[k], label=term)
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("normalised universe")
+        ax.set_ylim(-0.05, 1.1)
+        ax.legend(fontsize=7, ncol=5, loc="upper center")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return fig
+
+
+def control_surface(sets, n: int = 61):
+    """Fig. 7: FLC output q̈_f over (e, ė)."""
+    from ..controllers.fuzzy_engine import flc_output
+
+    plt = _plt()
+    e = np.linspace(-1.2 / sets.k_e, 1.2 / sets.k_e, n)
+    ed = np.linspace(-1.2 / sets.k_edot, 1.2 / sets.k_edot, n)
+    E, ED = np.meshgrid(e, ed)
+    U = flc_output(E, ED, sets)
+    fig = plt.figure(figsize=(6.5, 5))
+    ax = fig.add_subplot(111, projection="3d")
+    ax.plot_surface(np.rad2deg(E), np.rad2deg(ED), U, cmap="viridis", linewidth=0)
+    ax.set_xlabel("e [deg]")
+    ax.set_ylabel("ė [deg/s]")
+    ax.set_zlabel("q̈_f [rad/s²]")
+    ax.set_title("FLC control surface")
+    fig.tight_layout()
+    return fig
+
+
+def validation_figure(result):
+    """Fig. 8: θ_i and φ_i under Amouri et al.'s PID (their comparison data is lost)."""
+    plt = _plt()
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 3.6))
+    for j, name in enumerate(result.coordinates):
+        ax = a1 if name.startswith("theta") else a2
+        (line,) = ax.plot(result.t, np.rad2deg(result.q[:, j]), label=coord_label(name))
+        ax.plot(result.t, np.rad2deg(result.q_ref[:, j]), "--", color=line.get_color(), lw=0.8)
+    a1.set_title(r"(a) $\theta_i$ response, Amouri et al. PID on our model")
+    a2.set_title(r"(b) $\varphi_i$ response")
+    for a in (a1, a2):
+        a.set_xlabel("t [s]")
+        a.set_ylabel("[deg]")
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
