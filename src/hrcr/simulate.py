@@ -225,6 +225,7 @@ class Result:
     states : (T, S) — controller states (``state_names``)
     tips : (T, N, 3) m — section tips
     meta : dict — controller, robot, scenario and integrator description
+    tip_ref : (T, 3) m or None — desired end-tip path (trajectory runs)
     """
 
     t: np.ndarray
@@ -239,6 +240,22 @@ class Result:
     state_names: list[str] = field(default_factory=list)
     coordinates: list[str] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
+    tip_ref: np.ndarray | None = None
+
+    @property
+    def tip_error(self) -> np.ndarray:
+        """|tip − desired tip| over time, (T,) m (trajectory runs only)."""
+        if self.tip_ref is None:
+            raise ValueError("this result has no desired tip path (tip_ref)")
+        return np.linalg.norm(self.tip - self.tip_ref, axis=-1)
+
+    def tracking_metrics(self) -> dict:
+        """Tip tracking error metrics in mm (:func:`hrcr.metrics.tracking_metrics`)."""
+        from .metrics import tracking_metrics
+
+        if self.tip_ref is None:
+            raise ValueError("this result has no desired tip path (tip_ref)")
+        return tracking_metrics(self.t, self.tip, self.tip_ref)
 
     @property
     def e(self) -> np.ndarray:
@@ -283,6 +300,7 @@ class Result:
                 state_names=np.array(self.state_names, dtype=str),
                 coordinates=np.array(self.coordinates, dtype=str),
                 meta=np.array(json.dumps(self.meta)),
+                **({} if self.tip_ref is None else {"tip_ref": self.tip_ref}),
             )
             write_atomic(path, buf.getvalue())
         elif path.suffix == ".csv":
@@ -310,6 +328,9 @@ class Result:
         N = self.tips.shape[1]
         cols += [f"tip{i + 1}_{a}_m" for i in range(N) for a in "xyz"]
         blocks.append(self.tips.reshape(len(self.t), -1))
+        if self.tip_ref is not None:
+            cols += [f"ref_tip_{a}_m" for a in "xyz"]
+            blocks.append(self.tip_ref)
         return cols, np.hstack(blocks)
 
     def to_csv(self) -> str:
@@ -334,6 +355,7 @@ class Result:
                     state_names=[str(s) for s in d["state_names"]],
                     coordinates=[str(s) for s in d["coordinates"]],
                     meta=json.loads(str(d["meta"])),
+                    tip_ref=d["tip_ref"] if "tip_ref" in d else None,
                 )
         if path.suffix == ".csv":
             with open(path) as fh:
@@ -349,6 +371,7 @@ class Result:
 
             states = [c[len("state_"):] for c in header if c.startswith("state_")]
             tip_cols = [c for c in header if c.startswith("tip")]
+            ref_cols = [c for c in header if c.startswith("ref_tip_")]
             return cls(
                 t=table[:, col["t_s"]],
                 q=block("q", "rad"),
@@ -362,6 +385,7 @@ class Result:
                 state_names=states,
                 coordinates=coords,
                 meta=meta,
+                tip_ref=table[:, [col[c] for c in ref_cols]] if ref_cols else None,
             )
         raise ValueError(f"path suffix {path.suffix!r} is invalid: allowed are .npz, .csv")
 
@@ -497,10 +521,13 @@ def simulate(
         "t_final_s": t_final,
     }
     info.update(meta or {})
+    info["reference"] = reference.describe()
     state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
+    path = getattr(reference, "path", None)
     return Result(
         t=t, q=Q, qd=QD, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, tau=TAU, states=Z,
         tips=tips, state_names=state_names, coordinates=names, meta=info,
+        tip_ref=None if path is None else path.evaluate(t)[0],
     )
 
 

@@ -227,17 +227,20 @@ class FuzzySets:
         -------
         FuzzySets
         """
-        # Output of hrcr.controllers.fuzzy_tuning.tune() (peaks on a 1e-3 grid,
-        # gains to 4 significant digits). On e'' = -FLC(e, e') for the theta1 step
-        # (0.001 deg -> 80 deg) it gives 0 % overshoot, 1.020 s rise (10-90 %),
-        # 1.560 s settling (2 % band) and 1.19 s settling (5 % band).
+        # Output of hrcr.controllers.fuzzy_tuning.tune() with its defaults (seed 0;
+        # peaks rounded to a 1e-3 grid, gains to 4 significant digits; ~1 min).
+        # On e'' = -FLC(e, e') for the theta1 step (0.001 deg -> 80 deg, RK4 1 ms,
+        # control.step_info) it gives 0 % overshoot, 1.020 s rise (10-90 %),
+        # 1.558 s settling (2 % band; 1.358 s in the 5 % band); Table 4: 0 %,
+        # 1.02 s, 1.56 s.  The four study steps end within 1.2e-5 deg at 10 s.
+        # Linearisation at the origin: qdd_f ~ 8.795 e + 7.161 edot.
         return cls(
-            e_peaks=(-1.0, -0.5, 0.0, 0.5, 1.0),
-            edot_peaks=(-1.0, -0.5, 0.0, 0.5, 1.0),
-            u_peaks=(-1.0, -0.5, 0.0, 0.5, 1.0),
-            k_e=1.0,
-            k_edot=1.0,
-            k_u=1.0,
+            e_peaks=(-0.964, -0.804, 0.0, 0.804, 0.964),
+            edot_peaks=(-0.995, -0.529, 0.0, 0.529, 0.995),
+            u_peaks=(-0.939, -0.682, 0.0, 0.682, 0.939),
+            k_e=1.6,
+            k_edot=0.8571,
+            k_u=14.47,
         )
 
     @cached_property
@@ -557,7 +560,9 @@ def flc_output(
     """
     if sets is None:
         sets = FuzzySets.paper_tuned()
-    eb, vb = np.broadcast_arrays(np.asarray(e, dtype=np.float64), np.asarray(edot, dtype=np.float64))
+    eb, vb = np.broadcast_arrays(
+        np.asarray(e, dtype=np.float64), np.asarray(edot, dtype=np.float64)
+    )
     flat = flc_eval_many(
         np.ascontiguousarray(eb).ravel(), np.ascontiguousarray(vb).ravel(), *sets.kernel_args()
     )
