@@ -103,6 +103,52 @@ def _cmd_step(args) -> int:
     return 0
 
 
+def _cmd_track(args) -> int:
+    import json
+
+    from .robot import ContinuumRobot
+    from .scenario import load_scenario
+    from .studies import run_scenario, track_summary, write_track_outputs
+
+    sc = load_scenario(args.path)
+    ctrls = list(sc.controllers) if args.controller in (None, "all") else [args.controller]
+    robot = ContinuumRobot(sc.robot)
+    bar = _progress(len(ctrls), f"{sc.name} tracking", args.json)
+    results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
+    bar.close()
+    summary = track_summary(results)
+    out = args.out if args.out else (None if args.json else f"hrcr-out/{sc.name}")
+    if out:
+        write_track_outputs(sc, results, Path(out), robot, figures=not args.no_figures)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"{sc.title}: end-tip tracking error [mm]")
+    cols = ("rms_error_mm", "max_error_mm", "final_error_mm", "rms_error_after_1s_mm",
+            "max_error_after_1s_mm")
+    print(f"{'controller':<11}" + "".join(f"{c[:-3]:>22}" for c in cols))
+    for name, m in summary.items():
+        print(f"{name:<11}" + "".join(f"{m[c]:>22.4g}" for c in cols))
+    print(f"\nwrote figures and data to {out}/")
+    return 0
+
+
+def _cmd_workspace(args) -> int:
+    from .studies import workspace_samples
+    from .viz.figures import save, workspace_figure
+
+    robot = _robot_from_args(args)
+    tips = workspace_samples(robot, args.samples)
+    out = Path(args.out or "hrcr-out/workspace")
+    path = save(workspace_figure(tips), out / "fig04_workspace.png")
+    r = np.linalg.norm(tips, axis=-1)
+    for i in range(robot.n_sections):
+        print(f"section {i + 1} tip: distance from base {r[:, i].min():.3f}–{r[:, i].max():.3f} m,"
+              f" z {tips[:, i, 2].min():.3f}–{tips[:, i, 2].max():.3f} m")
+    print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
@@ -119,6 +165,20 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run only this controller (repeatable)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.set_defaults(func=_cmd_step)
+
+    p = sub.add_parser("track", help="task-space tracking (section 7.2, Figs. 14-19)")
+    p.add_argument("path", help="circle, sine, helix, or a scenario TOML file")
+    p.add_argument("--controller", default="all", choices=["pid", "flc", "smc", "all"])
+    p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
+    p.add_argument("--out", help="output folder (default hrcr-out/<path>)")
+    p.add_argument("--no-figures", action="store_true", help="write data only")
+    p.set_defaults(func=_cmd_track)
+
+    p = sub.add_parser("workspace", help="sample and plot the workspace (Fig. 4)")
+    _add_robot_args(p)
+    p.add_argument("--samples", type=int, default=20000)
+    p.add_argument("--out", help="output folder (default hrcr-out/workspace)")
+    p.set_defaults(func=_cmd_workspace)
     return ap
 
 

@@ -201,3 +201,46 @@ def write_step_outputs(results: dict[str, Result], out: Path, *, figures: bool =
         written["fig08"] = str(F.save(F.validation_figure(results["amouri_pid"]),
                                       out / "fig08_amouri_validation.png"))
     return written
+
+
+def track_summary(results: dict[str, Result]) -> dict[str, dict[str, float]]:
+    """``{controller: tracking metrics (mm)}`` (the ``hrcr track --json`` document)."""
+    return {name: res.tracking_metrics() for name, res in results.items()}
+
+
+def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Path,
+                        robot: ContinuumRobot | None = None, *, figures: bool = True) -> dict:
+    """Write a trajectory study's figures (Figs. 14–19), data and metrics."""
+    from .viz import figures as F
+
+    out = Path(out)
+    (out / "data").mkdir(parents=True, exist_ok=True)
+    robot = robot or ContinuumRobot(scenario.robot)
+    for name, res in results.items():
+        res.save(out / "data" / f"{scenario.name}_{name}.npz")
+        res.save(out / "data" / f"{scenario.name}_{name}.csv")
+    write_atomic(out / f"{scenario.name}_metrics.json",
+                 json.dumps(track_summary(results), indent=2).encode())
+    written: dict[str, str] = {}
+    if figures:
+        written["path"] = str(F.save(F.tracking_figure(results, robot, scenario.title),
+                                     out / f"{scenario.name}_path.png"))
+        written["config"] = str(F.save(
+            F.response_figure(results, f"{scenario.title}: configuration response"),
+            out / f"{scenario.name}_configuration.png"))
+        written["error"] = str(F.save(F.tip_error_figure(results, f"{scenario.title}: tip error"),
+                                      out / f"{scenario.name}_tip_error.png"))
+    return written
+
+
+def workspace_samples(robot: ContinuumRobot, n: int = 20000, *, theta_max: float = np.pi,
+                      seed: int = 0) -> np.ndarray:
+    """Section tips for random configurations, θ_i ∈ [0, θ_max], φ_i ∈ (−π, π]:
+    (n, N, 3) m (Fig. 4)."""
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"n = {n!r} is invalid: allowed range is integers >= 1")
+    rng = np.random.default_rng(seed)
+    q = np.empty((n, robot.n_q))
+    q[:, 0::2] = rng.uniform(0, theta_max, (n, robot.n_sections))
+    q[:, 1::2] = rng.uniform(-np.pi, np.pi, (n, robot.n_sections))
+    return robot.section_tips(q)

@@ -198,3 +198,115 @@ def validation_figure(result):
         a.legend(fontsize=8)
     fig.tight_layout()
     return fig
+
+
+def _set_equal_3d(ax, pts: np.ndarray) -> None:
+    lo, hi = pts.min(0), pts.max(0)
+    c, r = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-3)
+    ax.set_xlim(c[0] - r, c[0] + r)
+    ax.set_ylim(c[1] - r, c[1] + r)
+    ax.set_zlim(c[2] - r, c[2] + r)
+
+
+def tracking_figure(results: dict, robot, title: str = ""):
+    """Figs. 14/16/18: (a) the 3D path with the robot's backbone, (b) a magnified view."""
+    plt = _plt()
+    first = next(iter(results.values()))
+    ref = first.tip_ref
+    fig = plt.figure(figsize=(13, 5.5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    ax.plot(*ref.T, "k--", lw=1.2, label="desired path")
+    for ctrl, res in results.items():
+        ax.plot(*res.tip.T, color=COLORS.get(ctrl), lw=1.0, label=LABELS.get(ctrl, ctrl))
+    res = results.get("smc", first)
+    idx = np.linspace(0, len(res.t) - 1, 4).astype(int)
+    bb = robot.backbone(res.q[idx], 30)
+    sec_colors = plt.get_cmap("tab10")
+    for k in range(len(idx)):
+        for i in range(robot.n_sections):
+            seg = bb[k, i * 30: (i + 1) * 30 + 1]
+            ax.plot(*seg.T, color=sec_colors(i + 4), lw=2.5, alpha=0.35 + 0.65 * (k == 0))
+    ax.scatter([0], [0], [0], color="k", s=20)
+    _set_equal_3d(ax, np.vstack([bb.reshape(-1, 3), ref, np.zeros((1, 3))]))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title("(a) full trajectory with the backbone (SMC run, 4 instants)")
+    ax.legend(fontsize=8, loc="upper left")
+    # (b) magnified view around the start, where the controllers differ most
+    c = ref[0]
+    span = max(4 * max(float(np.max(r.tip_error)) for r in results.values()), 5e-3)
+    planar = float(np.max(np.abs(np.vstack([ref] + [r.tip for r in results.values()])[:, 1])))
+    if planar < 1e-9:
+        ax2 = fig.add_subplot(1, 2, 2)
+        ax2.plot(1e3 * ref[:, 0], 1e3 * ref[:, 2], "k--", lw=1.2, label="desired")
+        for ctrl, r in results.items():
+            ax2.plot(1e3 * r.tip[:, 0], 1e3 * r.tip[:, 2], color=COLORS.get(ctrl), lw=1.2,
+                     label=LABELS.get(ctrl, ctrl))
+        ax2.set_xlim(1e3 * (c[0] - span), 1e3 * (c[0] + span))
+        ax2.set_ylim(1e3 * (c[2] - span), 1e3 * (c[2] + span))
+        ax2.set_aspect("equal")
+        ax2.set_xlabel("x [mm]")
+        ax2.set_ylabel("z [mm]")
+        ax2.grid(alpha=0.3)
+        ax2.legend(fontsize=8)
+    else:
+        ax2 = fig.add_subplot(1, 2, 2, projection="3d")
+        ax2.plot(*ref.T, "k--", lw=1.2)
+        for ctrl, r in results.items():
+            ax2.plot(*r.tip.T, color=COLORS.get(ctrl), lw=1.2)
+        pts = np.vstack([ref] + [r.tip for r in results.values()])
+        near = pts[np.linalg.norm(pts - c, axis=1) < span]
+        _set_equal_3d(ax2, near if len(near) else pts)
+        ax2.set_xlabel("x [m]")
+        ax2.set_ylabel("y [m]")
+        ax2.set_zlabel("z [m]")
+    ax2.set_title("(b) magnified around the start point")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def tip_error_figure(results: dict, title: str = ""):
+    """Tip tracking error |p − p_d| (mm) over time for each controller."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for ctrl, res in results.items():
+        ax.semilogy(res.t, np.maximum(1e3 * res.tip_error, 1e-6), color=COLORS.get(ctrl),
+                    label=LABELS.get(ctrl, ctrl))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("tip error [mm]")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title(title or "tip tracking error")
+    fig.tight_layout()
+    return fig
+
+
+def workspace_figure(tips: np.ndarray):
+    """Fig. 4: reachable positions of each section's tip, (S, N, 3) m samples."""
+    plt = _plt()
+    fig = plt.figure(figsize=(11, 5))
+    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    cm = plt.get_cmap("tab10")
+    N = tips.shape[1]
+    for i in range(N):
+        ax.scatter(*tips[:, i].T, s=0.3, alpha=0.35, color=cm(i), label=f"section {i + 1} tip")
+    _set_equal_3d(ax, tips.reshape(-1, 3))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(markerscale=20, fontsize=8)
+    ax.set_title("workspace (3D)")
+    ax2 = fig.add_subplot(1, 2, 2)
+    for i in range(N):
+        rr = np.hypot(tips[:, i, 0], tips[:, i, 1])
+        ax2.scatter(rr, tips[:, i, 2], s=0.3, alpha=0.35, color=cm(i))
+    ax2.set_xlabel("distance from the z axis [m]")
+    ax2.set_ylabel("z [m]")
+    ax2.set_aspect("equal")
+    ax2.grid(alpha=0.3)
+    ax2.set_title("section through the z axis")
+    fig.tight_layout()
+    return fig
