@@ -97,7 +97,9 @@ def _check(name: str, value: float, lo: float = 0.0, strict: bool = True) -> flo
 def _vec3(name: str, value) -> np.ndarray:
     v = np.asarray(value, dtype=np.float64)
     if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValueError(f"{name} = {np.asarray(value).tolist()} is invalid: allowed is 3 values (m)")
+        raise ValueError(
+            f"{name} = {np.asarray(value).tolist()} is invalid: allowed is 3 values (m)"
+        )
     return v
 
 
