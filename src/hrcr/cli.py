@@ -149,6 +149,27 @@ def _cmd_workspace(args) -> int:
     return 0
 
 
+def _cmd_reproduce(args) -> int:
+    import time
+
+    t0 = time.perf_counter()
+    from .report import reproduce
+    from .robot import ContinuumRobot
+
+    ContinuumRobot.paper().forward_dynamics([0.1, 0, 0.1, 0], [0, 0, 0, 0], [0, 0, 0, 0])
+    startup = time.perf_counter() - t0
+    bar = _progress(14, "reproduce", False)
+    summary = reproduce(args.out, t_scale=args.t_scale, figures=not args.no_figures,
+                        progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
+    bar.close()
+    t = summary["timings_s"]
+    print(f"wrote {args.out}/report.md, report.html, summary.json, figures and data/")
+    print(f"time: startup (imports, compiled-code cache) {startup:.2f} s, model build and "
+          f"references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, figures "
+          f"{t['plot_s']:.2f} s; total {time.perf_counter() - t0:.2f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
@@ -179,6 +200,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=20000)
     p.add_argument("--out", help="output folder (default hrcr-out/workspace)")
     p.set_defaults(func=_cmd_workspace)
+
+    p = sub.add_parser("reproduce", help="run the whole study and write the report")
+    p.add_argument("--out", default="hrcr-out/reproduce", help="output folder")
+    p.add_argument("--t-scale", type=float, default=1.0,
+                   help="scale all durations (0 < s <= 1) for a quick look")
+    p.add_argument("--no-figures", action="store_true")
+    p.set_defaults(func=_cmd_reproduce)
     return ap
 
 

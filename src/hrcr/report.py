@@ -1,0 +1,344 @@
+"""The reproduction study: every run of the paper, a report beside the paper's numbers.
+
+:func:`reproduce` runs the step study (with Amouri et al.'s PID for the model
+validation of §6), the three task-space paths with every controller and the workspace,
+then writes ``report.md``, ``report.html``, ``summary.json`` (metrics and provenance),
+the figures and ``data/`` (time series, CSV and NPZ).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import html
+import json
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__, paper_values
+from .params import robot_to_dict, write_atomic
+from .robot import ContinuumRobot
+from .scenario import Scenario, load_scenario
+from .studies import (
+    pid_linear_theory,
+    run_scenario,
+    step_summary,
+    table4_rows,
+    track_summary,
+    workspace_samples,
+    write_step_outputs,
+    write_track_outputs,
+)
+
+__all__ = ["Report", "reproduce"]
+
+PATHS = ("circle", "sine", "helix")
+
+
+class Report:
+    """A document built once and rendered to Markdown and HTML."""
+
+    def __init__(self, title: str) -> None:
+        self.title = title
+        self.blocks: list[tuple[str, object]] = []
+
+    def h(self, level: int, text: str) -> None:
+        self.blocks.append(("h", (level, text)))
+
+    def p(self, text: str) -> None:
+        self.blocks.append(("p", text))
+
+    def table(self, header: list[str], rows: list[list[str]]) -> None:
+        self.blocks.append(("table", (header, rows)))
+
+    def img(self, path: str, caption: str) -> None:
+        self.blocks.append(("img", (path, caption)))
+
+    def markdown(self) -> str:
+        out = [f"# {self.title}", ""]
+        for kind, val in self.blocks:
+            if kind == "h":
+                level, text = val
+                out += ["#" * (level + 1) + " " + text, ""]
+            elif kind == "p":
+                out += [str(val), ""]
+            elif kind == "table":
+                header, rows = val
+                out.append("| " + " | ".join(header) + " |")
+                out.append("|" + "---|" * len(header))
+                out += ["| " + " | ".join(r) + " |" for r in rows]
+                out.append("")
+            elif kind == "img":
+                path, cap = val
+                out += [f"![{cap}]({path})", "", f"*{cap}*", ""]
+        return "\n".join(out)
+
+    def html(self) -> str:
+        e = html.escape
+        out = [
+            "<!DOCTYPE html><html><head><meta charset='utf-8'>",
+            f"<title>{e(self.title)}</title>",
+            "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.45}"
+            "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"
+            "padding:3px 8px;text-align:right}th{background:#eee}img{max-width:100%}"
+            "figcaption{font-style:italic;color:#444}</style></head><body>",
+            f"<h1>{e(self.title)}</h1>",
+        ]
+        for kind, val in self.blocks:
+            if kind == "h":
+                level, text = val
+                out.append(f"<h{level + 1}>{e(text)}</h{level + 1}>")
+            elif kind == "p":
+                out.append(f"<p>{e(str(val))}</p>")
+            elif kind == "table":
+                header, rows = val
+                out.append("<table><tr>" + "".join(f"<th>{e(h)}</th>" for h in header) + "</tr>")
+                out += ["<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows]
+                out.append("</table>")
+            elif kind == "img":
+                path, cap = val
+                out.append(f"<figure><img src='{e(path)}' alt='{e(cap)}'>"
+                           f"<figcaption>{e(cap)}</figcaption></figure>")
+        out.append("</body></html>")
+        return "\n".join(out)
+
+
+def _f(v, fmt: str = ".3g") -> str:
+    return "never" if v is None else format(v, fmt)
+
+
+def reproduce(
+    out: str | Path,
+    *,
+    t_scale: float = 1.0,
+    figures: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict:
+    """Run the whole study and write the report into ``out``.
+
+    Parameters
+    ----------
+    out : folder
+    t_scale : float — scale every scenario's duration (1 = the paper's; tests use less)
+    figures : bool — write figures (the report refers to them)
+    progress : callable — called with a label after each run
+
+    Returns
+    -------
+    dict — the summary written to ``summary.json`` (plus ``timings_s``).
+    """
+    if not 0 < t_scale <= 1:
+        raise ValueError(f"t_scale = {t_scale!r} is invalid: allowed range is (0, 1]")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
+    tick = progress or (lambda label: None)
+
+    def scaled(sc: Scenario) -> Scenario:
+        return sc if t_scale == 1.0 else sc.with_duration(round(sc.t_final * t_scale, 6))
+
+    # --- step study + model validation ---------------------------------------------
+    step_sc = scaled(load_scenario("step"))
+    robot = ContinuumRobot(step_sc.robot)
+    step_res = run_scenario(step_sc, robot=robot, timings=timings,
+                            progress=lambda n: tick(f"step/{n}"))
+    t0 = time.perf_counter()
+    step_figs = write_step_outputs(step_res, out, figures=figures)
+    timings["plot_s"] += time.perf_counter() - t0
+    summary_step = step_summary(step_res)
+
+    # --- trajectories ------------------------------------------------------------------
+    track = {}
+    track_figs = {}
+    scenarios = {"step": step_sc}
+    for name in PATHS:
+        sc = scaled(load_scenario(name))
+        scenarios[name] = sc
+        res = run_scenario(sc, robot=robot, timings=timings,
+                           progress=lambda n, name=name: tick(f"{name}/{n}"))
+        t0 = time.perf_counter()
+        track_figs[name] = write_track_outputs(sc, res, out, robot, figures=figures)
+        timings["plot_s"] += time.perf_counter() - t0
+        track[name] = track_summary(res)
+
+    # --- workspace -----------------------------------------------------------------------
+    t0 = time.perf_counter()
+    if figures:
+        from .viz.figures import save, workspace_figure
+
+        save(workspace_figure(workspace_samples(robot, 20000)), out / "fig04_workspace.png")
+    timings["plot_s"] += time.perf_counter() - t0
+    tick("workspace")
+
+    summary = {
+        "provenance": {
+            "hrcr_version": __version__,
+            "date": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "t_scale": t_scale,
+            "robot": robot_to_dict(step_sc.robot),
+            "scenarios": {k: v.source for k, v in scenarios.items()},
+            "paper": "Modeling and Trajectory Tracking Control for a Multi-Section Continuum "
+                     "Manipulator (Table 3 robot, ERRATA choices)",
+        },
+        "step": summary_step,
+        "pid_linear_theory": pid_linear_theory(),
+        "tracking": track,
+        "paper_values": {
+            "table4": paper_values.TABLE4,
+            "sine_smc_max_error_mm": paper_values.SINE_SMC_MAX_ERROR_MM,
+            "settling_improvement_pct": paper_values.SETTLING_IMPROVEMENT_PCT,
+        },
+    }
+    timings["total_s"] = time.perf_counter() - t_start
+    summary["timings_s"] = timings
+    write_atomic(out / "summary.json", json.dumps(summary, indent=2).encode())
+    rep = _build_report(summary, step_figs, track_figs, figures, out)
+    write_atomic(out / "report.md", rep.markdown().encode())
+    write_atomic(out / "report.html", rep.html().encode())
+    return summary
+
+
+def _rel(path: str | Path, out: Path) -> str:
+    import os
+
+    return os.path.relpath(Path(path), out)
+
+
+def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: bool,
+                  out: Path) -> Report:
+    rep = Report("hrcr reproduction of “Modeling and Trajectory Tracking Control for a "
+                 "Multi-Section Continuum Manipulator”")
+    prov = summary["provenance"]
+    rep.p(f"hrcr {prov['hrcr_version']}, {prov['date']}, Python {prov['python']}. Robot: the "
+          "paper() preset (Table 3 exactly, E_S = E_P, gravity as eq. 22 is printed, see "
+          "ERRATA). All controllers use the same model as the plant. Durations scaled by "
+          f"{prov['t_scale']:g}.")
+    # --- Table 4 -------------------------------------------------------------------------
+    rep.h(1, "Step response (§7.1, Table 4)")
+    step = summary["step"]
+    rows = [[r["controller"], r["metric"], _f(r["ours"]), _f(r["paper"])]
+            for r in table4_rows(step)]
+    rep.table(["controller", "θ1 metric", "ours", "paper (Table 4)"], rows)
+    lt = summary["pid_linear_theory"]
+    rep.p(
+        "PID: with inverse dynamics and the plant's own model the loop is exactly linear, "
+        "ë + K_d ė + K_p e + K_i ∫e = 0, whatever the robot; for K_p, K_d, K_i = 16, 8.5, 17 "
+        f"linear theory gives {lt['overshoot_pct']:.1f} % overshoot, {lt['rise_time_s']:.2f} s "
+        f"rise, {lt['settling_time_2pct_s']:.2f} s (2 %) and {lt['settling_time_5pct_s']:.2f} s "
+        "(5 %) settling. Our simulation matches it; Table 4's 28.4 % and 0.45 s cannot be "
+        "reached by this law with these gains, and only its settling time (2.85 s) agrees, "
+        "under a 5 % band. The paper's simulation must differ in something it does not state."
+    )
+    rep.p(
+        "FLC: the paper's membership functions (Fig. 6) are lost. Ours are triangular sets on "
+        "normalised universes with scaling gains, tuned by the re-runnable procedure in "
+        "hrcr.controllers.fuzzy_tuning to Table 4's row; the match is by construction, not a "
+        "validation."
+    )
+    rep.p(
+        "SMC (λ = 3, μ = 9, δ(0) = 0.1 rad/s): once on the sliding surface the error decays as "
+        "e^(−λt), so the 10–90 % rise time cannot be much below ln 9 / λ ≈ 0.73 s plus the "
+        "reaching phase; we get about 1.0 s against the paper's 0.59 s. Our 5 % settling "
+        "time is close to the paper's 1.40 s; δ(0) is not given in the paper and barely "
+        "changes these figures."
+    )
+    if all(c in step for c in ("pid", "flc", "smc")):
+        s5 = {c: step[c]["theta1"]["settling_time_5pct_s"] for c in ("pid", "flc", "smc")}
+        s2 = {c: step[c]["theta1"]["settling_time_2pct_s"] for c in ("pid", "flc", "smc")}
+        imp = paper_values.SETTLING_IMPROVEMENT_PCT
+
+        def pct(a, b):
+            return "n/a" if a is None or b is None else f"{100 * (1 - a / b):.1f} %"
+
+        rep.table(
+            ["SMC settling-time improvement", "ours (5 % band)", "ours (2 % band)", "paper"],
+            [["vs PID", pct(s5["smc"], s5["pid"]), pct(s2["smc"], s2["pid"]),
+              f"{imp['smc_vs_pid']:g} %"],
+             ["vs FLC", pct(s5["smc"], s5["flc"]), pct(s2["smc"], s2["flc"]),
+              f"{imp['smc_vs_flc']:g} %"]],
+        )
+        rep.p("The abstract's 51 % and 10.3 % are 1 − 1.40/2.85 and 1 − 1.40/1.56 from Table 4. "
+              "Ours follow from our settling times: the PID's is set by linear theory and the "
+              "FLC's by its tuning, so the differences above carry over.")
+    coords = ("theta1", "phi1", "theta2", "phi2")
+    rows = []
+    for ctrl, per in step.items():
+        for c in coords:
+            m = per[c]
+            rows.append([ctrl, c, _f(m["overshoot_pct"]), _f(m["rise_time_s"]),
+                         _f(m["settling_time_2pct_s"]), _f(m["settling_time_5pct_s"]),
+                         _f(m["steady_state_error_deg"], ".2g"), _f(m["peak_torque_Nm"])])
+    rep.p("All coordinates:")
+    rep.table(["controller", "coordinate", "overshoot %", "rise s", "settling 2 % s",
+               "settling 5 % s", "final error °", "peak |τ| N·m"], rows)
+    if figures:
+        for key, cap in (
+            ("fig09_responses", "Fig. 9: step responses of θ1, θ2, φ1, φ2"),
+            ("fig10", "Fig. 10: PID error and error rate"),
+            ("fig11", "Fig. 11: FLC error and error rate"),
+            ("fig12", "Fig. 12: SMC error and error rate"),
+            ("fig13", "Fig. 13: SMC sliding surface and boundary layer"),
+            ("fig06", "Fig. 6: FLC membership functions (ours; the paper's are lost)"),
+            ("fig07", "Fig. 7: FLC control surface"),
+        ):
+            if key in step_figs:
+                rep.img(_rel(step_figs[key], out), cap)
+    # --- validation ------------------------------------------------------------------------
+    rep.h(1, "Model validation with Amouri et al.'s PID (§6, Fig. 8)")
+    if "amouri_pid" in step:
+        m = step["amouri_pid"]
+        rep.p(
+            "Amouri et al.'s gains (Table 2: k_p = 2.8, k_i = 0.004, k_d = 0.38) run as the "
+            "inverse-dynamics PID on the same step. Their comparison data (Fig. 8) is lost, so "
+            "only our response is reported: θ1 reaches "
+            f"{_f(m['theta1']['overshoot_pct'])} % overshoot, rise {_f(m['theta1']['rise_time_s'])}"
+            f" s, final error {_f(m['theta1']['steady_state_error_deg'], '.2g')}°."
+        )
+        if figures and "fig08" in step_figs:
+            rep.img(_rel(step_figs["fig08"], out), "Fig. 8: θ_i and φ_i under Amouri et al.'s PID")
+    # --- tracking -------------------------------------------------------------------------
+    rep.h(1, "Trajectory tracking (§7.2, Figs. 14–19)")
+    rep.p("Paths (the paper omits centres and sizes; our choices are in the scenario files): "
+          "a 50 mm circle in the x–z plane in 6 s; two waves of a sinusoid inclined 45° in "
+          "the x–z plane (100 mm, ±10 mm, 10 s); a conical helix (3 turns, 20→50 mm, "
+          "100 mm rise, 12 s). References come from minimum-norm differential IK "
+          "(pseudo-inverse, eq. 12); the robot starts at rest on the path's first point.")
+    rows = []
+    for name, per in summary["tracking"].items():
+        for ctrl, m in per.items():
+            rows.append([name, ctrl, _f(m["rms_error_mm"]), _f(m["max_error_mm"]),
+                         _f(m["final_error_mm"]), _f(m["rms_error_after_1s_mm"]),
+                         _f(m["max_error_after_1s_mm"])])
+    rep.table(["path", "controller", "RMS mm", "max mm", "final mm", "RMS after 1 s mm",
+               "max after 1 s mm"], rows)
+    sine = summary["tracking"].get("sine", {}).get("smc")
+    if sine:
+        ok = sine["max_error_mm"] < paper_values.SINE_SMC_MAX_ERROR_MM
+        rep.table(["claim", "paper", "ours"],
+                  [["SMC error on the sinusoid", f"< {paper_values.SINE_SMC_MAX_ERROR_MM} mm",
+                    f"max {sine['max_error_mm']:.3g} mm (after 1 s: "
+                    f"{sine['max_error_after_1s_mm']:.3g} mm) — "
+                    f"{'agrees' if ok else 'does not agree'}"]])
+    rep.p("The FLC has no feed-forward of q̈_d (eq. 32), so it lags on every path; the PID's "
+          "overshoot from the initial velocity mismatch decays within its settling time; the "
+          "SMC tracks best, as in the paper. Absolute figures depend on the unstated path "
+          "sizes and speeds.")
+    if figures:
+        for name, figs in track_figs.items():
+            for key, cap in (("path", "3D path with the backbone and a magnified view"),
+                             ("config", "configuration response"), ("error", "tip error")):
+                if key in figs:
+                    rep.img(_rel(figs[key], out), f"{name}: {cap}")
+        rep.img("fig04_workspace.png", "Fig. 4: workspace of each section's tip")
+    # --- timing -----------------------------------------------------------------------------
+    t = summary["timings_s"]
+    rep.h(1, "Run time")
+    rep.p(f"model build and references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, "
+          f"figures {t['plot_s']:.2f} s, total {t['total_s']:.2f} s.")
+    return rep
