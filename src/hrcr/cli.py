@@ -170,6 +170,71 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _cmd_animate(args) -> int:
+    from .robot import ContinuumRobot
+    from .viz.animation import render_animation
+
+    try:
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        if not str(args.out or "").lower().endswith(".gif"):
+            print("hrcr: error: MP4 export needs imageio-ffmpeg: pip install 'hrcr[video]'",
+                  file=sys.stderr)
+            return 2
+    if args.result:
+        from .simulate import Result
+        from .viz.animation import robot_for_result
+
+        res = Result.load(args.result)
+        robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
+            robot_for_result(res)
+        name = Path(args.result).stem
+    else:
+        from .scenario import load_scenario
+        from .studies import run_scenario
+
+        sc = load_scenario(args.scenario)
+        robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
+            ContinuumRobot(sc.robot)
+        from .simulate import DivergenceError
+
+        try:
+            res = run_scenario(sc, [args.controller], robot=robot)[args.controller]
+        except DivergenceError as exc:
+            print(f"hrcr: error: {exc}", file=sys.stderr)
+            return 1
+        name = f"{sc.name}_{args.controller}"
+    out = Path(args.out or f"hrcr-out/{name}.mp4")
+    render_animation(robot, res, out, fps=args.fps, speed=args.speed, dpi=args.dpi,
+                     progress=not args.quiet)
+    print(f"wrote {out}")
+    return 0
+
+
+def _params_from_file(path):
+    from .params import load_robot
+
+    return load_robot(path)
+
+
+def _cmd_app(args) -> int:
+    try:
+        from .app.server import run
+    except ImportError as exc:
+        print(f"hrcr: error: the app needs its extra ({exc.name} is missing): "
+              "pip install 'hrcr[app]'", file=sys.stderr)
+        return 2
+    url = f"http://{args.host}:{args.port}/"
+    print(f"hrcr app on {url} (Ctrl+C stops it)")
+    if args.open:
+        import threading
+        import webbrowser
+
+        threading.Timer(1.0, webbrowser.open, (url,)).start()
+    run(host=args.host, port=args.port, debug=args.debug)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
@@ -207,6 +272,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="scale all durations (0 < s <= 1) for a quick look")
     p.add_argument("--no-figures", action="store_true")
     p.set_defaults(func=_cmd_reproduce)
+
+    p = sub.add_parser("animate", help="3D animation of a run as MP4 or GIF")
+    p.add_argument("scenario", nargs="?", default="step",
+                   help="scenario name (step, circle, sine, helix) or TOML file")
+    p.add_argument("--controller", default="smc", choices=["pid", "flc", "smc", "amouri_pid"],
+                   help="controller (default smc)")
+    p.add_argument("--result", help="animate a saved result (.npz or .csv) instead")
+    p.add_argument("--robot", help="robot parameter file (TOML) of the run")
+    p.add_argument("--out", help="output .mp4 or .gif (default hrcr-out/<name>.mp4)")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
+    p.add_argument("--speed", type=float, default=1.0,
+                   help="playback speed factor (default 1: real time)")
+    p.add_argument("--dpi", type=int, default=100, help="resolution (default 100: 1200x640)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser("app", help="the interactive web app (local)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8050, help="port (default 8050)")
+    p.add_argument("--open", action="store_true", help="open it in the default browser")
+    p.add_argument("--debug", action="store_true", help="Dash debug mode")
+    p.set_defaults(func=_cmd_app)
     return ap
 
 
@@ -214,9 +301,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hrcr`` command."""
     ap = build_parser()
     args = ap.parse_args(argv)
+    from .simulate import DivergenceError
+
     try:
         return int(args.func(args) or 0)
-    except ValueError as exc:
+    except (ValueError, DivergenceError) as exc:
         print(f"hrcr: error: {exc}", file=sys.stderr)
         return 2
 

@@ -93,6 +93,10 @@ def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, A
         if dim in ("text", "list", "int", "float"):
             if factor is not None:
                 raise ValueError(f"{where}: key {key!r}: {name!r} takes no unit")
+            if not _TYPE_OK[dim](value):
+                raise ValueError(
+                    f"{where}: key {key!r} = {value!r} is invalid: allowed is {_TYPE_NAME[dim]}"
+                )
             out[name] = value
             continue
         if factor is None:
@@ -102,11 +106,30 @@ def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, A
             )
         if unit != dim:
             raise ValueError(f"{where}: key {key!r} is in {unit}, but {name!r} is in {dim}")
+        if not (_is_number(value) or (isinstance(value, list) and value
+                                      and all(_is_number(v) for v in value))):
+            raise ValueError(
+                f"{where}: key {key!r} = {value!r} is invalid: allowed is a number or a "
+                f"list of numbers ({unit})"
+            )
         arr = np.asarray(value, dtype=np.float64)
         if not np.all(np.isfinite(arr)):
             raise ValueError(f"{where}: key {key!r} = {value!r} is not finite")
         out[name] = float(arr) * factor if arr.ndim == 0 else arr * factor
     return out
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+_TYPE_OK = {
+    "text": lambda v: isinstance(v, str),
+    "list": lambda v: isinstance(v, list),
+    "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "float": _is_number,
+}
+_TYPE_NAME = {"text": "a string", "list": "a list", "int": "an integer", "float": "a number"}
 
 
 def _key_hint(name: str, dim: str) -> str:

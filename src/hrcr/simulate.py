@@ -25,7 +25,7 @@ from numba import njit
 
 from .controllers._laws import outer_law
 from .controllers.base import Controller
-from .dynamics.model import cho_solve_ws, eval_model_ws, make_workspace
+from .dynamics.model import cho_solve_ws, eval_fast_ws, make_fast_workspace
 from .params import write_atomic
 from .robot import ContinuumRobot
 from .trajectories import Reference
@@ -60,14 +60,18 @@ def coordinate_names(n_sections: int) -> list[str]:
 
 
 @njit(cache=True)
-def _stage(kind, g, Ac, Ap, same, q, qd, z, rq, rqd, rqdd, tau_lo, tau_hi, W, qdd, zdot, tau):
-    """One evaluation of the closed loop: τ from the controller, q̈ from the plant."""
-    wsc, wsp, Mc, hc, Gc, Mp, hp, Gp, e, ed, a = W
+def _stage(kind, g, Ac, Ap, same, q, qd, z, ref, ir, tau_lo, tau_hi, W, qdd, zdot, tau):
+    """One evaluation of the closed loop: τ from the controller, q̈ from the plant.
+
+    The reference is ``ref[ir]`` = (q_d, q̇_d, q̈_d).
+    """
+    wsc, wsp, Mc, hc, Gc, Mp, hp, Gp, e, ed, a, rqdd = W
     n = q.shape[0]
-    eval_model_ws(q, qd, Ac, Mc, hc, Gc, wsc[15], False, wsc)
+    eval_fast_ws(q, qd, Ac, Mc, hc, Gc, wsc)
     for j in range(n):
-        e[j] = rq[j] - q[j]
-        ed[j] = rqd[j] - qd[j]
+        e[j] = ref[ir, 0, j] - q[j]
+        ed[j] = ref[ir, 1, j] - qd[j]
+        rqdd[j] = ref[ir, 2, j]
     outer_law(kind, g, e, ed, rqdd, z, a, zdot)
     clipped = False
     for r in range(n):
@@ -85,15 +89,15 @@ def _stage(kind, g, Ac, Ap, same, q, qd, z, rq, rqd, rqdd, tau_lo, tau_hi, W, qd
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
             qdd[r] = tau[r] - hc[r] - Gc[r] - Ac.damping[r] * qd[r]
-        return cho_solve_ws(Mc, qdd, wsc[15])
+        return cho_solve_ws(Mc, qdd, wsc[12])
     if same:
         Mq, hq, Gq = Mc, hc, Gc
     else:
-        eval_model_ws(q, qd, Ap, Mp, hp, Gp, wsp[15], False, wsp)
+        eval_fast_ws(q, qd, Ap, Mp, hp, Gp, wsp)
         Mq, hq, Gq = Mp, hp, Gp
     for r in range(n):
         qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
-    return cho_solve_ws(Mq, qdd, wsp[15])
+    return cho_solve_ws(Mq, qdd, wsp[12])
 
 
 @njit(cache=True)
@@ -105,8 +109,9 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
     """
     n = q0.shape[0]
     nz = z0.shape[0]
-    W = (make_workspace(n), make_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
-         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    W = (make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
+         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+         np.empty(n))
     S = nsteps // save_every + 1
     Q = np.empty((S, n))
     QD = np.empty((S, n))
@@ -134,9 +139,7 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
     tau_dummy = np.empty(n)
     si = 0
     for k in range(nsteps + 1):
-        r0 = ref[2 * k]
-        ok = _stage(kind, g, Ac, Ap, same, q, qd, z, r0[0], r0[1], r0[2], tau_lo, tau_hi,
-                    W, k1v, k1z, tau)
+        ok = _stage(kind, g, Ac, Ap, same, q, qd, z, ref, 2 * k, tau_lo, tau_hi, W, k1v, k1z, tau)
         if not ok:
             return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0
         if k % save_every == 0:
@@ -148,32 +151,30 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
         if k == nsteps:
             break
         h2 = 0.5 * dt
-        rm = ref[2 * k + 1]
-        r1 = ref[2 * k + 2]
         for j in range(n):
             k1q[j] = qd[j]
             tq[j] = q[j] + h2 * k1q[j]
             tv[j] = qd[j] + h2 * k1v[j]
         for j in range(nz):
             tz[j] = z[j] + h2 * k1z[j]
-        ok = _stage(kind, g, Ac, Ap, same, tq, tv, tz, rm[0], rm[1], rm[2], tau_lo, tau_hi,
-                    W, k2v, k2z, tau_dummy)
+        ok = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, 2 * k + 1, tau_lo, tau_hi, W, k2v,
+                    k2z, tau_dummy)
         for j in range(n):
             k2q[j] = tv[j]
             tq[j] = q[j] + h2 * k2q[j]
             tv[j] = qd[j] + h2 * k2v[j]
         for j in range(nz):
             tz[j] = z[j] + h2 * k2z[j]
-        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, rm[0], rm[1], rm[2], tau_lo,
-                           tau_hi, W, k3v, k3z, tau_dummy)
+        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, 2 * k + 1, tau_lo, tau_hi,
+                           W, k3v, k3z, tau_dummy)
         for j in range(n):
             k3q[j] = tv[j]
             tq[j] = q[j] + dt * k3q[j]
             tv[j] = qd[j] + dt * k3v[j]
         for j in range(nz):
             tz[j] = z[j] + dt * k3z[j]
-        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, r1[0], r1[1], r1[2], tau_lo,
-                           tau_hi, W, k4v, k4z, tau_dummy)
+        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, 2 * k + 2, tau_lo, tau_hi,
+                           W, k4v, k4z, tau_dummy)
         if not ok:
             return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k + 1, 0
         for j in range(n):
@@ -195,14 +196,19 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
 
 @njit(cache=True)
 def _rhs(kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, tau_lo, tau_hi):
-    W = (make_workspace(n), make_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
-         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+    W = (make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
+         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+         np.empty(n))
+    ref = np.empty((1, 3, n))
+    ref[0, 0] = rq
+    ref[0, 1] = rqd
+    ref[0, 2] = rqdd
     out = np.empty(2 * n + nz)
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    ok = _stage(kind, g, Ac, Ap, same, y[:n].copy(), y[n:2 * n].copy(), y[2 * n:].copy(), rq,
-                rqd, rqdd, tau_lo, tau_hi, W, qdd, zdot, tau)
+    ok = _stage(kind, g, Ac, Ap, same, y[:n].copy(), y[n:2 * n].copy(), y[2 * n:].copy(), ref,
+                0, tau_lo, tau_hi, W, qdd, zdot, tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
     out[2 * n:] = zdot

@@ -336,6 +336,13 @@ class JointTrajectory(Reference):
 
     def evaluate(self, t):
         t = np.asarray(t, dtype=np.float64).reshape(-1)
+        T = self.t_grid[-1]
+        bad = (t < -1e-12) | (t > T * (1 + 1e-12))
+        if np.any(bad):
+            raise ValueError(
+                f"t = {float(t[np.argmax(bad)]):.6g} s is outside the path's time range "
+                f"[0, {T:g}] s: the reference is not defined there (shorten t_final)"
+            )
         return self._s(t), self._d1(t), self._d2(t)
 
     def describe(self) -> dict:

@@ -45,7 +45,6 @@ class FuzzyLogic(Controller):
                 np.ravel(s.e_mf),
                 np.ravel(s.edot_mf),
                 np.ravel(s.u_mf),
-                np.ravel(RULES).astype(np.float64),
             ]
         )
 
@@ -67,10 +66,10 @@ class FuzzyLogic(Controller):
 
 @njit(cache=True)
 def flc_law(g, e, edot, qdd_d, z, a, zdot):
-    """a_j = FLC(e_j, ė_j) for every coordinate; g from :meth:`FuzzyLogic.packed`."""
+    """a_j = FLC(e_j, ė_j) for every coordinate; g from :meth:`FuzzyLogic.packed`; the rule
+    table is Table 1 (a compile-time constant)."""
     e_mf = g[3:23].reshape((5, 4))
     edot_mf = g[23:43].reshape((5, 4))
     u_mf = g[43:63].reshape((5, 4))
-    rules = g[63:88].reshape((5, 5)).astype(np.int64)
     for j in range(e.shape[0]):
-        a[j] = flc_eval(e[j], edot[j], e_mf, edot_mf, u_mf, rules, g[0], g[1], g[2])
+        a[j] = flc_eval(e[j], edot[j], e_mf, edot_mf, u_mf, RULES, g[0], g[1], g[2])

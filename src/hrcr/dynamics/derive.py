@@ -23,6 +23,7 @@ suite fails when ``_generated.py`` is stale.
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 import sympy as sp
@@ -106,18 +107,133 @@ def cable_kernel() -> tuple[sp.Expr, list[sp.Expr], list[sp.Expr]]:
     return lc, grad, hess
 
 
-def series_coefficients() -> dict[str, list[sp.Rational]]:
-    """Taylor coefficients (ascending powers) of f0..f2 and g0..g2 about x = 0."""
+# --- section moments: the per-section kernel in the bending-plane frame -------------------
+
+#: basis of the section's scalar shape functions (see :func:`bending_frame_vectors`)
+_f = sp.symbols("f1:7", real=True)
+#: powers of σ = s/l and of 1/θ in f_i = l·σ^a·X(σθ) = l·P_i(σθ)/θ^k (X = F, G, F', ...)
+_BASIS = (("f0", 1, 1), ("g0", 1, 1), ("f1", 2, 2), ("g1", 2, 2), ("f2", 3, 3), ("g2", 3, 3))
+MOMENT_RADIUS = 2.0  # |θ| below which the integrals use their Taylor series
+MOMENT_ORDER = 34  # series terms (θ**0 … θ**33): truncation < 1e-24 at |θ| = 2
+
+
+def bending_frame_vectors() -> dict[str, sp.Matrix]:
+    """The kernel's point vectors in the bending-plane frame Rz(φ)ᵀ, in the basis f1…f6.
+
+    f1 = sF(x), f2 = sG(x), f3 = (s²/l)F'(x), f4 = (s²/l)G'(x), f5 = (s³/l²)F''(x),
+    f6 = (s³/l²)G''(x), with x = sθ/l. Derived from :func:`point_kernel` (not typed).
+    """
+    p, dp, ddp = point_kernel()
+    Rz = _rz(_phi)
+    F0, F1, F2, G0, G1, G2 = sp.symbols("f0 f1 f2 g0 g1 g2")
+    sub = {F0: _f[0] / _s, G0: _f[1] / _s, F1: _f[2] * _l / _s**2, G1: _f[3] * _l / _s**2,
+           F2: _f[4] * _l**2 / _s**3, G2: _f[5] * _l**2 / _s**3}
+
+    def to_b(vec):
+        return sp.simplify(Rz.T * sp.Matrix(vec).subs(sub))
+
+    out = {"p": to_b(p)}
+    for j, name in enumerate(("dth", "dph")):
+        out[name] = to_b([dp[2 * a + j] for a in range(3)])
+    for j in range(2):
+        for k in range(2):
+            out[f"dd{j}{k}"] = to_b([ddp[4 * a + 2 * j + k] for a in range(3)])
+    return out
+
+
+def moment_kernel() -> tuple[list[str], list[sp.Expr]]:
+    """Per-section sums over mass points, as linear functions of the moments K.
+
+    For unit mass points with bending-frame position p, derivatives d_θ, d_φ and bias
+    acceleration b = a + α×p + ω×(ω×p) + 2ω×ṗ + E (E = Σ ∂²p q̇ q̇) the outputs are
+    Σ p (3), Σ ppᵀ (6), Σ d_j (6), Σ p×d_j (6), Σ d_j·d_k (3), Σ b (3), Σ p×b (3),
+    Σ d_j·b (2) — polynomials of degree ≤ 2 in f1…f6, so Σ over the points is the same
+    polynomial with f_i → K[i] and f_i f_j → K[ij], 1 → K[0] (mass). Gravity uses its
+    own first moments Kg: Σ p (3), Σ d_j·g (2), Σ p·g (1).
+    """
+    v = bending_frame_vectors()
+    p, dth, dph = v["p"], v["dth"], v["dph"]
+    thd, phd = sp.symbols("thd phd", real=True)
+    a = sp.Matrix(sp.symbols("a0:3", real=True))
+    al = sp.Matrix(sp.symbols("al0:3", real=True))
+    w = sp.Matrix(sp.symbols("w0:3", real=True))
+    g = sp.Matrix(sp.symbols("g0:3", real=True))
+    pd = dth * thd + dph * phd
+    E = (v["dd00"] * thd * thd + (v["dd01"] + v["dd10"]) * thd * phd + v["dd11"] * phd * phd)
+    b = a + al.cross(p) + w.cross(w.cross(p)) + 2 * w.cross(pd) + E
+    outs = list(p)
+    outs += [p[i] * p[j] for i in range(3) for j in range(i, 3)]
+    outs += list(dth) + list(dph)
+    outs += list(p.cross(dth)) + list(p.cross(dph))
+    outs += [dth.dot(dth), dth.dot(dph), dph.dot(dph)]
+    outs += list(b) + list(p.cross(b)) + [dth.dot(b), dph.dot(b)]
+    gouts = list(p) + [dth.dot(g), dph.dot(g), p.dot(g)]
+    K = sp.symbols("K0:28")
+    Kg = sp.symbols("Kg0:7")
+    pairs = [(i, j) for i in range(6) for j in range(i, 6)]
+
+    def linearize(expr, first, second, mass):
+        poly = sp.Poly(sp.expand(expr), *_f)
+        res = 0
+        for mon, coeff in poly.terms():
+            deg = [k for k, e in enumerate(mon) for _ in range(e)]
+            if not deg:
+                res += coeff * mass
+            elif len(deg) == 1:
+                res += coeff * first[deg[0]]
+            else:
+                if second is None:
+                    raise ValueError("second moment in a gravity term")
+                res += coeff * second[pairs.index((deg[0], deg[1]))]
+        return res
+
+    exprs = [linearize(e, K[1:7], K[7:28], K[0]) for e in outs]
+    exprs += [linearize(e, Kg[1:7], None, Kg[0]) for e in gouts]
+    return ["K", "Kg", "thd", "phd", *map(str, a), *map(str, al), *map(str, w),
+            *map(str, g)], exprs
+
+
+def backbone_integrals() -> tuple[list[sp.Expr], list[list[sp.Rational]]]:
+    """∫₀¹ φ_i dσ and ∫₀¹ φ_i φ_j dσ (i ≤ j) with φ_i = f_i/l, closed forms in θ and their
+    Taylor coefficients (from the series of F, G and their derivatives)."""
+    u = sp.Symbol("u", real=True)
+    F = (1 - sp.cos(u)) / u
+    G = sp.sin(u) / u
+    base = {"f0": F, "g0": G, "f1": sp.diff(F, u), "g1": sp.diff(G, u),
+            "f2": sp.diff(F, u, 2), "g2": sp.diff(G, u, 2)}
+    # P_i(u) = u^k X(u): a trig polynomial; φ_i = P_i(σθ)/θ^k
+    P = [(sp.simplify(u**k * base[name]), k) for name, _, k in _BASIS]
+    coeffs = series_coefficients(MOMENT_ORDER)
+    ser = [coeffs[name] for name, _, _ in _BASIS]  # X(x) = Σ c_m x^m
+    powers = [a for _, a, _ in _BASIS]  # φ_i = σ^a Σ c_m (σθ)^m
+    closed, series = [], []
+    items = [(i,) for i in range(6)] + [(i, j) for i in range(6) for j in range(i, 6)]
+    for it in items:
+        num = sp.expand(sp.Mul(*[P[i][0] for i in it]))
+        k = sum(P[i][1] for i in it)
+        closed.append(sp.integrate(num, (u, 0, _theta)) / _theta ** (k + 1))
+        # series: ∫₀¹ σ^(Σa) Π(Σ_m c_m σ^m θ^m) dσ = Σ_n θ^n C_n / (Σa + n + 1)
+        A = sum(powers[i] for i in it)
+        prod = [sp.Integer(1)] + [sp.Integer(0)] * (MOMENT_ORDER - 1)
+        for i in it:
+            c = ser[i] + [0] * MOMENT_ORDER
+            prod = [sum(prod[m] * c[n - m] for m in range(n + 1)) for n in range(MOMENT_ORDER)]
+        series.append([sp.Rational(prod[n]) / (A + n + 1) for n in range(MOMENT_ORDER)])
+    return closed, series
+
+
+def series_coefficients(order: int = SERIES_ORDER) -> dict[str, list[sp.Rational]]:
+    """Taylor coefficients (ascending powers, ``order`` terms) of f0..f2 and g0..g2."""
     F = (1 - sp.cos(_x)) / _x
     G = sp.sin(_x) / _x
     out = {}
     for name, base in (("f", F), ("g", G)):
-        for order in range(3):
-            expr = sp.diff(base, _x, order)
-            ser = sp.series(expr, _x, 0, SERIES_ORDER).removeO()
+        for der in range(3):
+            expr = sp.diff(base, _x, der)
+            ser = sp.series(expr, _x, 0, order).removeO()
             poly = sp.Poly(sp.expand(ser), _x)
-            coeffs = [poly.coeff_monomial(_x**k) for k in range(SERIES_ORDER)]
-            out[f"{name}{order}"] = coeffs
+            coeffs = [poly.coeff_monomial(_x**k) for k in range(order)]
+            out[f"{name}{der}"] = coeffs
     return out
 
 
@@ -182,6 +298,7 @@ def generate() -> str:
         "from numba import njit",
         "",
         f"SERIES_RADIUS = {SERIES_RADIUS!r}",
+        f"MOMENT_RADIUS = {MOMENT_RADIUS!r}",
         "",
     ]
     body = []
@@ -270,11 +387,76 @@ def generate() -> str:
             "Eq. 18 cable length; out = [l_c, ∂θ, ∂Φ, ∂θθ, ∂θΦ, ∂Φθ, ∂ΦΦ].",
         )
     )
+    body.append("")
+    body.append(_emit_backbone_integrals(printer))
+    body.append("")
+    margs, mexprs = moment_kernel()
+    K = sp.symbols("K0:28")
+    Kg = sp.symbols("Kg0:7")
+    ren = {**{k: sp.Symbol(f"K[{i}]") for i, k in enumerate(K)},
+           **{k: sp.Symbol(f"Kg[{i}]") for i, k in enumerate(Kg)}}
+    body.append(
+        _emit_function(
+            "section_moments",
+            [*margs, "out"],
+            [("out", [e.xreplace(ren) for e in mexprs])],
+            [],
+            "Sums over a section's mass points from its moments K (bending-plane frame); "
+            "see hrcr.dynamics.derive.moment_kernel for the layout of out.",
+        )
+    )
     return "\n".join(head + body).rstrip() + "\n"
 
 
+def _emit_backbone_integrals(printer) -> str:
+    """Code of ``backbone_integrals(theta, out)``: the 27 dimensionless integrals."""
+    closed, series = backbone_integrals()
+    lines = [
+        "@njit(cache=True)",
+        "def backbone_integrals(theta, out):",
+        '    """∫₀¹ φ_i dσ (out[0:6]) and ∫₀¹ φ_i φ_j dσ, i ≤ j (out[6:27]); series for',
+        '    |θ| < MOMENT_RADIUS, derived closed forms elsewhere."""',
+        "    if abs(theta) < MOMENT_RADIUS:",
+        "        t2 = theta * theta",
+    ]
+    for idx, coeffs in enumerate(series):
+        nz = [n for n, c in enumerate(coeffs) if c != 0]
+        k0 = nz[0]
+        if any((n - k0) % 2 for n in nz):
+            raise ValueError("series without definite parity")
+        terms = [coeffs[n] for n in range(k0, MOMENT_ORDER, 2)]
+        horner = repr(float(terms[-1]))
+        for t in reversed(terms[:-1]):
+            horner = f"({float(t)!r} + t2 * {horner})"
+        pre = "" if k0 == 0 else (" * theta" if k0 == 1 else f" * theta**{k0}")
+        lines.append(f"        out[{idx}] = {horner}{pre}")
+    lines.append("        return")
+    st, ct = sp.symbols("st ct")
+    exprs = [sp.expand(e).subs({sp.sin(_theta): st, sp.cos(_theta): ct}) for e in closed]
+    subs, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), optimizations="basic")
+    lines += ["    st = sin(theta)", "    ct = cos(theta)"]
+    for sym, e in subs:
+        lines.append(f"    {sym} = {printer.doprint(e)}")
+    for idx, e in enumerate(reduced):
+        lines.append(f"    out[{idx}] = {printer.doprint(e)}")
+    lines.append("")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Regenerate ``_generated.py`` (or check it with ``--check``)."""
+    """Regenerate ``_generated.py`` (or check it with ``--check``).
+
+    SymPy's output order depends on Python's hash seed, so the generator always runs
+    with ``PYTHONHASHSEED=0`` (re-executing itself if needed): the text is reproducible.
+    """
+    if os.environ.get("PYTHONHASHSEED") != "0":
+        import subprocess
+        import sys
+
+        env = {**os.environ, "PYTHONHASHSEED": "0"}
+        argv = sys.argv[1:] if argv is None else argv
+        cmd = [sys.executable, "-m", "hrcr.dynamics.derive", *argv]
+        return subprocess.run(cmd, env=env, check=False).returncode
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if the file is stale")
     args = ap.parse_args(argv)

@@ -25,7 +25,14 @@ from numba import njit
 
 from ..kinematics import chain, chain_buffers, point
 from ..params import RobotParams
-from ._generated import cable_length
+from ._generated import (
+    backbone_integrals,
+    cable_length,
+    fg_all,
+    section_frame,
+    section_moments,
+    section_point,
+)
 
 __all__ = ["ModelArrays", "pack"]
 
@@ -46,6 +53,9 @@ class ModelArrays(NamedTuple):
     stiffness : (N,) N·m/rad — eq. 24.
     damping : (2N,) N·m·s/rad
     gravity : (3,) m/s²
+    line_m, line_mg : (N,) kg/m — inertial and gravitational line density of the backbone
+        with its cables (integrated exactly by the fast evaluator)
+    disk_s, disk_m : (N, D) m, kg — disk positions and masses (0 for padding)
     """
 
     length: np.ndarray
@@ -59,6 +69,10 @@ class ModelArrays(NamedTuple):
     stiffness: np.ndarray
     damping: np.ndarray
     gravity: np.ndarray
+    line_m: np.ndarray
+    line_mg: np.ndarray
+    disk_s: np.ndarray
+    disk_m: np.ndarray
 
 
 def pack(params: RobotParams) -> ModelArrays:
@@ -75,12 +89,20 @@ def pack(params: RobotParams) -> ModelArrays:
     rot = np.zeros(2 * N)
     cab_off = np.zeros((N, nc))
     cab_m = np.zeros((N, nc))
+    line_m = np.zeros(N)
+    line_mg = np.zeros(N)
+    disk_s = np.zeros((N, max(nd, 1)))
+    disk_m = np.zeros((N, max(nd, 1)))
     for i, sec in enumerate(params.sections):
         L = sec.length
         line = sec.backbone.line_density + sec.n_cables * sec.cable.line_density
         line_g = sec.backbone.line_density + (
             sec.n_cables * sec.cable.line_density if params.cables_in_gravity else 0.0
         )
+        line_m[i] = line
+        line_mg[i] = line_g
+        disk_s[i, : sec.n_disks] = sec.disk_positions
+        disk_m[i, : sec.n_disks] = sec.disk_mass
         pts_s[i, :nq] = 0.5 * L * (xi + 1.0)
         pts_m[i, :nq] = 0.5 * L * wi * line
         pts_mg[i, :nq] = 0.5 * L * wi * line_g
@@ -108,6 +130,10 @@ def pack(params: RobotParams) -> ModelArrays:
         stiffness=np.array([s.stiffness for s in params.sections]),
         damping=np.array(params.damping_vector, dtype=np.float64),
         gravity=np.array(params.gravity, dtype=np.float64),
+        line_m=line_m,
+        line_mg=line_mg,
+        disk_s=disk_s,
+        disk_m=disk_m,
     )
 
 
@@ -183,7 +209,21 @@ def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
                 pe -= mg * (g[0] * x[0] + g[1] * x[1] + g[2] * x[2])
                 for c in range(ncols):
                     G[c] -= mg * (J[0, c] * g[0] + J[1, c] * g[1] + J[2, c] * g[2])
-    # cables, part 2 (eq. 19): lengths l_ij(θ_i, Φ_i), Φ_i = Σ_{k≤i} φ_k
+    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, Jc, Jcd, out)
+
+
+@njit(cache=True)
+def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, Jc, Jcd, out):
+    """Cables part 2 (eq. 19), the constant rotational terms, elasticity (eq. 24); makes M
+    symmetric from its upper triangle. Returns the elastic potential energy.
+
+    Each cable length l_ij(θ_i, Φ_i), Φ_i = Σ_{k≤i} φ_k, is a mass coordinate with
+    Jacobian row J (∂l/∂θ_i at θ_i, ∂l/∂Φ at every φ_k, k ≤ i): M += m JᵀJ,
+    h += m Jᵀ(J̇q̇), C += m JᵀJ̇. Written with scalars (no array temporaries).
+    """
+    n = q.shape[0]
+    N = n // 2
+    L = A.length
     Phi = 0.0
     Phid = 0.0
     for i in range(N):
@@ -191,30 +231,294 @@ def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
         thd = qd[2 * i]
         Phi += q[2 * i + 1]
         Phid += qd[2 * i + 1]
-        ncols = 2 * (i + 1)
+        t = 2 * i
         for c in range(A.cab_m.shape[1]):
             mc = A.cab_m[i, c]
             if mc == 0.0:
                 continue
             cable_length(th, Phi, L[i], A.cab_alpha[i], A.cab_off[i, c], out)
-            for k in range(ncols):
-                Jc[0, k] = 0.0
-                Jcd[0, k] = 0.0
-            Jc[0, 2 * i] = out[1]
-            Jcd[0, 2 * i] = out[3] * thd + out[4] * Phid
+            jt = out[1]
+            jp = out[2]
+            jtd = out[3] * thd + out[4] * Phid
+            jpd = out[5] * thd + out[6] * Phid
+            bias = jtd * thd + jpd * Phid  # J̇ q̇ (Φ̇ = Σ φ̇_k)
+            # rows/cols: θ_i (index t) and φ_k = 2k+1 for k ≤ i (all with value jp)
+            M[t, t] += mc * jt * jt
+            h[t] += mc * jt * bias
             for k in range(i + 1):
-                Jc[0, 2 * k + 1] = out[2]
-                Jcd[0, 2 * k + 1] = out[5] * thd + out[6] * Phid
-            _accumulate(mc, Jc, Jcd, qd, M, h, C, want_C, 1, ncols)
+                r = 2 * k + 1
+                h[r] += mc * jp * bias
+                if r < t:
+                    M[r, t] += mc * jp * jt
+                else:
+                    M[t, r] += mc * jt * jp
+                for k2 in range(k, i + 1):
+                    M[r, 2 * k2 + 1] += mc * jp * jp
+            if want_C:
+                for k in range(i + 1):
+                    r = 2 * k + 1
+                    C[t, r] += mc * jt * jpd
+                    C[r, t] += mc * jp * jtd
+                    for k2 in range(i + 1):
+                        C[r, 2 * k2 + 1] += mc * jp * jpd
+                C[t, t] += mc * jt * jtd
     # constant rotational terms, elasticity, symmetry
     for r in range(n):
         M[r, r] += A.rot_diag[r]
         for c in range(r):
             M[r, c] = M[c, r]
+    pe = 0.0
     for i in range(N):
         G[2 * i] += A.stiffness[i] * q[2 * i]
         pe += 0.5 * A.stiffness[i] * q[2 * i] ** 2
     return pe
+
+
+@njit(cache=True)
+def make_fast_workspace(n):
+    """Work arrays for :func:`eval_fast_ws`."""
+    return (np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)),
+            np.empty((3, 3)), np.empty((3, 3)), np.empty(21), np.empty(27), np.empty(38),
+            np.zeros((1, n)), np.zeros((1, n)), np.empty(7), np.empty((n, n)),
+            np.empty(28), np.empty(7), np.empty(27))
+
+
+@njit(cache=True)
+def eval_fast_ws(q, qd, A, M, h, G, ws):
+    """M, h = V(q, q̇)q̇ and G from section moments; returns the potential energy (J).
+
+    The same model as :func:`eval_model_ws` (and tested against it), organised for
+    speed. Each section's mass points enter only through their moments K (mass, Σ m f_i,
+    Σ m f_i f_j of the six shape functions of :func:`hrcr.dynamics.derive.moment_kernel`):
+    the backbone's are exact integrals (derived closed forms and series), the disks'
+    are point sums. The derived kernel ``section_moments`` turns them, with the motion
+    of the section's base frame (propagated along the chain: Jacobians of its origin
+    velocity and angular velocity, bias accelerations), into the section's
+    contributions to M, h and G, in the section's bending-plane frame.
+    """
+    n = q.shape[0]
+    N = n // 2
+    L = A.length
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, Jc, Jcd, out, Cdummy, K, Kg, I = ws
+    for r in range(n):
+        h[r] = 0.0
+        G[r] = 0.0
+        for c in range(n):
+            M[r, c] = 0.0
+    for a in range(3):
+        for c in range(n):
+            Jv[a, c] = 0.0
+            Jw[a, c] = 0.0
+        for b in range(3):
+            R[a, b] = 1.0 if a == b else 0.0
+    P0 = 0.0
+    P1 = 0.0
+    P2 = 0.0
+    Om0 = 0.0
+    Om1 = 0.0
+    Om2 = 0.0
+    aP0 = 0.0
+    aP1 = 0.0
+    aP2 = 0.0
+    aW0 = 0.0
+    aW1 = 0.0
+    aW2 = 0.0
+    g = A.gravity
+    pe = 0.0
+    ND = A.disk_s.shape[1]
+    for i in range(N):
+        th = q[2 * i]
+        ph = q[2 * i + 1]
+        thd = qd[2 * i]
+        phd = qd[2 * i + 1]
+        nu = 2 * i
+        li = L[i]
+        # --- moments K of the section's mass points (shape functions f1..f6) -------------
+        backbone_integrals(th, I)
+        mu = A.line_m[i]
+        mug = A.line_mg[i]
+        K[0] = mu * li
+        Kg[0] = mug * li
+        for k in range(6):
+            K[1 + k] = mu * li * li * I[k]
+            Kg[1 + k] = mug * li * li * I[k]
+        for k in range(21):
+            K[7 + k] = mu * li * li * li * I[6 + k]
+        for d in range(ND):
+            md = A.disk_m[i, d]
+            if md == 0.0:
+                continue
+            sd = A.disk_s[i, d]
+            F0, F1, F2, G0, G1, G2 = fg_all(sd * th / li)
+            pt[0] = sd * F0
+            pt[1] = sd * G0
+            pt[2] = sd * sd / li * F1
+            pt[3] = sd * sd / li * G1
+            pt[4] = sd * sd * sd / (li * li) * F2
+            pt[5] = sd * sd * sd / (li * li) * G2
+            K[0] += md
+            Kg[0] += md
+            k = 7
+            for u in range(6):
+                K[1 + u] += md * pt[u]
+                Kg[1 + u] += md * pt[u]
+                for v in range(u, 6):
+                    K[k] += md * pt[u] * pt[v]
+                    k += 1
+        # --- the base frame in bending-plane coordinates: R_B = R·Rz(φ) -----------------
+        cp = np.cos(ph)
+        sp_ = np.sin(ph)
+        for a in range(3):
+            Rn[a, 0] = R[a, 0] * cp + R[a, 1] * sp_
+            Rn[a, 1] = -R[a, 0] * sp_ + R[a, 1] * cp
+            Rn[a, 2] = R[a, 2]
+        w0 = Rn[0, 0] * Om0 + Rn[1, 0] * Om1 + Rn[2, 0] * Om2
+        w1 = Rn[0, 1] * Om0 + Rn[1, 1] * Om1 + Rn[2, 1] * Om2
+        w2 = Rn[0, 2] * Om0 + Rn[1, 2] * Om1 + Rn[2, 2] * Om2
+        la0 = Rn[0, 0] * aP0 + Rn[1, 0] * aP1 + Rn[2, 0] * aP2
+        la1 = Rn[0, 1] * aP0 + Rn[1, 1] * aP1 + Rn[2, 1] * aP2
+        la2 = Rn[0, 2] * aP0 + Rn[1, 2] * aP1 + Rn[2, 2] * aP2
+        al0 = Rn[0, 0] * aW0 + Rn[1, 0] * aW1 + Rn[2, 0] * aW2
+        al1 = Rn[0, 1] * aW0 + Rn[1, 1] * aW1 + Rn[2, 1] * aW2
+        al2 = Rn[0, 2] * aW0 + Rn[1, 2] * aW1 + Rn[2, 2] * aW2
+        gl0 = Rn[0, 0] * g[0] + Rn[1, 0] * g[1] + Rn[2, 0] * g[2]
+        gl1 = Rn[0, 1] * g[0] + Rn[1, 1] * g[1] + Rn[2, 1] * g[2]
+        gl2 = Rn[0, 2] * g[0] + Rn[1, 2] * g[1] + Rn[2, 2] * g[2]
+        for c in range(nu):
+            for a in range(3):
+                Al[a, c] = Rn[0, a] * Jv[0, c] + Rn[1, a] * Jv[1, c] + Rn[2, a] * Jv[2, c]
+                Wl[a, c] = Rn[0, a] * Jw[0, c] + Rn[1, a] * Jw[1, c] + Rn[2, a] * Jw[2, c]
+        section_moments(K, Kg, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1, w2,
+                        gl0, gl1, gl2, mo)
+        m0 = K[0]
+        S0 = mo[0]
+        S1 = mo[1]
+        S2 = mo[2]
+        tr = mo[3] + mo[6] + mo[8]
+        # I_O = tr(Σppᵀ) I − Σppᵀ
+        I00 = tr - mo[3]
+        I01 = -mo[4]
+        I02 = -mo[5]
+        I11 = tr - mo[6]
+        I12 = -mo[7]
+        I22 = tr - mo[8]
+        o0 = nu
+        o1 = nu + 1
+        M[o0, o0] += mo[21]
+        M[o0, o1] += mo[22]
+        M[o1, o1] += mo[23]
+        h[o0] += mo[30]
+        h[o1] += mo[31]
+        G[o0] -= mo[35]
+        G[o1] -= mo[36]
+        pe -= Kg[0] * (g[0] * P0 + g[1] * P1 + g[2] * P2) + mo[37]
+        sg0 = mo[33] * gl2 - mo[34] * gl1
+        sg1 = mo[34] * gl0 - mo[32] * gl2
+        sg2 = mo[32] * gl1 - mo[33] * gl0
+        for c in range(nu):
+            a0 = Al[0, c]
+            a1 = Al[1, c]
+            a2 = Al[2, c]
+            x0 = Wl[0, c]
+            x1 = Wl[1, c]
+            x2 = Wl[2, c]
+            # upstream-own: A_c·T_j + W_c·U_j
+            M[c, o0] += a0 * mo[9] + a1 * mo[10] + a2 * mo[11] + (
+                x0 * mo[15] + x1 * mo[16] + x2 * mo[17])
+            M[c, o1] += a0 * mo[12] + a1 * mo[13] + a2 * mo[14] + (
+                x0 * mo[18] + x1 * mo[19] + x2 * mo[20])
+            # h_c = A_c·Σb + W_c·Σp×b ; G_c = −(A_c·g Σm_g + W_c·(Σm_g p × g))
+            h[c] += a0 * mo[24] + a1 * mo[25] + a2 * mo[26] + (
+                x0 * mo[27] + x1 * mo[28] + x2 * mo[29])
+            G[c] -= Kg[0] * (a0 * gl0 + a1 * gl1 + a2 * gl2) + (x0 * sg0 + x1 * sg1 + x2 * sg2)
+            sw0 = S1 * x2 - S2 * x1
+            sw1 = S2 * x0 - S0 * x2
+            sw2 = S0 * x1 - S1 * x0
+            iw0 = I00 * x0 + I01 * x1 + I02 * x2
+            iw1 = I01 * x0 + I11 * x1 + I12 * x2
+            iw2 = I02 * x0 + I12 * x1 + I22 * x2
+            for d in range(c, nu):
+                b0 = Al[0, d]
+                b1 = Al[1, d]
+                b2 = Al[2, d]
+                y0 = Wl[0, d]
+                y1 = Wl[1, d]
+                y2 = Wl[2, d]
+                # m0 A_c·A_d − A_d·(S1×W_c) − A_c·(S1×W_d) + W_dᵀ I_O W_c
+                sd0 = S1 * y2 - S2 * y1
+                sd1 = S2 * y0 - S0 * y2
+                sd2 = S0 * y1 - S1 * y0
+                M[c, d] += (m0 * (a0 * b0 + a1 * b1 + a2 * b2)
+                            - (b0 * sw0 + b1 * sw1 + b2 * sw2)
+                            - (a0 * sd0 + a1 * sd1 + a2 * sd2)
+                            + (y0 * iw0 + y1 * iw1 + y2 * iw2))
+        # --- propagate the frame to the section tip ---------------------------------
+        section_point(th, ph, L[i], L[i], pt)
+        section_frame(th, ph, fr)
+        r0 = R[0, 0] * pt[0] + R[0, 1] * pt[1] + R[0, 2] * pt[2]
+        r1 = R[1, 0] * pt[0] + R[1, 1] * pt[1] + R[1, 2] * pt[2]
+        r2 = R[2, 0] * pt[0] + R[2, 1] * pt[1] + R[2, 2] * pt[2]
+        for c in range(nu):
+            x0 = Jw[0, c]
+            x1 = Jw[1, c]
+            x2 = Jw[2, c]
+            Jv[0, c] += x1 * r2 - x2 * r1
+            Jv[1, c] += x2 * r0 - x0 * r2
+            Jv[2, c] += x0 * r1 - x1 * r0
+        for j in range(2):
+            for a in range(3):
+                Jv[a, nu + j] = R[a, 0] * pt[3 + j] + R[a, 1] * pt[5 + j] + R[a, 2] * pt[7 + j]
+                Jw[a, nu + j] = R[a, 0] * fr[9 + j] + R[a, 1] * fr[11 + j] + R[a, 2] * fr[13 + j]
+        # world own-velocity of the tip, local angular velocity, second-order terms
+        lv0 = pt[3] * thd + pt[4] * phd
+        lv1 = pt[5] * thd + pt[6] * phd
+        lv2 = pt[7] * thd + pt[8] * phd
+        E0 = (pt[9] * thd + pt[10] * phd) * thd + (pt[11] * thd + pt[12] * phd) * phd
+        E1 = (pt[13] * thd + pt[14] * phd) * thd + (pt[15] * thd + pt[16] * phd) * phd
+        E2 = (pt[17] * thd + pt[18] * phd) * thd + (pt[19] * thd + pt[20] * phd) * phd
+        lw0 = fr[9] * thd + fr[10] * phd
+        lw1 = fr[11] * thd + fr[12] * phd
+        lw2 = fr[13] * thd + fr[14] * phd
+        F0 = (fr[15] * thd + fr[16] * phd) * thd + (fr[17] * thd + fr[18] * phd) * phd
+        F1 = (fr[19] * thd + fr[20] * phd) * thd + (fr[21] * thd + fr[22] * phd) * phd
+        F2 = (fr[23] * thd + fr[24] * phd) * thd + (fr[25] * thd + fr[26] * phd) * phd
+        vv0 = R[0, 0] * lv0 + R[0, 1] * lv1 + R[0, 2] * lv2
+        vv1 = R[1, 0] * lv0 + R[1, 1] * lv1 + R[1, 2] * lv2
+        vv2 = R[2, 0] * lv0 + R[2, 1] * lv1 + R[2, 2] * lv2
+        ee0 = R[0, 0] * E0 + R[0, 1] * E1 + R[0, 2] * E2
+        ee1 = R[1, 0] * E0 + R[1, 1] * E1 + R[1, 2] * E2
+        ee2 = R[2, 0] * E0 + R[2, 1] * E1 + R[2, 2] * E2
+        ww0 = R[0, 0] * lw0 + R[0, 1] * lw1 + R[0, 2] * lw2
+        ww1 = R[1, 0] * lw0 + R[1, 1] * lw1 + R[1, 2] * lw2
+        ww2 = R[2, 0] * lw0 + R[2, 1] * lw1 + R[2, 2] * lw2
+        ff0 = R[0, 0] * F0 + R[0, 1] * F1 + R[0, 2] * F2
+        ff1 = R[1, 0] * F0 + R[1, 1] * F1 + R[1, 2] * F2
+        ff2 = R[2, 0] * F0 + R[2, 1] * F1 + R[2, 2] * F2
+        # aP += α×r + Ω×(Ω×r) + 2Ω×v + e ;  αW += Ω×ω_own + f
+        cr0 = Om1 * r2 - Om2 * r1
+        cr1 = Om2 * r0 - Om0 * r2
+        cr2 = Om0 * r1 - Om1 * r0
+        n0 = aP0 + aW1 * r2 - aW2 * r1 + Om1 * cr2 - Om2 * cr1 + 2.0 * (Om1 * vv2 - Om2 * vv1) + ee0
+        n1 = aP1 + aW2 * r0 - aW0 * r2 + Om2 * cr0 - Om0 * cr2 + 2.0 * (Om2 * vv0 - Om0 * vv2) + ee1
+        n2 = aP2 + aW0 * r1 - aW1 * r0 + Om0 * cr1 - Om1 * cr0 + 2.0 * (Om0 * vv1 - Om1 * vv0) + ee2
+        aP0, aP1, aP2 = n0, n1, n2
+        k0 = aW0 + Om1 * ww2 - Om2 * ww1 + ff0
+        k1 = aW1 + Om2 * ww0 - Om0 * ww2 + ff1
+        k2 = aW2 + Om0 * ww1 - Om1 * ww0 + ff2
+        aW0, aW1, aW2 = k0, k1, k2
+        Om0 += ww0
+        Om1 += ww1
+        Om2 += ww2
+        P0 += r0
+        P1 += r1
+        P2 += r2
+        for a in range(3):
+            for b in range(3):
+                Rn[a, b] = R[a, 0] * fr[b] + R[a, 1] * fr[3 + b] + R[a, 2] * fr[6 + b]
+        for a in range(3):
+            for b in range(3):
+                R[a, b] = Rn[a, b]
+    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, False, Jc, Jcd, out)
 
 
 @njit(cache=True)
@@ -258,11 +562,14 @@ def cho_solve_ws(M, b, Lc):
 
 @njit(cache=True)
 def forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws):
-    """q̈ = M⁻¹(τ − h − G − D q̇) by a Cholesky solve. Returns False if M is not SPD."""
-    eval_model_ws(q, qd, A, M, h, G, ws[15], False, ws)
+    """q̈ = M⁻¹(τ − h − G − D q̇) by a Cholesky solve. Returns False if M is not SPD.
+
+    ``ws`` from :func:`make_fast_workspace`.
+    """
+    eval_fast_ws(q, qd, A, M, h, G, ws)
     for r in range(q.shape[0]):
         qdd[r] = tau[r] - h[r] - G[r] - A.damping[r] * qd[r]
-    return cho_solve_ws(M, qdd, ws[15])
+    return cho_solve_ws(M, qdd, ws[12])
 
 
 @njit(cache=True)
@@ -273,14 +580,14 @@ def batch_terms(Q, QD, A, want_C):
     hs = np.empty((B, n))
     Gs = np.empty((B, n))
     Cs = np.empty((B if want_C else 0, n, n))
-    Cw = np.empty((n, n))
     pe = np.empty(B)
     ws = make_workspace(n)
+    wf = make_fast_workspace(n)
     for b in range(B):
         if want_C:
             pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], True, ws)
         else:
-            pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cw, False, ws)
+            pe[b] = eval_fast_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], wf)
     return Ms, hs, Gs, Cs, pe
 
 
@@ -292,7 +599,7 @@ def batch_forward(Q, QD, TAU, A):
     M = np.empty((n, n))
     h = np.empty(n)
     G = np.empty(n)
-    ws = make_workspace(n)
+    ws = make_fast_workspace(n)
     for b in range(B):
         ok = forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws)
         if not ok:
