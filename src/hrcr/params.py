@@ -191,8 +191,9 @@ class RobotParams:
     cables_in_gravity : bool
         Include the cables' weight in gravity (the paper leaves it out, eq. 22–23).
     quadrature_nodes : int
-        Gauss–Legendre nodes per section for the integrals over arc length (16 makes
-        the integrals exact to machine precision for |θ| ≤ 2π).
+        Gauss–Legendre nodes per section for the arc-length integrals of the per-point
+        evaluation used by the Coriolis matrix (16–64; 16 is exact to machine precision
+        for |θ| ≤ 2π). M, V q̇ and G use the exact (closed-form) integrals.
     """
 
     sections: tuple[Section, ...]
@@ -229,9 +230,9 @@ class RobotParams:
             d = float(d)
         object.__setattr__(self, "damping", d)
         q = self.quadrature_nodes
-        if not isinstance(q, int) or isinstance(q, bool) or not 2 <= q <= 64:
+        if not isinstance(q, int) or isinstance(q, bool) or not 16 <= q <= 64:
             raise ValueError(
-                f"RobotParams.quadrature_nodes = {q!r} is invalid: allowed range is 2..64"
+                f"RobotParams.quadrature_nodes = {q!r} is invalid: allowed range is 16..64"
             )
 
     @property
