@@ -55,21 +55,23 @@ def run(robot, name, ref, sc, **kw):
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--dts", type=float, nargs="+", default=[1.0, 2.0, 4.0], help="RK4 dt, ms")
+    ap.add_argument("--dts", type=float, nargs="+", default=[1.0, 2.0, 5.0], help="RK4 dt, ms")
     args = ap.parse_args(argv)
 
     sc = load_scenario("step")
     robot = ContinuumRobot(sc.robot)
     ref = StepReference(sc.step["q_target"])
-    dts = [d * 1e-3 for d in args.dts]
-    print(f"step study: {sc.t_final:g} s, scenario dt {sc.dt * 1e3:g} ms, "
-          f"{robot.n_sections} sections, exact model; import {IMPORT_S:.2f} s")
+    default_dt = {name: make(name, robot).default_dt for name in CONTROLLERS}
+    dts = sorted({d * 1e-3 for d in args.dts} | set(default_dt.values()))
+    print(f"step study: {sc.t_final:g} s, default dt "
+          f"{', '.join(f'{k} {v * 1e3:g} ms' for k, v in default_dt.items())} (kink "
+          f"refinement on), {robot.n_sections} sections, exact model; import {IMPORT_S:.2f} s")
 
     # first calls: the compiled loop is loaded from numba's cache (or compiled) once
     print("\nfirst call (cache load / compilation included), dt = scenario default:")
     first = {}
     for name in CONTROLLERS:
-        _, first[name] = run(robot, name, ref, sc, dt=sc.dt)
+        _, first[name] = run(robot, name, ref, sc)
 
     # tight references
     print("reference solutions: DOP853 rtol 1e-10 atol 1e-12, output every 10 ms ...")
@@ -95,7 +97,7 @@ def main(argv=None) -> None:
             dev = float(np.max(np.abs(res.q[i] - tight[name].q[j])))
             rows.append((name, dt, wall, sc.t_final / wall, wall / (sc.t_final / dt) * 1e6, dev))
 
-    base = {r[0]: r[2] for r in rows if r[1] == sc.dt}
+    base = {r[0]: r[2] for r in rows if r[1] == default_dt[r[0]]}
     for name in CONTROLLERS:
         extra = first[name] - base.get(name, float("nan"))
         print(f"  {name}: first call {first[name]:.3f} s (excess over steady state "
@@ -105,7 +107,7 @@ def main(argv=None) -> None:
           f"{'max |q - q_ref| rad':>20}  speed / accuracy (compared at common times)")
     for name, dt, wall, rtf, us, dev in rows:
         verdicts = []
-        if dt == sc.dt:
+        if dt == default_dt[name]:
             verdicts.append(f"{'PASS' if rtf >= RT_TARGET[name] else 'FAIL'} "
                             f"(>= {RT_TARGET[name]:g}x)")
         else:

@@ -171,7 +171,8 @@ def test_result_fields_are_consistent(plant, short_runs):
     assert res.coordinates == COORDS == coordinate_names(2)
     assert res.meta["controller"]["controller"] == "pid"
     assert res.meta["reference"] == {"reference": "step", "target_rad": QD.tolist()}
-    assert res.meta["integrator"] == {"method": "rk4", "dt_s": DT}
+    assert res.meta["integrator"] == {"method": "rk4", "dt_s": DT, "refine": 8,
+                                      "refined_steps": res.meta["integrator"]["refined_steps"]}
     with pytest.raises(ValueError, match="tip_ref"):
         res.tip_error  # noqa: B018
     with pytest.raises(ValueError, match="tip_ref"):

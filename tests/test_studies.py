@@ -63,10 +63,10 @@ def test_run_scenario_on_a_shortened_step(short_step):
     assert list(res) == seen == ["pid", "flc", "smc", "amouri_pid"]
     assert set(timings) == {"build_s", "simulate_s"} and timings["simulate_s"] > 0
     for name, r in res.items():
-        assert r.t[-1] == pytest.approx(1.0) and r.t.size == 1001  # dt 1 ms of step.toml
+        assert r.t[-1] == pytest.approx(1.0) and r.t.size == 201  # default dt 5 ms
         np.testing.assert_allclose(r.q[0], sc.step["q0"])
         np.testing.assert_allclose(r.q_ref[-1], sc.step["q_target"])
-        assert r.meta["scenario"] == "step" and r.meta["integrator"]["dt_s"] == 0.001
+        assert r.meta["scenario"] == "step" and r.meta["integrator"]["dt_s"] == 0.005
         assert r.meta["controller"]["controller"] == ("pid" if name == "amouri_pid" else name)
     assert res["amouri_pid"].meta["controller"]["kp"] == [paper_values.AMOURI_GAINS["kp"]] * 4
 
@@ -230,12 +230,11 @@ def test_cli_workspace(tmp_path, capsys):
 
 
 def test_cli_reports_divergence_as_an_error(tmp_path, capsys):
-    """KNOWN BUG (fails at the time of writing): a diverging run (here RK4 at dt = 0.5 s,
-    beyond its stability limit for the PID's −6.4 1/s pole) escapes hrcr.cli.main as a
-    DivergenceError traceback; main only turns ValueError into "hrcr: error: …" / exit 2."""
+    """A diverging run (here RK4 at dt = 0.5 s, beyond its stability limit for the PID's
+    −6.4 1/s pole) is reported by hrcr.cli.main as "hrcr: error: …" with exit code 2."""
     sc = _short_toml(tmp_path, "step", 10.0)
     p = tmp_path / "coarse.toml"
-    p.write_text(open(sc).read().replace("dt_s = 0.001", "dt_s = 0.5"))
+    p.write_text(open(sc).read().replace("t_final_s = 10.0", "t_final_s = 10.0\ndt_s = 0.5"))
     rc = main(["step", "--scenario", str(p), "--json", "--controller", "pid"])
     err = capsys.readouterr().err
     assert rc != 0 and "hrcr: error:" in err and "diverged at t = " in err

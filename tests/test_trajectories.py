@@ -350,12 +350,10 @@ def test_tracking_is_exact_when_starting_at_the_path_velocity(robot, refs):
 
 
 def test_run_longer_than_the_path_does_not_silently_extrapolate(robot, refs):
-    """KNOWN BUG (fails at the time of writing): JointTrajectory splines q_d only over
-    [0, path.duration] and evaluates the quintic spline *extrapolated* beyond it
-    (make_interp_spline's default), while tip_ref keeps following path.evaluate. A
-    scenario with t_final_s > duration_s thus tracks a reference that drifts off the path
-    (5 mm at t = 8 s for the 6 s circle) without any error. Either refuse (ValueError) or
-    keep q_d on the path."""
+    """JointTrajectory splines q_d only over [0, path.duration]: a run longer than the
+    path must not track an extrapolated reference that drifts off the path (it would be
+    5 mm off at t = 8 s for the 6 s circle) — it is refused (ValueError) or stays on the
+    path."""
     ref = refs["circle"]
     try:
         res = simulate(robot, make("smc", robot), ref, t_final=8.0, dt=2e-3)

@@ -7,9 +7,10 @@ per stage); the controller's states (PID integral, SMC boundary layer) are integ
 with the plant. ``method="adaptive"`` uses SciPy's DOP853 (tolerances ``rtol``/``atol``)
 as a reference solution.
 
-Default step: ``dt = 2 ms``. On the paper's step study every controller agrees with an
-adaptive DOP853 solution at rtol = 1e-10 to better than 1e-6 rad in all joints
-(``benchmarks/bench_simulate.py`` checks this); halving it changes nothing visible.
+Default step: each controller's ``default_dt``, 5 ms, with the kink refinement of
+:func:`simulate` for the SMC's saturation and the FLC's min/max switching. On the paper's step study
+every controller then agrees with an adaptive DOP853 solution at rtol = 1e-10 to better
+than 1e-6 rad in all joints (``benchmarks/bench_simulate.py`` checks this).
 """
 
 from __future__ import annotations
@@ -32,7 +33,6 @@ from .trajectories import Reference
 
 __all__ = ["DivergenceError", "Result", "simulate"]
 
-DEFAULT_DT = 2e-3
 DEFAULT_QD_BOUND = 1e3  # rad/s
 
 _STATUS = {
@@ -63,7 +63,9 @@ def coordinate_names(n_sections: int) -> list[str]:
 def _stage(kind, g, Ac, Ap, same, q, qd, z, ref, ir, tau_lo, tau_hi, W, qdd, zdot, tau):
     """One evaluation of the closed loop: τ from the controller, q̈ from the plant.
 
-    The reference is ``ref[ir]`` = (q_d, q̇_d, q̈_d).
+    The reference is ``ref[ir]`` = (q_d, q̇_d, q̈_d). Returns (ok, regime): ok is False
+    when a mass matrix is not positive definite; regime identifies the controller's
+    smooth piece (see :func:`hrcr.controllers._laws.outer_law`).
     """
     wsc, wsp, Mc, hc, Gc, Mp, hp, Gp, e, ed, a, rqdd = W
     n = q.shape[0]
@@ -72,7 +74,7 @@ def _stage(kind, g, Ac, Ap, same, q, qd, z, ref, ir, tau_lo, tau_hi, W, qdd, zdo
         e[j] = ref[ir, 0, j] - q[j]
         ed[j] = ref[ir, 1, j] - qd[j]
         rqdd[j] = ref[ir, 2, j]
-    outer_law(kind, g, e, ed, rqdd, z, a, zdot)
+    regime = outer_law(kind, g, e, ed, rqdd, z, a, zdot)
     clipped = False
     for r in range(n):
         acc = hc[r] + Gc[r] + Ac.damping[r] * qd[r]
@@ -85,11 +87,13 @@ def _stage(kind, g, Ac, Ap, same, q, qd, z, ref, ir, tau_lo, tau_hi, W, qdd, zdo
             acc = tau_lo[r]
             clipped = True
         tau[r] = acc
+    if clipped:
+        regime = regime * 31 + 7
     if same and not clipped:
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
             qdd[r] = tau[r] - hc[r] - Gc[r] - Ac.damping[r] * qd[r]
-        return cho_solve_ws(Mc, qdd, wsc[12])
+        return cho_solve_ws(Mc, qdd, wsc[12]), regime
     if same:
         Mq, hq, Gq = Mc, hc, Gc
     else:
@@ -97,21 +101,70 @@ def _stage(kind, g, Ac, Ap, same, q, qd, z, ref, ir, tau_lo, tau_hi, W, qdd, zdo
         Mq, hq, Gq = Mp, hp, Gp
     for r in range(n):
         qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
-    return cho_solve_ws(Mq, qdd, wsp[12])
+    return cho_solve_ws(Mq, qdd, wsp[12]), regime
+
+
+@njit(cache=True)
+def _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, di, h, tau_lo, tau_hi, W, K, out, tau):
+    """One RK4 step of size h from (q, q̇, z) at reference index i0 (midpoint i0 + di, end
+    i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). Returns (ok, regime_changed)."""
+    k1v, k2v, k3v, k4v, k1z, k2z, k3z, k4z, tq, tv, tz, tau_dummy = K
+    qn, qdn, zn = out
+    n = q.shape[0]
+    nz = z.shape[0]
+    ok1, r1 = _stage(kind, g, Ac, Ap, same, q, qd, z, ref, i0, tau_lo, tau_hi, W, k1v, k1z, tau)
+    h2 = 0.5 * h
+    for j in range(n):
+        tq[j] = q[j] + h2 * qd[j]
+        tv[j] = qd[j] + h2 * k1v[j]
+    for j in range(nz):
+        tz[j] = z[j] + h2 * k1z[j]
+    ok2, r2 = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, i0 + di, tau_lo, tau_hi, W, k2v,
+                     k2z, tau_dummy)
+    for j in range(n):
+        k2q = tv[j]
+        tq[j] = q[j] + h2 * k2q
+        tv[j] = qd[j] + h2 * k2v[j]
+        qn[j] = qd[j] + 2.0 * k2q  # running sum of the q̇ stages
+    for j in range(nz):
+        tz[j] = z[j] + h2 * k2z[j]
+    ok3, r3 = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, i0 + di, tau_lo, tau_hi, W, k3v,
+                     k3z, tau_dummy)
+    for j in range(n):
+        k3q = tv[j]
+        tq[j] = q[j] + h * k3q
+        tv[j] = qd[j] + h * k3v[j]
+        qn[j] += 2.0 * k3q
+    for j in range(nz):
+        tz[j] = z[j] + h * k3z[j]
+    ok4, r4 = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, i0 + 2 * di, tau_lo, tau_hi, W,
+                     k4v, k4z, tau_dummy)
+    for j in range(n):
+        qn[j] = q[j] + h / 6.0 * (qn[j] + tv[j])
+        qdn[j] = qd[j] + h / 6.0 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
+    for j in range(nz):
+        zn[j] = z[j] + h / 6.0 * (k1z[j] + 2.0 * k2z[j] + 2.0 * k3z[j] + k4z[j])
+    return ok1 and ok2 and ok3 and ok4, not (r1 == r2 and r2 == r3 and r3 == r4)
 
 
 @njit(cache=True)
 def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
-              tau_lo, tau_hi, qd_bound):
-    """Fixed-step RK4 of (q, q̇, z). ``ref`` is (2·nsteps + 1, 3, n) at half steps.
+              tau_lo, tau_hi, qd_bound, m):
+    """Fixed-step RK4 of (q, q̇, z) with refinement at the controller's kinks.
 
-    Returns (Q, QD, Z, TAU, status, fail_step, fail_coord).
+    ``ref`` is (2·m·nsteps + 1, 3, n): the reference every dt/(2m). A step whose four
+    stages do not all lie on the same smooth piece of the control law (a saturation
+    switching, a fuzzy set boundary crossed: see ``outer_law``'s regime) is redone as m
+    substeps, so the O(h²) error of a kink inside a step shrinks by m². Returns
+    (Q, QD, Z, TAU, status, fail_step, fail_coord, n_refined).
     """
     n = q0.shape[0]
     nz = z0.shape[0]
     W = (make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
          np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
          np.empty(n))
+    K = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
+         np.empty(nz), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(n))
     S = nsteps // save_every + 1
     Q = np.empty((S, n))
     QD = np.empty((S, n))
@@ -120,78 +173,66 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
     q = q0.copy()
     qd = qd0.copy()
     z = z0.copy()
-    k1q = np.empty(n)
-    k2q = np.empty(n)
-    k3q = np.empty(n)
-    k4q = np.empty(n)
-    k1v = np.empty(n)
-    k2v = np.empty(n)
-    k3v = np.empty(n)
-    k4v = np.empty(n)
-    k1z = np.empty(nz)
-    k2z = np.empty(nz)
-    k3z = np.empty(nz)
-    k4z = np.empty(nz)
-    tq = np.empty(n)
-    tv = np.empty(n)
-    tz = np.empty(nz)
+    out = (np.empty(n), np.empty(n), np.empty(nz))
+    sub = (np.empty(n), np.empty(n), np.empty(nz))
     tau = np.empty(n)
-    tau_dummy = np.empty(n)
+    tau_sub = np.empty(n)
     si = 0
+    refined = 0
     for k in range(nsteps + 1):
-        ok = _stage(kind, g, Ac, Ap, same, q, qd, z, ref, 2 * k, tau_lo, tau_hi, W, k1v, k1z, tau)
+        i0 = 2 * m * k
+        if k == nsteps:
+            ok, _ = _stage(kind, g, Ac, Ap, same, q, qd, z, ref, i0, tau_lo, tau_hi, W,
+                           K[0], K[4], tau)
+            if not ok:
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0, refined
+            if k % save_every == 0:
+                Q[si] = q
+                QD[si] = qd
+                Z[si] = z
+                TAU[si] = tau
+                si += 1
+            break
+        ok, changed = _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, m, dt, tau_lo,
+                                tau_hi, W, K, out, tau)
         if not ok:
-            return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0
+            return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0, refined
         if k % save_every == 0:
             Q[si] = q
             QD[si] = qd
             Z[si] = z
             TAU[si] = tau
             si += 1
-        if k == nsteps:
-            break
-        h2 = 0.5 * dt
-        for j in range(n):
-            k1q[j] = qd[j]
-            tq[j] = q[j] + h2 * k1q[j]
-            tv[j] = qd[j] + h2 * k1v[j]
-        for j in range(nz):
-            tz[j] = z[j] + h2 * k1z[j]
-        ok = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, 2 * k + 1, tau_lo, tau_hi, W, k2v,
-                    k2z, tau_dummy)
-        for j in range(n):
-            k2q[j] = tv[j]
-            tq[j] = q[j] + h2 * k2q[j]
-            tv[j] = qd[j] + h2 * k2v[j]
-        for j in range(nz):
-            tz[j] = z[j] + h2 * k2z[j]
-        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, 2 * k + 1, tau_lo, tau_hi,
-                           W, k3v, k3z, tau_dummy)
-        for j in range(n):
-            k3q[j] = tv[j]
-            tq[j] = q[j] + dt * k3q[j]
-            tv[j] = qd[j] + dt * k3v[j]
-        for j in range(nz):
-            tz[j] = z[j] + dt * k3z[j]
-        ok = ok and _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, 2 * k + 2, tau_lo, tau_hi,
-                           W, k4v, k4z, tau_dummy)
-        if not ok:
-            return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k + 1, 0
-        for j in range(n):
-            k4q[j] = tv[j]
-            q[j] += dt / 6.0 * (k1q[j] + 2.0 * k2q[j] + 2.0 * k3q[j] + k4q[j])
-            qd[j] += dt / 6.0 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
-        for j in range(nz):
-            z[j] += dt / 6.0 * (k1z[j] + 2.0 * k2z[j] + 2.0 * k3z[j] + k4z[j])
+        if changed and m > 1:
+            refined += 1
+            qs, qds, zs = sub
+            qs[:] = q
+            qds[:] = qd
+            zs[:] = z
+            for j in range(m):
+                ok, _ = _rk4_step(kind, g, Ac, Ap, same, qs, qds, zs, ref, i0 + 2 * j, 1,
+                                  dt / m, tau_lo, tau_hi, W, K, out, tau_sub)
+                if not ok:
+                    return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0, refined
+                qs[:] = out[0]
+                qds[:] = out[1]
+                zs[:] = out[2]
+            q[:] = qs
+            qd[:] = qds
+            z[:] = zs
+        else:
+            q[:] = out[0]
+            qd[:] = out[1]
+            z[:] = out[2]
         for j in range(n):
             if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, j
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, j, refined
             if abs(qd[j]) > qd_bound:
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 2, k + 1, j
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 2, k + 1, j, refined
         for j in range(nz):
             if not math.isfinite(z[j]):
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, n + j
-    return Q[:si], QD[:si], Z[:si], TAU[:si], 0, nsteps, 0
+                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, n + j, refined
+    return Q[:si], QD[:si], Z[:si], TAU[:si], 0, nsteps, 0, refined
 
 
 @njit(cache=True)
@@ -207,8 +248,8 @@ def _rhs(kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, tau_lo, tau_hi):
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    ok = _stage(kind, g, Ac, Ap, same, y[:n].copy(), y[n:2 * n].copy(), y[2 * n:].copy(), ref,
-                0, tau_lo, tau_hi, W, qdd, zdot, tau)
+    ok, _ = _stage(kind, g, Ac, Ap, same, y[:n].copy(), y[n:2 * n].copy(), y[2 * n:].copy(),
+                   ref, 0, tau_lo, tau_hi, W, qdd, zdot, tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
     out[2 * n:] = zdot
@@ -418,7 +459,7 @@ def simulate(
     reference: Reference,
     *,
     t_final: float,
-    dt: float = DEFAULT_DT,
+    dt: float | None = None,
     q0: np.ndarray | None = None,
     qd0: np.ndarray | None = None,
     method: str = "rk4",
@@ -427,6 +468,7 @@ def simulate(
     torque_limit: float | np.ndarray | None = None,
     qd_bound: float = DEFAULT_QD_BOUND,
     save_every: int = 1,
+    refine: int = 8,
     meta: dict | None = None,
 ) -> Result:
     """Simulate the closed loop of ``robot`` (the plant) under ``controller``.
@@ -441,8 +483,10 @@ def simulate(
         Desired q_d(t), q̇_d(t), q̈_d(t) (see :mod:`hrcr.trajectories`).
     t_final : float
         Duration, s (> 0).
-    dt : float
-        RK4 step, s (default 2 ms); with ``method="adaptive"``, the output sampling.
+    dt : float, optional
+        RK4 step, s; default: the controller's ``default_dt`` (chosen so that the paper's
+        step study agrees with an adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad);
+        with ``method="adaptive"``, the output sampling.
     q0, qd0 : (2N,) arrays, optional
         Initial state (default: the reference at t = 0 for q, zero for q̇).
     method : {"rk4", "adaptive"}
@@ -453,6 +497,10 @@ def simulate(
         |q̇| above this (rad/s) counts as divergence.
     save_every : int
         Keep every k-th RK4 step.
+    refine : int
+        Substeps (1–64) for an RK4 step across which the control law changes its smooth
+        piece (saturation in the SMC, set boundaries in the FLC): the kink's O(h²)
+        error shrinks by refine². 1 disables.
     meta : dict, optional
         Extra metadata stored in the result (scenario name, ...).
 
@@ -471,6 +519,10 @@ def simulate(
         raise ValueError(f"controller acts on {controller.n_q} coordinates, the robot has {n}")
     if not (isinstance(t_final, int | float) and math.isfinite(t_final) and t_final > 0):
         raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
+    if dt is None:
+        dt = controller.default_dt
+    if not (isinstance(refine, int) and 1 <= refine <= 64):
+        raise ValueError(f"refine = {refine!r} is invalid: allowed range is integers 1..64")
     if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= t_final):
         raise ValueError(f"dt = {dt!r} is invalid: allowed range is (0, t_final] s")
     if not (isinstance(save_every, int) and save_every >= 1):
@@ -493,12 +545,14 @@ def simulate(
     names = coordinate_names(robot.n_sections)
 
     if method == "rk4":
-        th = np.arange(2 * nsteps + 1) * (0.5 * dt)
+        m = int(refine)
+        th = np.arange(2 * m * nsteps + 1) * (0.5 * dt / m)
+        th[-1] = min(th[-1], t_final)
         rq, rqd, rqdd = reference.evaluate(th)
         ref = np.ascontiguousarray(np.stack([rq, rqd, rqdd], axis=1))
-        Q, QD, Z, TAU, status, kfail, jfail = _rk4_loop(
+        Q, QD, Z, TAU, status, kfail, jfail, n_refined = _rk4_loop(
             controller.kind, g, controller.model.arrays, robot.arrays, same, q0, qd0, z0, ref,
-            float(dt), nsteps, save_every, lo, hi, float(qd_bound),
+            float(dt), nsteps, save_every, lo, hi, float(qd_bound), m,
         )
         if status:
             t_fail = kfail * dt
@@ -510,7 +564,7 @@ def simulate(
                 coord,
             )
         t = np.arange(Q.shape[0]) * dt * save_every
-        sel = slice(0, None, 2 * save_every)
+        sel = slice(0, None, 2 * m * save_every)
         q_ref, qd_ref, qdd_ref = rq[sel], rqd[sel], rqdd[sel]
     else:
         Q, QD, Z, TAU, t = _adaptive(robot, controller, reference, q0, qd0, z0, lo, hi, same,
@@ -521,7 +575,7 @@ def simulate(
         "controller": controller.describe(),
         "integrator": {"method": method, "dt_s": dt, "rtol": rtol, "atol": atol}
         if method == "adaptive"
-        else {"method": "rk4", "dt_s": dt},
+        else {"method": "rk4", "dt_s": dt, "refine": refine, "refined_steps": int(n_refined)},
         "same_model": bool(same),
         "torque_limit": None if torque_limit is None else hi.tolist(),
         "t_final_s": t_final,

@@ -18,7 +18,7 @@ from .metrics import result_step_metrics
 from .params import write_atomic
 from .robot import ContinuumRobot
 from .scenario import Scenario
-from .simulate import DEFAULT_DT, Result, simulate
+from .simulate import Result, simulate
 from .trajectories import StepReference
 
 __all__ = [
@@ -75,7 +75,7 @@ def run_scenario(
     for name in controllers or scenario.controllers:
         ctrl = make(name, robot, **(gains or {}).get(name, {}))
         out[name] = simulate(
-            robot, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt or DEFAULT_DT,
+            robot, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
             q0=q0, torque_limit=scenario.torque_limit,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},
         )

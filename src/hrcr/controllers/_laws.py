@@ -16,12 +16,13 @@ def outer_law(kind, g, e, edot, qdd_d, z, a, zdot):
     """Commanded acceleration ``a`` and state rate ``zdot`` of controller ``kind``.
 
     kind: 0 PID (:mod:`.pid`), 1 sliding mode (:mod:`.smc`), 2 fuzzy logic (:mod:`.fuzzy`).
+    Returns the law's regime, an integer that is constant on each smooth piece of the law
+    (the integrator refines steps across which it changes).
     """
     if kind == 0:
-        pid_law(g, e, edot, qdd_d, z, a, zdot)
-    elif kind == 1:
-        smc_law(g, e, edot, qdd_d, z, a, zdot)
-    elif kind == 2:
-        flc_law(g, e, edot, qdd_d, z, a, zdot)
-    else:
-        raise ValueError("unknown controller kind")
+        return pid_law(g, e, edot, qdd_d, z, a, zdot)
+    if kind == 1:
+        return smc_law(g, e, edot, qdd_d, z, a, zdot)
+    if kind == 2:
+        return flc_law(g, e, edot, qdd_d, z, a, zdot)
+    raise ValueError("unknown controller kind")

@@ -55,6 +55,8 @@ class Controller(ABC):
     name: ClassVar[str]
     #: names of the internal states (one per coordinate each), e.g. ("integral",)
     state_names: ClassVar[tuple[str, ...]] = ()
+    #: default RK4 step (s) of :func:`hrcr.simulate.simulate` for this controller
+    default_dt: ClassVar[float] = 5e-3
 
     def __init__(self, model: ContinuumRobot) -> None:
         if not isinstance(model, ContinuumRobot):

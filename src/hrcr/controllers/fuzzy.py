@@ -13,7 +13,7 @@ from numba import njit
 
 from ..robot import ContinuumRobot
 from .base import Controller
-from .fuzzy_engine import RULES, FuzzySets, flc_eval
+from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws
 
 __all__ = ["FuzzyLogic"]
 
@@ -32,6 +32,9 @@ class FuzzyLogic(Controller):
 
     kind = 2
     name = "flc"
+    #: with kink refinement, 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~1e-7 rad
+    #: on §7.1 (benchmarks/bench_simulate.py)
+    default_dt = 5e-3
 
     def __init__(self, model: ContinuumRobot, sets: FuzzySets | None = None) -> None:
         super().__init__(model)
@@ -67,9 +70,16 @@ class FuzzyLogic(Controller):
 @njit(cache=True)
 def flc_law(g, e, edot, qdd_d, z, a, zdot):
     """a_j = FLC(e_j, ė_j) for every coordinate; g from :meth:`FuzzyLogic.packed`; the rule
-    table is Table 1 (a compile-time constant)."""
+    table is Table 1 (a compile-time constant). Returns the regime: every min/max choice of
+    the inference (the output is smooth while it stays the same)."""
     e_mf = g[3:23].reshape((5, 4))
     edot_mf = g[23:43].reshape((5, 4))
     u_mf = g[43:63].reshape((5, 4))
+    fws = np.empty(235)
+    iws = np.empty(26, dtype=np.int64)
+    regime = 0
     for j in range(e.shape[0]):
-        a[j] = flc_eval(e[j], edot[j], e_mf, edot_mf, u_mf, RULES, g[0], g[1], g[2])
+        a[j] = flc_eval_ws(e[j], edot[j], e_mf, edot_mf, u_mf, RULES, g[0], g[1], g[2], fws,
+                           iws)
+        regime = regime * 1000003 + iws[20]
+    return regime

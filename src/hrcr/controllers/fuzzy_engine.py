@@ -41,6 +41,7 @@ __all__ = [
     "U_TERMS",
     "FuzzySets",
     "flc_eval",
+    "flc_eval_ws",
     "flc_eval_many",
     "flc_output",
     "membership",
@@ -317,6 +318,206 @@ def _aggregate(
 
 
 @njit(cache=True)
+def flc_eval_ws(
+    e: float,
+    edot: float,
+    e_mf: np.ndarray,
+    edot_mf: np.ndarray,
+    u_mf: np.ndarray,
+    rules: np.ndarray,
+    k_e: float,
+    k_edot: float,
+    k_u: float,
+    fws: np.ndarray,
+    iws: np.ndarray,
+) -> float:
+    """:func:`flc_eval` with work arrays: ``fws`` (≥ 235 floats), ``iws`` (≥ 26 ints); on
+    return ``iws[20]`` holds the regime, an integer constant on each smooth piece of the
+    output (it records the choice of every min and max of the inference).
+
+    Evaluate the Mamdani FLC for one coordinate (exact centroid).
+
+    Parameters
+    ----------
+    e : float
+        Error ``q_d - q`` [rad].
+    edot : float
+        Error rate ``qd_d - qd`` [rad/s].
+    e_mf, edot_mf, u_mf : numpy.ndarray, shape (5, 4)
+        Trapezoids ``[a, b, c, d]`` of the error, error-rate and output terms on
+        the normalised universe [-1, 1]; ``a < b`` unless ``a == b == -1`` and
+        ``c < d`` unless ``c == d == 1`` (memberships continuous inside (-1, 1));
+        the input sets must cover [-1, 1].
+    rules : numpy.ndarray of int, shape (5, 5)
+        ``rules[i, j]`` = output term of "edot is term i AND e is term j".
+    k_e : float
+        Error gain [1/rad].
+    k_edot : float
+        Error-rate gain [s/rad].
+    k_u : float
+        Output gain [rad/s^2].
+
+    Returns
+    -------
+    float
+        Acceleration command ``qdd_f`` [rad/s^2]; NaN if an input is NaN.
+    """
+    x = k_e * e
+    v = k_edot * edot
+    if x != x or v != v:
+        iws[20] = 0
+        return np.nan
+    x = min(max(x, -1.0), 1.0)
+    v = min(max(v, -1.0), 1.0)
+
+    for j in range(5):
+        fws[0 + j] = _trap(x, e_mf[j, 0], e_mf[j, 1], e_mf[j, 2], e_mf[j, 3])
+        fws[5 + j] = _trap(v, edot_mf[j, 0], edot_mf[j, 1], edot_mf[j, 2], edot_mf[j, 3])
+
+    # Rule firing (min) and per-term clip level (max over rules). The regime (iws[20])
+    # records every choice a min or max makes, and so identifies the smooth piece.
+    for k in range(5):
+        fws[10 + k] = 0.0
+    regime = 0
+    for k in range(5):
+        iws[21 + k] = -1
+    for i in range(5):
+        wi = fws[5 + i]
+        if wi <= 0.0:
+            continue
+        for j in range(5):
+            w = fws[0 + j]
+            if w <= 0.0:
+                continue
+            bit = 0
+            if wi < w:
+                w = wi
+                bit = 1
+            regime = regime * 53 + (5 * i + j) * 2 + bit
+            k = rules[i, j]
+            if w > fws[10 + k]:
+                fws[10 + k] = w
+                iws[21 + k] = 5 * i + j
+    for k in range(5):
+        regime = regime * 29 + iws[21 + k] + 1
+    iws[20] = regime
+
+    n_active = 0
+    for k in range(5):
+        if fws[10 + k] > 0.0:
+            iws[n_active] = k
+            n_active += 1
+    if n_active == 0:
+        return 0.0
+
+    # Linear pieces of every clipped active set: mu = s*y + t on [lo, hi].
+    n_pts = 0
+    fws[75 + 0] = -1.0
+    fws[75 + 1] = 0.0
+    fws[75 + 2] = 1.0
+    n_pts = 3
+    n_pc = 0
+    for q in range(n_active):
+        k = iws[q]
+        a = u_mf[k, 0]
+        b = u_mf[k, 1]
+        c = u_mf[k, 2]
+        d = u_mf[k, 3]
+        h = fws[10 + k]
+        ya = a + h * (b - a)  # clip point on the rising edge
+        yd = d - h * (d - c)  # clip point on the falling edge
+        fws[75 + n_pts] = a
+        fws[75 + n_pts + 1] = ya
+        fws[75 + n_pts + 2] = yd
+        fws[75 + n_pts + 3] = d
+        n_pts += 4
+        if b > a:
+            fws[15 + n_pc] = 1.0 / (b - a)
+            fws[30 + n_pc] = -a / (b - a)
+            fws[45 + n_pc] = a
+            fws[60 + n_pc] = ya
+            iws[5 + n_pc] = k
+            n_pc += 1
+        fws[15 + n_pc] = 0.0
+        fws[30 + n_pc] = h
+        fws[45 + n_pc] = ya
+        fws[60 + n_pc] = yd
+        iws[5 + n_pc] = k
+        n_pc += 1
+        if d > c:
+            fws[15 + n_pc] = -1.0 / (d - c)
+            fws[30 + n_pc] = d / (d - c)
+            fws[45 + n_pc] = yd
+            fws[60 + n_pc] = d
+            iws[5 + n_pc] = k
+            n_pc += 1
+
+    # Intersections between pieces of different sets (kinks of the max).
+    for p1 in range(n_pc):
+        for p2 in range(p1 + 1, n_pc):
+            if iws[5 + p1] == iws[5 + p2]:
+                continue
+            ds = fws[15 + p1] - fws[15 + p2]
+            if ds == 0.0:
+                continue
+            yi = (fws[30 + p2] - fws[30 + p1]) / ds
+            lo = max(fws[45 + p1], fws[45 + p2])
+            hi = min(fws[60 + p1], fws[60 + p2])
+            if lo < yi < hi:
+                fws[75 + n_pts] = yi
+                n_pts += 1
+
+    # Clip to the universe and insertion-sort.
+    for i in range(n_pts):
+        y = min(max(fws[75 + i], -1.0), 1.0)
+        jj = i - 1
+        while jj >= 0 and fws[75 + jj] > y:
+            fws[75 + jj + 1] = fws[75 + jj]
+            jj -= 1
+        fws[75 + jj + 1] = y
+
+    lam_v = fws[10:15]
+    act_v = iws[0:5]
+    # Exact integration, accumulated outward from y = 0 on each side so that a
+    # mirrored input gives a bitwise mirrored sum (exact oddness, exact 0 at 0).
+    iz = 0
+    while fws[75 + iz] < 0.0:
+        iz += 1
+    area = 0.0
+    mom_pos = 0.0
+    mom_neg = 0.0
+    y1 = fws[75 + iz]
+    m1 = _aggregate(y1, u_mf, lam_v, act_v, n_active)
+    for i in range(iz + 1, n_pts):
+        y0 = y1
+        m0 = m1
+        y1 = fws[75 + i]
+        if y1 <= y0:
+            continue
+        m1 = _aggregate(y1, u_mf, lam_v, act_v, n_active)
+        w = y1 - y0
+        area += 0.5 * w * (m0 + m1)
+        mom_pos += w * (m0 * (2.0 * y0 + y1) + m1 * (y0 + 2.0 * y1))
+    area_neg = 0.0
+    y0 = fws[75 + iz]
+    m0 = _aggregate(y0, u_mf, lam_v, act_v, n_active)
+    for i in range(iz - 1, -1, -1):
+        y1 = y0
+        m1 = m0
+        y0 = fws[75 + i]
+        if y0 >= y1:
+            continue
+        m0 = _aggregate(y0, u_mf, lam_v, act_v, n_active)
+        w = y1 - y0
+        area_neg += 0.5 * w * (m0 + m1)
+        mom_neg += w * (m0 * (2.0 * y0 + y1) + m1 * (y0 + 2.0 * y1))
+    area += area_neg
+    if area <= 0.0:
+        return 0.0
+    return k_u * ((mom_pos + mom_neg) / 6.0) / area
+
+
+@njit(cache=True)
 def flc_eval(
     e: float,
     edot: float,
@@ -355,153 +556,8 @@ def flc_eval(
     float
         Acceleration command ``qdd_f`` [rad/s^2]; NaN if an input is NaN.
     """
-    x = k_e * e
-    v = k_edot * edot
-    if x != x or v != v:
-        return np.nan
-    x = min(max(x, -1.0), 1.0)
-    v = min(max(v, -1.0), 1.0)
-
-    mu_e = np.empty(5)
-    mu_v = np.empty(5)
-    for j in range(5):
-        mu_e[j] = _trap(x, e_mf[j, 0], e_mf[j, 1], e_mf[j, 2], e_mf[j, 3])
-        mu_v[j] = _trap(v, edot_mf[j, 0], edot_mf[j, 1], edot_mf[j, 2], edot_mf[j, 3])
-
-    # Rule firing (min) and per-term clip level (max over rules).
-    lam = np.zeros(5)
-    for i in range(5):
-        wi = mu_v[i]
-        if wi <= 0.0:
-            continue
-        for j in range(5):
-            w = mu_e[j]
-            if w <= 0.0:
-                continue
-            if wi < w:
-                w = wi
-            k = rules[i, j]
-            if w > lam[k]:
-                lam[k] = w
-
-    active = np.empty(5, dtype=np.int64)
-    n_active = 0
-    for k in range(5):
-        if lam[k] > 0.0:
-            active[n_active] = k
-            n_active += 1
-    if n_active == 0:
-        return 0.0
-
-    # Linear pieces of every clipped active set: mu = s*y + t on [lo, hi].
-    ps = np.empty(15)
-    pt = np.empty(15)
-    plo = np.empty(15)
-    phi = np.empty(15)
-    pset = np.empty(15, dtype=np.int64)
-    pts = np.empty(160)
-    n_pts = 0
-    pts[0] = -1.0
-    pts[1] = 0.0
-    pts[2] = 1.0
-    n_pts = 3
-    n_pc = 0
-    for q in range(n_active):
-        k = active[q]
-        a = u_mf[k, 0]
-        b = u_mf[k, 1]
-        c = u_mf[k, 2]
-        d = u_mf[k, 3]
-        h = lam[k]
-        ya = a + h * (b - a)  # clip point on the rising edge
-        yd = d - h * (d - c)  # clip point on the falling edge
-        pts[n_pts] = a
-        pts[n_pts + 1] = ya
-        pts[n_pts + 2] = yd
-        pts[n_pts + 3] = d
-        n_pts += 4
-        if b > a:
-            ps[n_pc] = 1.0 / (b - a)
-            pt[n_pc] = -a / (b - a)
-            plo[n_pc] = a
-            phi[n_pc] = ya
-            pset[n_pc] = k
-            n_pc += 1
-        ps[n_pc] = 0.0
-        pt[n_pc] = h
-        plo[n_pc] = ya
-        phi[n_pc] = yd
-        pset[n_pc] = k
-        n_pc += 1
-        if d > c:
-            ps[n_pc] = -1.0 / (d - c)
-            pt[n_pc] = d / (d - c)
-            plo[n_pc] = yd
-            phi[n_pc] = d
-            pset[n_pc] = k
-            n_pc += 1
-
-    # Intersections between pieces of different sets (kinks of the max).
-    for p1 in range(n_pc):
-        for p2 in range(p1 + 1, n_pc):
-            if pset[p1] == pset[p2]:
-                continue
-            ds = ps[p1] - ps[p2]
-            if ds == 0.0:
-                continue
-            yi = (pt[p2] - pt[p1]) / ds
-            lo = max(plo[p1], plo[p2])
-            hi = min(phi[p1], phi[p2])
-            if lo < yi < hi:
-                pts[n_pts] = yi
-                n_pts += 1
-
-    # Clip to the universe and insertion-sort.
-    for i in range(n_pts):
-        y = min(max(pts[i], -1.0), 1.0)
-        jj = i - 1
-        while jj >= 0 and pts[jj] > y:
-            pts[jj + 1] = pts[jj]
-            jj -= 1
-        pts[jj + 1] = y
-
-    # Exact integration, accumulated outward from y = 0 on each side so that a
-    # mirrored input gives a bitwise mirrored sum (exact oddness, exact 0 at 0).
-    iz = 0
-    while pts[iz] < 0.0:
-        iz += 1
-    area = 0.0
-    mom_pos = 0.0
-    mom_neg = 0.0
-    y1 = pts[iz]
-    m1 = _aggregate(y1, u_mf, lam, active, n_active)
-    for i in range(iz + 1, n_pts):
-        y0 = y1
-        m0 = m1
-        y1 = pts[i]
-        if y1 <= y0:
-            continue
-        m1 = _aggregate(y1, u_mf, lam, active, n_active)
-        w = y1 - y0
-        area += 0.5 * w * (m0 + m1)
-        mom_pos += w * (m0 * (2.0 * y0 + y1) + m1 * (y0 + 2.0 * y1))
-    area_neg = 0.0
-    y0 = pts[iz]
-    m0 = _aggregate(y0, u_mf, lam, active, n_active)
-    for i in range(iz - 1, -1, -1):
-        y1 = y0
-        m1 = m0
-        y0 = pts[i]
-        if y0 >= y1:
-            continue
-        m0 = _aggregate(y0, u_mf, lam, active, n_active)
-        w = y1 - y0
-        area_neg += 0.5 * w * (m0 + m1)
-        mom_neg += w * (m0 * (2.0 * y0 + y1) + m1 * (y0 + 2.0 * y1))
-    area += area_neg
-    if area <= 0.0:
-        return 0.0
-    return k_u * ((mom_pos + mom_neg) / 6.0) / area
+    return flc_eval_ws(e, edot, e_mf, edot_mf, u_mf, rules, k_e, k_edot, k_u,
+                       np.empty(235), np.empty(26, dtype=np.int64))
 
 
 @njit(cache=True)

@@ -30,6 +30,8 @@ class PID(Controller):
     kind = 0
     name = "pid"
     state_names = ("integral",)
+    #: smooth law: 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~5e-9 rad on §7.1
+    default_dt = 5e-3
 
     def __init__(self, model: ContinuumRobot, kp=16.0, kd=8.5, ki=17.0) -> None:
         super().__init__(model)
@@ -59,8 +61,9 @@ def amouri_pid(model: ContinuumRobot) -> PID:
 
 @njit(cache=True, inline="always")
 def pid_law(g, e, edot, qdd_d, z, a, zdot):
-    """a = q̈_d + K_p e + K_d ė + K_i z, ż = e; g = [K_p, K_d, K_i]."""
+    """a = q̈_d + K_p e + K_d ė + K_i z, ż = e; g = [K_p, K_d, K_i]. Smooth: regime 0."""
     n = e.shape[0]
     for j in range(n):
         a[j] = qdd_d[j] + g[j] * e[j] + g[n + j] * edot[j] + g[2 * n + j] * z[j]
         zdot[j] = e[j]
+    return 0

@@ -44,6 +44,9 @@ class SlidingMode(Controller):
     kind = 1
     name = "smc"
     state_names = ("delta",)
+    #: with kink refinement, 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~6e-8 rad
+    #: on §7.1 (benchmarks/bench_simulate.py)
+    default_dt = 5e-3
 
     def __init__(self, model: ContinuumRobot, lam=3.0, mu=9.0, delta0=DELTA0_DEFAULT) -> None:
         super().__init__(model)
@@ -73,8 +76,12 @@ class SlidingMode(Controller):
 
 @njit(cache=True, inline="always")
 def smc_law(g, e, edot, qdd_d, z, a, zdot):
-    """Eq. 37 acceleration and eq. 38 boundary-layer rate; g = [λ, μ], z = δ."""
+    """Eq. 37 acceleration and eq. 38 boundary-layer rate; g = [λ, μ], z = δ.
+
+    Returns the regime: which coordinates are saturated (+/−) or inside the layer.
+    """
     n = e.shape[0]
+    regime = 0
     for j in range(n):
         lam = g[j]
         mu = g[n + j]
@@ -85,7 +92,11 @@ def smc_law(g, e, edot, qdd_d, z, a, zdot):
         if d > 0.0:
             x = s / d
             sat = 1.0 if x > 1.0 else (-1.0 if x < -1.0 else x)
+            piece = 2 if x > 1.0 else (0 if x < -1.0 else 1)
         else:
             sat = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+            piece = 2 if s > 0.0 else (0 if s < 0.0 else 1)
+        regime = regime * 3 + piece
         a[j] = qdd_d[j] - lam * esd - mu * sat
         zdot[j] = mu - lam * d
+    return regime
