@@ -639,6 +639,7 @@ window.hrcr = (function () {
       S.buf = new Float32Array(b, 0, p.n_data);
       S.tips = new Float32Array(b, 4 * p.n_data, 3 * p.n_frames);
       S.loadedAt = performance.now();
+      if (draw(0)) { S.ready = true; anchor(0); }  // else the next tick draws it
     }).catch(function (e) { console.error(e); });
   }
   function anchor(k) { S.anchorF = k; S.anchorT = performance.now(); }
