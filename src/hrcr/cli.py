@@ -164,7 +164,8 @@ def _cmd_reproduce(args) -> int:
     bar.close()
     t = summary["timings_s"]
     print(f"wrote {args.out}/report.md, report.html, summary.json, figures and data/")
-    print(f"time: startup (imports, compiled-code cache) {startup:.2f} s, model build and "
+    print(f"time: startup (imports and compiled-code cache; compilation on a cold cache) "
+          f"{startup:.2f} s, model build and "
           f"references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, figures "
           f"{t['plot_s']:.2f} s; total {time.perf_counter() - t0:.2f} s")
     return 0
@@ -219,6 +220,9 @@ def _params_from_file(path):
 
 def _cmd_app(args) -> int:
     try:
+        import dash  # noqa: F401
+        import plotly  # noqa: F401
+
         from .app.server import run
     except ImportError as exc:
         print(f"hrcr: error: the app needs its extra ({exc.name} is missing): "

@@ -238,8 +238,10 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
     rep.p(
         "FLC: the paper's membership functions (Fig. 6) are lost. Ours are triangular sets on "
         "normalised universes with scaling gains, tuned by the re-runnable procedure in "
-        "hrcr.controllers.fuzzy_tuning to Table 4's row; the match is by construction, not a "
-        "validation."
+        "hrcr.controllers.fuzzy_tuning to Table 4's row (its settling time under a 2 % "
+        "band); the match is by construction, not a validation. Note that the paper's PID "
+        "settling time agrees with a 5 % band and its FLC's with a 2 % band: Table 4 does "
+        "not say which band it used."
     )
     rep.p(
         "SMC (λ = 3, μ = 9, δ(0) = 0.1 rad/s): once on the sliding surface the error decays as "
