@@ -1,0 +1,49 @@
+"""The README's code, its quick-start commands and the examples run as documented."""
+
+from __future__ import annotations
+
+import json
+import re
+import runpy
+from pathlib import Path
+
+import numpy as np
+
+from hrcr.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_python_block_runs(tmp_path, monkeypatch):
+    text = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks, "README has a python example"
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    exec(compile(blocks[0], "README.md", "exec"), ns)
+    m = ns["res"].metrics()["theta1"]
+    assert m["overshoot_pct"] < 1.0 and m["steady_state_error_deg"] < 0.01
+    assert (tmp_path / "smc.npz").exists()
+
+
+def test_readme_quick_start_has_two_commands_and_ci_runs_the_test_command():
+    text = (ROOT / "README.md").read_text()
+    quick = text.split("## Quick start", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
+    cmds = [c for c in quick.strip().splitlines() if c.strip()]
+    assert len(cmds) == 2
+    assert "hrcr reproduce" in cmds[0] and "pytest" in cmds[1]
+    assert cmds[1].strip() in (ROOT / ".ci" / "run").read_text()
+
+
+def test_quickstart_example_runs(capsys):
+    runpy.run_path(str(ROOT / "examples" / "quickstart.py"), run_name="__main__")
+    assert "SMC θ1: overshoot" in capsys.readouterr().out
+
+
+def test_user_path_example_tracks(capsys):
+    rc = main(["track", str(ROOT / "examples" / "user_path.toml"), "--json", "--no-figures"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {"pid", "smc"}
+    # the waypoint path starts and ends at rest: with an exact model both track to < 1 µm
+    assert all(np.isfinite(v["max_error_mm"]) and v["max_error_mm"] < 1e-3 for v in out.values())
