@@ -192,13 +192,12 @@ def _cmd_animate(args) -> int:
         name = Path(args.result).stem
     else:
         from .scenario import load_scenario
+        from .simulate import DivergenceError
         from .studies import run_scenario
 
         sc = load_scenario(args.scenario)
         robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
             ContinuumRobot(sc.robot)
-        from .simulate import DivergenceError
-
         try:
             res = run_scenario(sc, [args.controller], robot=robot)[args.controller]
         except DivergenceError as exc:

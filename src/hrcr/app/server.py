@@ -5,10 +5,10 @@ cable distance, damping):
 
 * **Simulation** — choose a scenario (step, circle, sine, helix, …), a controller and
   its gains, and run it. The server simulates, computes the robot geometry of every
-  displayed frame at once (batched kinematics) and sends it to the page once, packed
-  as float32; play / pause / scrub and the time cursor then run in the browser
-  (clientside callbacks, no round trip to Python). The response plots, the metrics
-  table and downloads (CSV data, PNG figures) follow each run.
+  displayed frame at once (batched kinematics); the page fetches it once as one
+  binary float32 blob (``FRAMES_URL``); play / pause / scrub and the time cursor then
+  run in the browser (clientside callbacks, no round trip to Python). The response
+  plots, the metrics table and downloads (CSV data, PNG figures) follow each run.
 * **Kinematics** — sliders for every θ_i, φ_i move the robot live and show the cable
   lengths (eq. 18) and the tip position; each update computes only the backbone,
   disks, cables and tips of one configuration.
@@ -57,7 +57,7 @@ FRAMES_URL = "/_hrcr/frames/"
 APP_FPS = 25
 #: backbone points per section in the animation / in the kinematics view
 ANIM_N = 12
-KIN_N = 20
+KIN_N = 16
 RING_POINTS = 16
 MAX_SECTIONS = 8
 TRAJECTORY_KINDS = ("step", "circle", "sine", "helix")

@@ -1,0 +1,158 @@
+"""End to end: the web app in headless Chromium (issue 5, §3).
+
+Needs Debian's ``chromium`` (``/usr/bin/chromium``, or ``HRCR_CHROMIUM``) and the
+``playwright`` Python package (its driver only: no downloaded browser). WebGL runs on
+SwiftShader. Without them the tests skip with the reason; with ``HRCR_BROWSER_TESTS=1``
+(set by ``.ci/run``) they are required and fail instead.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import shutil
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+REQUIRED = os.environ.get("HRCR_BROWSER_TESTS") == "1"
+CHROMIUM = os.environ.get("HRCR_CHROMIUM", "/usr/bin/chromium")
+ARGS = ["--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
+        "--ignore-gpu-blocklist"]
+
+
+def _missing() -> str | None:
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "the playwright package is not installed (pip install 'hrcr[browser]')"
+    try:
+        import dash  # noqa: F401
+        import plotly  # noqa: F401
+    except ImportError:
+        return "the app extra is not installed (pip install 'hrcr[app]')"
+    if not (os.path.exists(CHROMIUM) or shutil.which(CHROMIUM)):
+        return f"no Chromium at {CHROMIUM} (apt-get install chromium)"
+    return None
+
+
+@pytest.fixture(scope="module")
+def page():
+    why = _missing()
+    if why:
+        if REQUIRED:
+            pytest.fail(f"HRCR_BROWSER_TESTS=1 but {why}")
+        pytest.skip(why)
+    from playwright.sync_api import sync_playwright
+
+    from hrcr.app.server import serve_in_thread
+
+    logging.getLogger("werkzeug").setLevel(logging.WARNING)
+    url, stop = serve_in_thread()
+    errors: list[str] = []
+    try:
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+            pg = browser.new_page(viewport={"width": 1400, "height": 1000})
+            pg.on("pageerror", lambda e: errors.append(str(e)))
+            pg.set_default_timeout(30_000)
+            pg.goto(url)
+            pg.wait_for_selector("#robot-3d .js-plotly-plot")
+            pg.page_errors = errors
+            yield pg
+            browser.close()
+    finally:
+        stop()
+
+
+def _choose(pg, dropdown_id: str, option: str) -> None:
+    pg.click(f"#{dropdown_id}")
+    pg.get_by_role("option", name=option, exact=True).click()
+    if pg.get_attribute(f"#{dropdown_id}", "aria-expanded") == "true":
+        pg.keyboard.press("Escape")
+    pg.wait_for_function(
+        "(id) => document.getElementById(id).getAttribute('aria-expanded') !== 'true'",
+        arg=dropdown_id)
+    assert option in pg.inner_text(f"#{dropdown_id}")
+
+
+def _not_blank(png: bytes) -> None:
+    import numpy as np
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    bg = np.median(img.reshape(-1, 3), axis=0)
+    drawn = np.abs(img - bg).sum(-1) > 60
+    assert drawn.mean() > 0.003, f"only {drawn.mean():.2%} of the pixels differ from the background"
+    # the backbone of section 1 (#1f77b4) is on the canvas: WebGL drew the robot
+    blue = (np.abs(img - np.array([31, 119, 180])).sum(-1) < 60).sum()
+    red = (np.abs(img - np.array([214, 39, 40])).sum(-1) < 60).sum()
+    assert blue > 50 and red > 50, f"section colours missing (blue {blue}, red {red} pixels)"
+
+
+def test_run_circle_with_smc(page):
+    from hrcr.scenario import builtin_scenarios
+
+    scenario = "circle" if "circle" in builtin_scenarios() else "step"
+    _choose(page, "scenario", scenario)
+    _choose(page, "controller", "SMC (sliding mode)")
+    old = page.evaluate("window.hrcr.state().run")
+    page.click("#run-btn")
+    # generous: in a fresh environment the first run may include compiling the kernels
+    page.wait_for_selector("#metrics-table", timeout=240_000)
+    text = page.inner_text("#metrics-table")
+    assert ("rms error" in text) if scenario == "circle" else ("overshoot" in text)
+    page.wait_for_function(
+        "(old) => { const s = window.hrcr.state(); return s.run && s.run !== old && "
+        "s.frame >= 1; }", arg=old)
+    assert page.evaluate("window.hrcr.state().playing")
+    _not_blank(page.locator("#robot-3d").screenshot())
+    # pause and scrub: the frame follows the slider, no round trip needed
+    page.click("#play-btn")
+    page.wait_for_function("!window.hrcr.state().playing")
+    thumb = page.locator("#frame-slider [role=slider]")
+    thumb.focus()
+    page.keyboard.press("Home")
+    page.wait_for_function("window.hrcr.state().frame === 0")
+    assert "t = 0.00 s" in page.inner_text("#anim-time")
+    assert not page.page_errors
+
+
+def test_invalid_input_shows_a_message_and_the_server_keeps_serving(page):
+    page.fill("#robot-length", "-0.5")
+    page.keyboard.press("Enter")
+    page.click("#run-btn")
+    alert = page.locator("#message [role=alert]")
+    alert.wait_for()
+    assert "section length" in alert.inner_text() and "invalid" in alert.inner_text()
+    page.fill("#robot-length", "0.5")
+    page.keyboard.press("Enter")
+    _choose(page, "scenario", "step")
+    old = page.evaluate("window.hrcr.state().run")
+    page.click("#run-btn")
+    page.wait_for_function("(old) => window.hrcr.state().run !== old", arg=old)
+    assert "simulated" in page.inner_text("#message")
+
+
+def test_kinematics_slider_moves_the_tip(page):
+    page.get_by_label("Kinematics").check()
+    tip = page.locator("#kin-tip")
+    page.wait_for_function("document.querySelector('#kin-tip').innerText.includes('tip')")
+    before = tip.inner_text()
+    thumb = page.locator("#kin-sliders [role=slider]").first
+    thumb.focus()
+    for _ in range(5):
+        page.keyboard.press("ArrowRight")
+    page.wait_for_function("(b) => document.querySelector('#kin-tip').innerText !== b",
+                           arg=before)
+    assert tip.inner_text().startswith("tip position: x = ")
+    assert "cable 1" in page.inner_text("#kin-cables")
+    _not_blank(page.locator("#kin-graph").screenshot())
+    # more sections: the sliders follow
+    page.fill("#robot-n", "3")
+    page.keyboard.press("Enter")
+    page.wait_for_function("document.querySelectorAll('#kin-sliders [role=slider]').length == 6")
+    page.wait_for_function("document.querySelectorAll('#kin-cables tbody tr').length == 3")
+    assert not page.page_errors
