@@ -331,36 +331,11 @@ def flc_eval_ws(
     fws: np.ndarray,
     iws: np.ndarray,
 ) -> float:
-    """:func:`flc_eval` with work arrays: ``fws`` (≥ 235 floats), ``iws`` (≥ 26 ints); on
-    return ``iws[20]`` holds the regime, an integer constant on each smooth piece of the
-    output (it records the choice of every min and max of the inference).
+    """:func:`flc_eval` (same arguments, same result) with work arrays, for the hot path.
 
-    Evaluate the Mamdani FLC for one coordinate (exact centroid).
-
-    Parameters
-    ----------
-    e : float
-        Error ``q_d - q`` [rad].
-    edot : float
-        Error rate ``qd_d - qd`` [rad/s].
-    e_mf, edot_mf, u_mf : numpy.ndarray, shape (5, 4)
-        Trapezoids ``[a, b, c, d]`` of the error, error-rate and output terms on
-        the normalised universe [-1, 1]; ``a < b`` unless ``a == b == -1`` and
-        ``c < d`` unless ``c == d == 1`` (memberships continuous inside (-1, 1));
-        the input sets must cover [-1, 1].
-    rules : numpy.ndarray of int, shape (5, 5)
-        ``rules[i, j]`` = output term of "edot is term i AND e is term j".
-    k_e : float
-        Error gain [1/rad].
-    k_edot : float
-        Error-rate gain [s/rad].
-    k_u : float
-        Output gain [rad/s^2].
-
-    Returns
-    -------
-    float
-        Acceleration command ``qdd_f`` [rad/s^2]; NaN if an input is NaN.
+    ``fws`` (≥ 235 floats) and ``iws`` (≥ 26 ints) are scratch; on return ``iws[20]``
+    holds the regime, an integer constant on each smooth piece of the output (it records
+    the choice of every min and max of the inference).
     """
     x = k_e * e
     v = k_edot * edot
