@@ -71,7 +71,7 @@ def test_builtin_scenarios_load_in_si_units():
     s = load_scenario("sine")
     assert s.path["incline"] == pytest.approx(math.pi / 4) and s.path["n_waves"] == 2
     h = load_scenario("helix")
-    assert (h.path["radius_start"], h.path["radius_end"], h.path["turns"]) == (0.02, 0.05, 3.0)
+    assert (h.path["radius_start"], h.path["radius_end"], h.path["turns"]) == (0.0, 0.05, 3.0)
     for name in builtin_scenarios():
         assert load_scenario(name).name == name
 

@@ -328,11 +328,12 @@ def test_exact_model_tracking_sub_millimetre_after_1s(tracks, name):
     m = {c: tracks[name][c].tracking_metrics() for c in ("pid", "smc", "flc")}
     # SMC: sub-millimetre everywhere after the first second
     assert m["smc"]["max_error_after_1s_mm"] < 1.0
-    # PID: sub-millimetre RMS after 1 s on every path; the maximum after 1 s is the second
-    # hump of its linear transient (30 % overshoot loop, see the test above): 0.93 mm
-    # (circle), 0.57 mm (sine) and 1.09 mm (helix, at t = 1.58 s) with the scenarios' data
+    # PID: sub-millimetre after 1 s on every path; the maximum after 1 s is the second hump
+    # of its linear transient (30 % overshoot loop, see the test above), from the robot
+    # starting at rest on a moving path: 0.93 mm (circle), 0.57 mm (sine), 0.32 mm (helix,
+    # which starts at its apex, slowly) with the scenarios' data
     assert m["pid"]["rms_error_after_1s_mm"] < 1.0
-    assert m["pid"]["max_error_after_1s_mm"] < (1.2 if name == "helix" else 1.0)
+    assert m["pid"]["max_error_after_1s_mm"] < 1.0
     # both settle on the path: the transient has died out by the end
     assert m["pid"]["final_error_mm"] < 0.01 and m["smc"]["final_error_mm"] < 0.01
     # FLC has no feed-forward of q̈_d: it lags (reported, only required finite)

@@ -37,13 +37,13 @@ def model_summary(robot) -> str:
     else:
         q = np.tile(np.deg2rad([80.0, 90.0]), robot.n_sections)
         label = "q = [80°, 90°] per section"
-    np.set_printoptions(precision=6, suppress=False, linewidth=110)
-    lines.append(f"at {label}:")
-    lines.append("M(q) [kg·m²] =")
-    lines.append(str(robot.mass_matrix(q)))
-    lines.append(f"G(q) [N·m] (gravity + elastic) = {robot.gravity(q)}")
-    lines.append(f"  elastic part = {robot.elastic(q)}")
-    lines.append(f"section tips [m] =\n{robot.section_tips(q)}")
+    with np.printoptions(precision=6, suppress=False, linewidth=110):
+        lines.append(f"at {label}:")
+        lines.append("M(q) [kg·m²] =")
+        lines.append(str(robot.mass_matrix(q)))
+        lines.append(f"G(q) [N·m] (gravity + elastic) = {robot.gravity(q)}")
+        lines.append(f"  elastic part = {robot.elastic(q)}")
+        lines.append(f"section tips [m] =\n{robot.section_tips(q)}")
     return "\n".join(lines)
 
 

@@ -23,6 +23,8 @@ from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "Material",
     "RobotParams",
@@ -35,7 +37,7 @@ __all__ = [
 
 
 def _check_positive(owner: str, name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = isinstance(value, int | float) and math.isfinite(value)
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
     ok = ok and (value >= 0 if allow_zero else value > 0)
     if not ok:
         rng = "[0, inf)" if allow_zero else "(0, inf)"
@@ -210,15 +212,32 @@ class RobotParams:
         for i, s in enumerate(secs):
             if not isinstance(s, Section):
                 raise ValueError(f"RobotParams.sections[{i}] must be a Section, got {s!r}")
-        g = tuple(float(v) for v in self.gravity)
+        try:
+            g = tuple(float(v) for v in self.gravity)
+        except (TypeError, ValueError):
+            g = ()
         if len(g) != 3 or not all(math.isfinite(v) for v in g):
             raise ValueError(
                 f"RobotParams.gravity = {self.gravity!r} is invalid: allowed is 3 finite values"
+                " (m/s²)"
             )
         object.__setattr__(self, "gravity", g)
+        if not isinstance(self.cables_in_gravity, bool):
+            raise ValueError(
+                f"RobotParams.cables_in_gravity = {self.cables_in_gravity!r} is invalid: "
+                "allowed are true, false"
+            )
         d = self.damping
-        if isinstance(d, Sequence):
-            d = tuple(float(v) for v in d)
+        if isinstance(d, np.ndarray):
+            d = tuple(d.tolist()) if d.ndim else float(d)
+        if isinstance(d, Sequence) and not isinstance(d, str):
+            try:
+                d = tuple(float(v) for v in d)
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"RobotParams.damping = {self.damping!r} is invalid: allowed is a number or "
+                    f"2N = {2 * len(secs)} numbers >= 0 (N·m·s/rad)"
+                ) from None
             if len(d) != 2 * len(secs):
                 raise ValueError(
                     f"RobotParams.damping has {len(d)} values: allowed is 1 or 2N = {2 * len(secs)}"
@@ -354,6 +373,8 @@ def robot_to_dict(p: RobotParams) -> dict[str, Any]:
 
 
 def _take(d: Mapping[str, Any], keys: Mapping[str, str], where: str, extra: set[str]) -> dict:
+    if not isinstance(d, Mapping):
+        raise ValueError(f"{where} = {d!r} is invalid: allowed is a table of keys")
     unknown = set(d) - set(keys.values()) - extra
     if unknown:
         raise ValueError(
@@ -367,6 +388,10 @@ def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
     """Inverse of :func:`robot_to_dict`; unknown or missing keys raise ValueError."""
     top = _take(d, _ROBOT_KEYS, "robot", {"sections"})
     if "gravity" in top:
+        if not isinstance(top["gravity"], list):
+            raise ValueError(
+                f"robot: gravity_m_s2 = {top['gravity']!r} is invalid: allowed is 3 numbers"
+            )
         top["gravity"] = tuple(top["gravity"])
     if isinstance(top.get("damping"), list):
         top["damping"] = tuple(top["damping"])
@@ -416,6 +441,9 @@ def write_atomic(path: Path, data: bytes) -> None:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; results are ordinary files
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

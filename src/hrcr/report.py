@@ -139,7 +139,10 @@ def reproduce(
     tick = progress or (lambda label: None)
 
     def scaled(sc: Scenario) -> Scenario:
-        return sc if t_scale == 1.0 else sc.with_duration(round(sc.t_final * t_scale, 6))
+        if t_scale == 1.0:
+            return sc
+        step = 0.01  # a multiple of every controller's default dt
+        return sc.with_duration(max(step, round(sc.t_final * t_scale / step) * step))
 
     # --- step study + model validation ---------------------------------------------
     step_sc = scaled(load_scenario("step"))
@@ -187,6 +190,7 @@ def reproduce(
                      "Manipulator (Table 3 robot, ERRATA choices)",
         },
         "step": summary_step,
+        "controllers": {name: res.meta["controller"] for name, res in step_res.items()},
         "pid_linear_theory": pid_linear_theory(),
         "tracking": track,
         "paper_values": {
@@ -226,14 +230,17 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
             for r in table4_rows(step)]
     rep.table(["controller", "θ1 metric", "ours", "paper (Table 4)"], rows)
     lt = summary["pid_linear_theory"]
+    pid1 = step.get("pid", {}).get("theta1", {})
     rep.p(
         "PID: with inverse dynamics and the plant's own model the loop is exactly linear, "
         "ë + K_d ė + K_p e + K_i ∫e = 0, whatever the robot; for K_p, K_d, K_i = 16, 8.5, 17 "
         f"linear theory gives {lt['overshoot_pct']:.1f} % overshoot, {lt['rise_time_s']:.2f} s "
         f"rise, {lt['settling_time_2pct_s']:.2f} s (2 %) and {lt['settling_time_5pct_s']:.2f} s "
-        "(5 %) settling. Our simulation matches it; Table 4's 28.4 % and 0.45 s cannot be "
-        "reached by this law with these gains, and only its settling time (2.85 s) agrees, "
-        "under a 5 % band. The paper's simulation must differ in something it does not state."
+        f"(5 %) settling; our simulation gives {_f(pid1.get('overshoot_pct'))} %, "
+        f"{_f(pid1.get('rise_time_s'))} s and {_f(pid1.get('settling_time_5pct_s'))} s (5 %). "
+        "Table 4's 28.4 % and 0.45 s cannot be reached by this law with these gains, and "
+        "only its settling time (2.85 s) agrees, under a 5 % band. The paper's simulation "
+        "must differ in something it does not state."
     )
     rep.p(
         "FLC: the paper's membership functions (Fig. 6) are lost. Ours are triangular sets on "
@@ -243,13 +250,21 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
         "settling time agrees with a 5 % band and its FLC's with a 2 % band: Table 4 does "
         "not say which band it used."
     )
-    rep.p(
-        "SMC (λ = 3, μ = 9, δ(0) = 0.1 rad/s): once on the sliding surface the error decays as "
-        "e^(−λt), so the 10–90 % rise time cannot be much below ln 9 / λ ≈ 0.73 s plus the "
-        "reaching phase; we get about 1.0 s against the paper's 0.59 s. Our 5 % settling "
-        "time is close to the paper's 1.40 s; δ(0) is not given in the paper and barely "
-        "changes these figures."
-    )
+    smc = summary.get("controllers", {}).get("smc")
+    if smc and "smc" in step:
+        lam, mu, d0 = smc["lambda"][0], smc["mu"][0], smc["delta0"][0]
+        m = step["smc"]["theta1"]
+        rep.p(
+            f"SMC (λ = {lam:g}, μ = {mu:g}, δ(0) = {d0:g} rad/s): once on the sliding surface "
+            f"the error decays as e^(−λt), so the 10–90 % rise time cannot be much below "
+            f"ln 9 / λ = {np.log(9) / lam:.2f} s plus the reaching phase; we get "
+            f"{_f(m['rise_time_s'])} s against the paper's "
+            f"{paper_values.TABLE4['smc']['rise_time_s']:g} s, and a 5 % settling time of "
+            f"{_f(m['settling_time_5pct_s'])} s against "
+            f"{paper_values.TABLE4['smc']['settling_time_s']:g} s. δ(0) is not given in the "
+            "paper; between 0.01 and 1 rad/s it changes these figures by a few hundredths of "
+            "a second."
+        )
     if all(c in step for c in ("pid", "flc", "smc")):
         s5 = {c: step[c]["theta1"]["settling_time_5pct_s"] for c in ("pid", "flc", "smc")}
         s2 = {c: step[c]["theta1"]["settling_time_2pct_s"] for c in ("pid", "flc", "smc")}
@@ -308,9 +323,11 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
     rep.h(1, "Trajectory tracking (§7.2, Figs. 14–19)")
     rep.p("Paths (the paper omits centres and sizes; our choices are in the scenario files): "
           "a 50 mm circle in the x–z plane in 6 s; two waves of a sinusoid inclined 45° in "
-          "the x–z plane (100 mm, ±10 mm, 10 s); a conical helix (3 turns, 20→50 mm, "
-          "100 mm rise, 12 s). References come from minimum-norm differential IK "
-          "(pseudo-inverse, eq. 12); the robot starts at rest on the path's first point.")
+          "the x–z plane (100 mm, ±10 mm, 10 s); a conical helix from its apex (3 turns, "
+          "0→50 mm, 100 mm rise, 12 s). References: each sample solved by minimum-norm "
+          "(pseudo-inverse, eq. 12) Newton steps from the previous one, splined so that q̇_d, "
+          "q̈_d are exact derivatives (they satisfy eq. 11 and 13 with the path's velocity "
+          "and acceleration); the robot starts at rest on the path's first point.")
     rows = []
     for name, per in summary["tracking"].items():
         for ctrl, m in per.items():

@@ -51,7 +51,7 @@ _ROBOT = {"preset": "text", "n_sections": "int", "file": "text"}
 _STEP = {"q0": "rad", "q_target": "rad"}
 _PATH = {
     # shared
-    "duration": "s", "center": "m", "plane": "text", "ramp": "s",
+    "duration": "s", "center": "m",
     # circle
     "diameter": "m",
     # sine (eq. 39-40)
@@ -61,7 +61,7 @@ _PATH = {
     # csv
     "file": "text",
     # redundancy resolution / initial condition
-    "q_guess": "rad", "branch": "text",
+    "q_guess": "rad",
 }
 _REQUIRED = {
     "step": {"step": {"q0", "q_target"}},

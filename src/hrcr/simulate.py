@@ -319,11 +319,11 @@ class Result:
         """End-tip positions, (T, 3) m."""
         return self.tips[:, -1, :]
 
-    def metrics(self, **kwargs) -> dict:
+    def metrics(self) -> dict:
         """Step metrics per coordinate (:func:`hrcr.metrics.step_metrics`)."""
         from .metrics import result_step_metrics
 
-        return result_step_metrics(self, **kwargs)
+        return result_step_metrics(self)
 
     def plot(self, ax=None):
         """Plot q and q_d over time (matplotlib); returns the figure."""
@@ -556,9 +556,15 @@ def simulate(
         )
         if status:
             t_fail = kfail * dt
-            coord = names[jfail] if jfail < n else controller.state_names[0]
+            states = [f"{s}_{c}" for s in controller.state_names for c in names]
+            if status == 3:
+                coord = "mass matrix"
+                where = ""
+            else:
+                coord = names[jfail] if jfail < n else states[jfail - n]
+                where = f" in {coord}"
             raise DivergenceError(
-                f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]} in {coord}"
+                f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]}{where}"
                 f" (controller {controller.name})",
                 t_fail,
                 coord,
@@ -603,8 +609,14 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lo, hi, same, t_final, 
     def f(t, y):
         rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
         out, _, ok = _rhs(controller.kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, lo, hi)
-        if not ok or not np.all(np.isfinite(out)):
-            raise DivergenceError(f"simulation diverged at t = {t:.6g} s", t, "all")
+        if not ok:
+            raise DivergenceError(f"simulation diverged at t = {t:.6g} s: "
+                                  f"{_STATUS[3]}", t, "mass matrix")
+        bad = ~np.isfinite(out)
+        if np.any(bad):
+            j = int(np.argmax(bad)) % n
+            raise DivergenceError(f"simulation diverged at t = {t:.6g} s: "
+                                  f"{_STATUS[1]} in {names[j]}", t, names[j])
         return out
 
     t_eval = np.linspace(0.0, t_final, int(round(t_final / dt_out)) + 1)

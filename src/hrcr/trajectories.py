@@ -369,6 +369,8 @@ def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: fl
         J = robot.tip_jacobian(q)[:, cols]
         step = damped_pinv_solve(J, r, 1e-9)
         q[cols] += step
+    else:
+        err = float(np.linalg.norm(target - robot.tip(q)))
     return q, err
 
 

@@ -113,8 +113,9 @@ def cable_kernel() -> tuple[sp.Expr, list[sp.Expr], list[sp.Expr]]:
 _f = sp.symbols("f1:7", real=True)
 #: powers of σ = s/l and of 1/θ in f_i = l·σ^a·X(σθ) = l·P_i(σθ)/θ^k (X = F, G, F', ...)
 _BASIS = (("f0", 1, 1), ("g0", 1, 1), ("f1", 2, 2), ("g1", 2, 2), ("f2", 3, 3), ("g2", 3, 3))
-MOMENT_RADIUS = 2.0  # |θ| below which the integrals use their Taylor series
-MOMENT_ORDER = 34  # series terms (θ**0 … θ**33): truncation < 1e-24 at |θ| = 2
+MOMENT_RADIUS = 1.5  # |θ| below which the integrals use their Taylor series
+MOMENT_ORDER = 26  # series terms (θ**0 … θ**25): truncation < 1e-16 relative at |θ| = 1.5;
+# the closed forms are accurate to ~1e-14 relative from there on
 
 
 def bending_frame_vectors() -> dict[str, sp.Matrix]:

@@ -14,6 +14,15 @@ Coriolis matrix C = m JᵀJ̇ (so Ṁ − 2C = m(J̇ᵀJ − JᵀJ̇) is skew), 
 from the derived kernels composed in :mod:`hrcr.kinematics`. Gravity (eq. 22–23) is
 G = −Σ m_g Jᵀg and elasticity (eq. 24) adds k_i θ_i. Nothing here is typed from the
 paper's velocity equations (15–17, which contain typos).
+
+Two evaluators of the same model:
+
+* :func:`eval_fast_ws` — M, h = V q̇, G and the potential energy from per-section
+  moments with exact arc-length integrals (used by the simulator and by the robot's
+  ``mass_matrix``, ``coriolis``, ``gravity``, ``forward_dynamics``);
+* :func:`eval_model_ws` — point by point at Gauss–Legendre nodes (``quadrature_nodes``),
+  which also yields the full Coriolis matrix C (``coriolis_matrix``). The tests check
+  the two against each other to machine precision.
 """
 
 from __future__ import annotations
@@ -169,18 +178,10 @@ def make_workspace(n):
 
 
 @njit(cache=True)
-def eval_model(q, qd, A, M, h, G, C, want_C):
-    """Fill M (n, n), h = C(q, q̇)q̇ (n,), G = ∂PE/∂q (n,) and, if ``want_C``, C (n, n).
-
-    Returns the gravitational + elastic potential energy (J).
-    ``A`` is a :class:`ModelArrays`.
-    """
-    return eval_model_ws(q, qd, A, M, h, G, C, want_C, make_workspace(q.shape[0]))
-
-
-@njit(cache=True)
 def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
-    """:func:`eval_model` with preallocated work arrays ``ws`` (:func:`make_workspace`)."""
+    """Fill M (n, n), h = C(q, q̇)q̇ (n,), G = ∂PE/∂q (n,) and, if ``want_C``, the
+    Christoffel Coriolis matrix C (n, n), point by point; returns the potential energy
+    (J). ``A`` is a :class:`ModelArrays`, ``ws`` from :func:`make_workspace`."""
     n = q.shape[0]
     N = n // 2
     L = A.length
@@ -191,7 +192,7 @@ def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
             M[r, c] = 0.0
             if want_C:
                 C[r, c] = 0.0
-    Rp, Pp, Om, Vp, u, w, ud, wd, J, Jd, x, scratch, Jc, Jcd, out, _ = ws
+    Rp, Pp, Om, Vp, u, w, ud, wd, J, Jd, x, scratch, _, _, out, _ = ws
     chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd)
     g = A.gravity
     pe = 0.0
@@ -209,11 +210,11 @@ def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
                 pe -= mg * (g[0] * x[0] + g[1] * x[1] + g[2] * x[2])
                 for c in range(ncols):
                     G[c] -= mg * (J[0, c] * g[0] + J[1, c] * g[1] + J[2, c] * g[2])
-    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, Jc, Jcd, out)
+    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out)
 
 
 @njit(cache=True)
-def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, Jc, Jcd, out):
+def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out):
     """Cables part 2 (eq. 19), the constant rotational terms, elasticity (eq. 24); makes M
     symmetric from its upper triangle. Returns the elastic potential energy.
 
@@ -299,7 +300,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     n = q.shape[0]
     N = n // 2
     L = A.length
-    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, Jc, Jcd, out, Cdummy, K, Kg, I = ws
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I = ws
     for r in range(n):
         h[r] = 0.0
         G[r] = 0.0
@@ -518,21 +519,13 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
         for a in range(3):
             for b in range(3):
                 R[a, b] = Rn[a, b]
-    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, False, Jc, Jcd, out)
-
-
-@njit(cache=True)
-def cho_solve_inplace(M, b):
-    """Solve M x = b for symmetric positive definite M (Cholesky); b is overwritten by x.
-
-    Returns False when M is not positive definite (b is then left unspecified).
-    """
-    return cho_solve_ws(M, b, np.empty(M.shape))
+    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, False, out)
 
 
 @njit(cache=True)
 def cho_solve_ws(M, b, Lc):
-    """:func:`cho_solve_inplace` with a preallocated (n, n) factor array ``Lc``."""
+    """Solve M x = b for symmetric positive definite M (Cholesky, factor in ``Lc``); b is
+    overwritten by x. Returns False when M is not positive definite."""
     n = M.shape[0]
     for j in range(n):
         s = M[j, j]
