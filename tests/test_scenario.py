@@ -191,3 +191,11 @@ def test_not_toml_and_missing_files(tmp_path):
         load_scenario(tmp_path / "nope.toml")
     with pytest.raises(ValueError, match="unknown: built-in are"):
         load_scenario("no_such_study")
+
+
+def test_builtin_name_wins_over_a_folder_of_that_name(tmp_path, monkeypatch):
+    """A folder called "circle" in the working directory (e.g. an output folder) must not
+    shadow the built-in scenario."""
+    (tmp_path / "circle").mkdir()
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("circle").kind == "circle"

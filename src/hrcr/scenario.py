@@ -252,8 +252,8 @@ def builtin_scenarios() -> list[str]:
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load a built-in scenario by name (``step``, ``circle``, …) or a TOML file."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
-        if not p.exists():
+    if p.suffix == ".toml" or p.is_file():
+        if not p.is_file():
             raise ValueError(f"scenario file {str(p)!r} does not exist")
         with open(p, "rb") as fh:
             try:
