@@ -255,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.cold and not misses:
         ci, cb, cr = cold_compile()
         print(f"cold start, empty cache (subprocess): import {ci:.2f} s, build N=2 + first "
-              f"forward_dynamics {cb:.2f} s (compilation; target <= 10 s), first call of the "
+              f"forward_dynamics {cb:.2f} s (compilation), first call of the "
               f"rest of the API {cr:.2f} s")
 
     # --- one call --------------------------------------------------------------------------
@@ -290,16 +290,15 @@ def main(argv: list[str] | None = None) -> int:
     print("\n== forward_dynamics, paper robot (N = 2)")
     print(f"{'':34s}{'hrcr':>12s}{'numpy baseline':>16s}{'ratio':>9s}")
     print(f"{'one call, µs':34s}{one_api * 1e6:12.2f}{one_base * 1e6:16.1f}"
-          f"{one_base / one_api:9.0f}x   (target <= 10 µs)")
+          f"{one_base / one_api:9.0f}x")
     print(f"{'  compiled kernel alone, µs':34s}{one_kernel * 1e6:12.2f}")
     print(f"{'  fastest repeat: call / kernel':34s}{one_api_min * 1e6:12.2f}"
           f"{one_kernel_min * 1e6:16.2f}")
     print(f"{f'batch of {B}, µs per config':34s}{batch_api * 1e6:12.2f}{batch_base * 1e6:16.1f}"
-          f"{batch_base / batch_api:9.0f}x   (target <= 2 µs, one thread)")
+          f"{batch_base / batch_api:9.0f}x   (one thread)")
     print(f"{'  fastest repeat, µs per config':34s}{batch_api_min * 1e6:12.2f}")
     print("(medians; on a loaded machine compare the fastest repeats: `uptime` load "
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
-    print("parallel batch path: none in hrcr (batch_forward is a serial loop; one core used)")
     print(f"baseline vs hrcr: M max rel. error {errM:.1e}; q̈ rel. error median "
           f"{np.median(err):.1e}, max {err[bent].max():.1e} for |θ_i| > 0.3 "
           f"({bent.sum()} configs), max {err.max():.1e} over all")
