@@ -137,6 +137,10 @@ class AnimationFigure:
                           " [deg]", fontsize=8)
             if len(idx) > 1:
                 ax.legend(fontsize=7, ncol=len(idx), loc="best", frameon=False)
+            vals = np.rad2deg(np.concatenate([result.q[:, idx], result.q_ref[:, idx]]))
+            lo, hi = float(vals.min()), float(vals.max())
+            if hi - lo < 1e-6:  # a constant coordinate: show ±1° around it, not round-off
+                ax.set_ylim(0.5 * (lo + hi) - 1.0, 0.5 * (lo + hi) + 1.0)
             tax.append(ax)
         ax = fig.add_subplot(gs[nrow - 1, 1], sharex=tax[0] if tax else None)
         ax.plot(result.t, err, color="k", lw=1.0)

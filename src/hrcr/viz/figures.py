@@ -88,6 +88,11 @@ def response_figure(results: dict, title: str = "", order=("theta1", "theta2", "
         ax.set_xlabel("t [s]")
         ax.set_ylabel(f"{coord_label(name)} [deg]")
         ax.grid(alpha=0.3)
+        vals = np.rad2deg(np.concatenate([r.q[:, j] for r in results.values()]
+                                         + [first.q_ref[:, j]]))
+        if float(vals.max() - vals.min()) < 1e-6:  # constant: ±1°, not round-off noise
+            mid = 0.5 * float(vals.max() + vals.min())
+            ax.set_ylim(mid - 1.0, mid + 1.0)
     for ax in axes.ravel()[len(names):]:
         ax.set_visible(False)
     axes[0, 0].legend(fontsize=8)
