@@ -184,12 +184,15 @@ def interpolate_result(result, times: np.ndarray, attr: str = "q") -> np.ndarray
 
 
 def desired_tip_path(robot, result) -> np.ndarray:
-    """The desired end-tip positions tip(q_d(t)), (T, 3) m."""
+    """The desired end-tip positions, (T, 3) m: the task-space path p_d(t) of a trajectory
+    run (``result.tip_ref``, as in the CLI and the report), else tip(q_d(t))."""
+    if getattr(result, "tip_ref", None) is not None:
+        return result.tip_ref
     return robot.tip(result.q_ref)
 
 
 def tip_error_mm(robot, result) -> np.ndarray:
-    """|tip − tip(q_d)| over time, (T,) mm."""
+    """|tip − desired tip| over time (:func:`desired_tip_path`), (T,) mm."""
     return 1e3 * np.linalg.norm(result.tips[:, -1] - desired_tip_path(robot, result), axis=-1)
 
 
@@ -201,7 +204,8 @@ def coordinate_panels(coordinates: list[str]) -> list[list[int]]:
 
 
 def up_axis(robot) -> int:
-    """Index (0, 1, 2) of the world axis opposite to gravity (z when there is none)."""
+    """Index (0, 1, 2) of the world axis along which gravity acts (z when there is none);
+    the views put this axis vertical."""
     g = np.asarray(robot.params.gravity, dtype=np.float64)
     if not np.any(g):
         return 2
