@@ -120,6 +120,7 @@ def robot_params(n_sections=2, preset="paper", length=0.5, cable_distance=0.02,
 
 _ROBOTS: OrderedDict[RobotParams, ContinuumRobot] = OrderedDict()
 _LOCK = threading.Lock()
+_MPL_LOCK = threading.Lock()  # pyplot is not thread-safe; separate from the run lock
 
 
 def robot_for(params: RobotParams) -> ContinuumRobot:
@@ -411,7 +412,7 @@ def figures_zip(run_: Run) -> bytes:
     res, name = run_.result, run_.controller
     label = F.LABELS.get(name, name)
     buf = io.BytesIO()
-    with _LOCK, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+    with _MPL_LOCK, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for fname, fig in (
             ("responses.png", F.response_figure({name: res}, f"{run_.scenario.name}: {label}")),
             ("errors.png", F.error_figure(res, f"{run_.scenario.name}: {label} errors")),

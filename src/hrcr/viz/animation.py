@@ -297,10 +297,14 @@ def _write_gif(anim: AnimationFigure, path: Path, fps: float, bar, on_frame) -> 
                 on_frame(k, anim.n_frames)
             yield img
 
+    # GIF delays are whole centiseconds: spread the rounding so the clip keeps its fps
+    edges = np.round(np.arange(anim.n_frames + 1) * 100.0 / float(fps)) * 10.0
+    durations = [max(int(d), 10) for d in np.diff(edges)]
     it = frames()
     first = next(it)
     first.save(path, format="GIF", save_all=True, append_images=it,
-               duration=round(1000.0 / float(fps)), loop=0, optimize=False, disposal=1)
+               duration=durations if len(durations) > 1 else durations[0], loop=0,
+               optimize=False, disposal=1)
 
 
 def robot_for_result(result, tol: float = 1e-6):

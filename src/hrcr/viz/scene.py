@@ -395,10 +395,12 @@ def scene_layout(robot, centre: np.ndarray, half: float, *, uirevision: str = "r
     """A fixed cube scene around ``centre`` with the camera up opposite to gravity, and
     a colour legend of the sections."""
     up = up_axis(robot)
+    g = np.asarray(robot.params.gravity, dtype=np.float64)
+    sign = -1.0 if g[up] > 0 else 1.0  # "up" is opposite to gravity
     upv = {"x": 0.0, "y": 0.0, "z": 0.0}
-    upv["xyz"[up]] = 1.0
+    upv["xyz"[up]] = sign
     eye = {"x": 1.5 * zoom, "y": 1.5 * zoom, "z": 1.5 * zoom}
-    eye["xyz"[up]] = 0.6 * zoom
+    eye["xyz"[up]] = 0.6 * zoom * sign
     axes = {}
     for k, name in enumerate("xyz"):
         axes[f"{name}axis"] = {"range": [float(centre[k] - half), float(centre[k] + half)],
