@@ -17,8 +17,8 @@ Prints, for the paper robot (N = 2):
   vectorised over the batch, its agreement with hrcr and the speed ratios;
 * model build time for N = 2 and N = 10 and the cost per evaluation for N = 1…10.
 
-Targets of the issue on its 2-core machine: ≤ 10 µs for one call, ≤ 2 µs per configuration
-in a batch on one thread, ≤ 10 s to build N = 2 cold, cost growing no faster than N³.
+The issue asks for the figures and the ratios; it sets no absolute targets. Batches of
+≥ 256 configurations run on all of numba's threads (``numba.get_num_threads()``).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 _T0 = time.perf_counter()
@@ -295,7 +296,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{'  fastest repeat: call / kernel':34s}{one_api_min * 1e6:12.2f}"
           f"{one_kernel_min * 1e6:16.2f}")
     print(f"{f'batch of {B}, µs per config':34s}{batch_api * 1e6:12.2f}{batch_base * 1e6:16.1f}"
-          f"{batch_base / batch_api:9.0f}x   (one thread)")
+          f"{batch_base / batch_api:9.0f}x   ({numba.get_num_threads()} threads)")
     print(f"{'  fastest repeat, µs per config':34s}{batch_api_min * 1e6:12.2f}")
     print("(medians; on a loaded machine compare the fastest repeats: `uptime` load "
           f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")

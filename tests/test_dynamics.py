@@ -640,3 +640,17 @@ def test_bad_qd_tau_shape(robot, n_sections):
         robot.forward_dynamics(q, nan, q)
     with pytest.raises(ValueError, match="non-finite"):
         robot.mass_matrix(nan)
+
+
+def test_large_batches_run_in_parallel_with_the_same_result(rng):
+    """Batches of ≥ PARALLEL_MIN_BATCH configurations go through the threaded path; it
+    returns exactly what the one-at-a-time path returns."""
+    from hrcr.robot import PARALLEL_MIN_BATCH
+
+    r = hrcr.ContinuumRobot.paper(3)
+    Q = rng.uniform(-2.0, 2.0, size=(PARALLEL_MIN_BATCH + 7, 6))
+    QD = rng.normal(size=Q.shape)
+    TAU = rng.normal(size=Q.shape)
+    big = r.forward_dynamics(Q, QD, TAU)
+    small = np.array([r.forward_dynamics(q, qd, t) for q, qd, t in zip(Q, QD, TAU, strict=True)])
+    np.testing.assert_array_equal(big, small)

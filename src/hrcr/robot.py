@@ -13,13 +13,23 @@ array([[0. , 0. , 0.5],
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from . import kinematics as kin
-from .dynamics.model import ModelArrays, batch_forward, batch_terms, pack
+from .dynamics.model import (
+    ModelArrays,
+    batch_forward,
+    batch_forward_parallel,
+    batch_terms,
+    pack,
+)
 from .params import RobotParams, paper, paper_consistent
 
 __all__ = ["ContinuumRobot"]
+
+#: batches at least this large run ``forward_dynamics`` on all of numba's threads
+PARALLEL_MIN_BATCH = 256
 
 
 class ContinuumRobot:
@@ -207,6 +217,11 @@ class ContinuumRobot:
         full = shape + (self.n_q,)
         QD = kin.as_batch(np.broadcast_to(qd, full), self.n_q, "qd")[0]
         TAU = kin.as_batch(np.broadcast_to(tau, full), self.n_q, "tau")[0]
+        if Q.shape[0] >= PARALLEL_MIN_BATCH and numba.get_num_threads() > 1:
+            out, bad = batch_forward_parallel(Q, QD, TAU, self.arrays, numba.get_num_threads())
+            if bad >= 0:
+                raise ValueError(f"mass matrix is not positive definite at batch index {bad}")
+            return out.reshape(full)
         return batch_forward(Q, QD, TAU, self.arrays).reshape(full)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:

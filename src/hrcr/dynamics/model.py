@@ -30,7 +30,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..kinematics import chain, chain_buffers, point
 from ..params import RobotParams
@@ -598,3 +598,29 @@ def batch_forward(Q, QD, TAU, A):
         if not ok:
             raise ValueError("mass matrix is not positive definite")
     return out
+
+
+@njit(cache=True, parallel=True)
+def batch_forward_parallel(Q, QD, TAU, A, n_chunks):
+    """:func:`batch_forward` over ``n_chunks`` threads (one work space per chunk).
+
+    Returns (q̈ (B, n), index of the first configuration whose M is not SPD, or −1).
+    """
+    B, n = Q.shape
+    out = np.empty((B, n))
+    bad = np.full(n_chunks, -1, dtype=np.int64)
+    size = (B + n_chunks - 1) // n_chunks
+    for c in prange(n_chunks):
+        M = np.empty((n, n))
+        h = np.empty(n)
+        G = np.empty(n)
+        ws = make_fast_workspace(n)
+        for b in range(c * size, min(B, (c + 1) * size)):
+            if not forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws):
+                if bad[c] < 0:
+                    bad[c] = b
+    first = -1
+    for c in range(n_chunks):
+        if bad[c] >= 0 and (first < 0 or bad[c] < first):
+            first = bad[c]
+    return out, first
