@@ -47,3 +47,10 @@ def test_user_path_example_tracks(capsys):
     assert set(out) == {"pid", "smc"}
     # the waypoint path starts and ends at rest: with an exact model both track to < 1 µm
     assert all(np.isfinite(v["max_error_mm"]) and v["max_error_mm"] < 1e-3 for v in out.values())
+
+
+def test_five_sections_example_runs(capsys):
+    runpy.run_path(str(ROOT / "examples" / "five_sections.py"), run_name="__main__")
+    out = capsys.readouterr().out
+    err = float(out.split("largest joint error is ")[1].split("°")[0])
+    assert err < 0.01  # SMC with the exact model settles every one of the 10 coordinates
