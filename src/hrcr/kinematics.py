@@ -280,11 +280,12 @@ def as_batch(q: np.ndarray, n: int, name: str = "q") -> tuple[np.ndarray, tuple[
     arr = np.asarray(q, dtype=np.float64)
     if arr.ndim == 0 or arr.shape[-1] != n:
         raise ValueError(f"{name} has shape {arr.shape}: expected (..., {n})")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"{name} contains a non-finite value at index {tuple(bad)}")
     shape = arr.shape[:-1]
-    return np.ascontiguousarray(arr.reshape(-1, n)), shape
+    flat = arr.reshape(-1, n)
+    return (flat if flat.flags.c_contiguous else np.ascontiguousarray(flat)), shape
 
 
 def point_jacobians(

@@ -173,10 +173,7 @@ class ContinuumRobot:
     # --- dynamics -------------------------------------------------------------------
     def _terms(self, q, qd=None, want_C=False):
         Q, shape = kin.as_batch(q, self.n_q)
-        if qd is None:
-            QD = np.zeros_like(Q)
-        else:
-            QD = kin.as_batch(np.broadcast_to(qd, shape + (self.n_q,)), self.n_q, "qd")[0]
+        QD = np.zeros_like(Q) if qd is None else self._like(qd, shape + (self.n_q,), "qd")
         M, h, G, C, pe = batch_terms(Q, QD, self.arrays, want_C)
         return shape, M, h, G, C, pe
 
@@ -211,12 +208,19 @@ class ContinuumRobot:
         """Viscous damping torque D q̇, (..., 2N) N·m."""
         return np.asarray(qd, dtype=np.float64) * self.arrays.damping
 
+    def _like(self, x, full: tuple[int, ...], name: str) -> np.ndarray:
+        """x broadcast to ``full`` = (..., 2N), validated, as a (B, 2N) array."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != full:
+            x = np.broadcast_to(x, full)
+        return kin.as_batch(x, self.n_q, name)[0]
+
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
         Q, shape = kin.as_batch(q, self.n_q)
         full = shape + (self.n_q,)
-        QD = kin.as_batch(np.broadcast_to(qd, full), self.n_q, "qd")[0]
-        TAU = kin.as_batch(np.broadcast_to(tau, full), self.n_q, "tau")[0]
+        QD = self._like(qd, full, "qd")
+        TAU = self._like(tau, full, "tau")
         if Q.shape[0] >= PARALLEL_MIN_BATCH and numba.get_num_threads() > 1:
             out, bad = batch_forward_parallel(Q, QD, TAU, self.arrays, numba.get_num_threads())
             if bad >= 0:
@@ -228,15 +232,15 @@ class ContinuumRobot:
         """τ = M q̈ + V q̇ + G + D q̇, (..., 2N) N·m."""
         shape, M, h, G, _, _ = self._terms(q, qd)
         full = shape + (self.n_q,)
-        QDD = kin.as_batch(np.broadcast_to(qdd, full), self.n_q, "qdd")[0]
-        QD = kin.as_batch(np.broadcast_to(qd, full), self.n_q, "qd")[0]
+        QDD = self._like(qdd, full, "qdd")
+        QD = self._like(qd, full, "qd")
         tau = np.einsum("bij,bj->bi", M, QDD) + h + G + QD * self.arrays.damping
         return tau.reshape(full)
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """½ q̇ᵀ M q̇, (...,) J."""
         shape, M, *_ = self._terms(q)
-        QD = kin.as_batch(np.broadcast_to(qd, shape + (self.n_q,)), self.n_q, "qd")[0]
+        QD = self._like(qd, shape + (self.n_q,), "qd")
         return (0.5 * np.einsum("bi,bij,bj->b", QD, M, QD)).reshape(shape)
 
     def potential_energy(self, q: np.ndarray) -> np.ndarray:
