@@ -534,3 +534,17 @@ def test_backbone_bad_n(robot, n_sections):
     for n in (0, -3, 2.5):
         with pytest.raises(ValueError, match=r"n = .*allowed range is integers >= 1"):
             robot.backbone(np.zeros(2 * n_sections), n=n)
+
+
+def test_points_at_arc_length_match_the_backbone_and_tips():
+    """robot.points(q, i, s) at s = l_i is the section tip; at s = k·l/n the backbone."""
+    r = hrcr.ContinuumRobot.paper(3)
+    q = np.array([0.7, 0.3, 1.1, -0.4, 0.2, 2.0])
+    tips = r.points(q, [0, 1, 2], r.lengths)
+    np.testing.assert_allclose(tips, r.section_tips(q), atol=1e-15)
+    bb = r.backbone(q, 10)
+    np.testing.assert_allclose(r.points(q, 1, 0.5 * 3 / 10), bb[10 + 3][None], atol=1e-15)
+    with pytest.raises(ValueError, match="section"):
+        r.points(q, 3, 0.1)
+    with pytest.raises(ValueError, match="allowed range is \\[0, l_i\\]"):
+        r.points(q, 0, 0.6)

@@ -100,6 +100,21 @@ class ContinuumRobot:
         """Backbone points from base to tip, (..., N·n + 1, 3) m; joints appear once."""
         return kin.backbone_points(q, self._L, n)
 
+    def points(self, q: np.ndarray, section, s) -> np.ndarray:
+        """Backbone points at arc lengths ``s`` (m) of sections ``section`` (0-based),
+        (..., P, 3) m; ``section`` and ``s`` are scalars or (P,) arrays."""
+        sec = np.atleast_1d(np.asarray(section, dtype=np.int64))
+        arc = np.atleast_1d(np.asarray(s, dtype=np.float64))
+        sec, arc = np.broadcast_arrays(sec, arc)
+        if np.any((sec < 0) | (sec >= self.n_sections)):
+            raise ValueError(f"section = {sec.tolist()} is invalid: allowed range is "
+                             f"0..{self.n_sections - 1}")
+        L = self._L[sec]
+        if np.any(~np.isfinite(arc) | (arc < 0) | (arc > L * (1 + 1e-12))):
+            raise ValueError(f"s = {arc.tolist()} m is invalid: allowed range is [0, l_i]")
+        x, _, _ = kin.point_jacobians(q, self._L, sec.copy(), arc.copy(), jacobian=False)
+        return x
+
     def disk_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Disk centres (..., D, 3) m and orientations (..., D, 3, 3) for all D disks."""
         sec, arc = [], []
