@@ -91,10 +91,13 @@ class AnimationFigure:
         self.ax3 = ax3
         centre, half = S.scene_bounds(self.geom.backbone, self.desired, self.geom.rings[0],
                                       result.tips, np.zeros(3))
+        up = S.up_axis(robot)
+        down = float(robot.params.gravity[up]) > 0  # gravity along +axis: draw it pointing down
         for k, setlim in enumerate((ax3.set_xlim, ax3.set_ylim, ax3.set_zlim)):
-            setlim(centre[k] - half, centre[k] + half)
+            lo, hi = centre[k] - half, centre[k] + half
+            setlim((hi, lo) if (k == up and down) else (lo, hi))
         ax3.set_box_aspect((1, 1, 1))
-        ax3.view_init(elev=20, azim=-60, vertical_axis="xyz"[S.up_axis(robot)])
+        ax3.view_init(elev=20, azim=-60, vertical_axis="xyz"[up])
         ax3.set_xlabel("x0 [m]")
         ax3.set_ylabel("y0 [m]")
         ax3.set_zlabel("z0 [m]")
