@@ -277,6 +277,19 @@ def _emit_function(
     return "\n".join(lines)
 
 
+def _horner(coeffs: list, var: str, var2: str) -> str:
+    """Python text of Σ c_k var**k for a series of definite parity, as Horner in var2."""
+    nz = [k for k, c in enumerate(coeffs) if c != 0]
+    k0 = nz[0]
+    if any((k - k0) % 2 for k in nz):
+        raise ValueError("series without definite parity")
+    terms = [coeffs[k] for k in range(k0, len(coeffs), 2)]
+    text = repr(float(terms[-1]))
+    for t in reversed(terms[:-1]):
+        text = f"({float(t)!r} + {var2} * {text})"
+    return text + ("" if k0 == 0 else (f" * {var}" if k0 == 1 else f" * {var}**{k0}"))
+
+
 def generate() -> str:
     """Return the text of ``_generated.py``."""
     p, dp, ddp = point_kernel()
@@ -304,16 +317,7 @@ def generate() -> str:
     ]
     body = []
     for name in ("f0", "f1", "f2", "g0", "g1", "g2"):
-        c = coeffs[name]
-        nz = [(k, v) for k, v in enumerate(c) if v != 0]
-        step = 2
-        k0 = nz[0][0]
-        # Horner in x**2 starting at x**k0
-        terms = [c[k] for k in range(k0, SERIES_ORDER, step)]
-        horner = repr(float(terms[-1]))
-        for t in reversed(terms[:-1]):
-            horner = f"({float(t)!r} + x2 * {horner})"
-        pre = "" if k0 == 0 else (" * x" if k0 == 1 else f" * x**{k0}")
+        horner = _horner(coeffs[name], "x", "x2")
         cf = printer.doprint(closed[name]).replace("math.", "")
         body += [
             "@njit(cache=True, inline='always')",
@@ -321,7 +325,7 @@ def generate() -> str:
             f'    """{name}(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""',
             "    if abs(x) < SERIES_RADIUS:",
             "        x2 = x * x",
-            f"        return {horner}{pre}",
+            f"        return {horner}",
             f"    return {cf}",
             "",
             "",
@@ -331,14 +335,7 @@ def generate() -> str:
     sx, cx = sp.symbols("sx cx")
     series_lines, closed_lines = [], []
     for name in names:
-        c = coeffs[name]
-        k0 = next(k for k, v in enumerate(c) if v != 0)
-        terms = [c[k] for k in range(k0, SERIES_ORDER, 2)]
-        horner = repr(float(terms[-1]))
-        for t in reversed(terms[:-1]):
-            horner = f"({float(t)!r} + x2 * {horner})"
-        pre = "" if k0 == 0 else (" * x" if k0 == 1 else f" * x**{k0}")
-        series_lines.append(f"        {name.upper()} = {horner}{pre}")
+        series_lines.append(f"        {name.upper()} = {_horner(coeffs[name], 'x', 'x2')}")
         cf = closed[name].subs({sp.sin(_x): sx, sp.cos(_x): cx})
         closed_lines.append(f"        {name.upper()} = {printer.doprint(cf)}")
     body += [
@@ -421,16 +418,7 @@ def _emit_backbone_integrals(printer) -> str:
         "        t2 = theta * theta",
     ]
     for idx, coeffs in enumerate(series):
-        nz = [n for n, c in enumerate(coeffs) if c != 0]
-        k0 = nz[0]
-        if any((n - k0) % 2 for n in nz):
-            raise ValueError("series without definite parity")
-        terms = [coeffs[n] for n in range(k0, MOMENT_ORDER, 2)]
-        horner = repr(float(terms[-1]))
-        for t in reversed(terms[:-1]):
-            horner = f"({float(t)!r} + t2 * {horner})"
-        pre = "" if k0 == 0 else (" * theta" if k0 == 1 else f" * theta**{k0}")
-        lines.append(f"        out[{idx}] = {horner}{pre}")
+        lines.append(f"        out[{idx}] = {_horner(coeffs, 'theta', 't2')}")
     lines.append("        return")
     st, ct = sp.symbols("st ct")
     exprs = [sp.expand(e).subs({sp.sin(_theta): st, sp.cos(_theta): ct}) for e in closed]
