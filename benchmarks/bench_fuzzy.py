@@ -20,38 +20,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from numba import njit
 
 from hrcr.controllers.fuzzy_engine import (
-    E_TERMS,
-    EDOT_TERMS,
-    RULES,
-    U_TERMS,
     FuzzySets,
     flc_eval,
     flc_eval_many,
+    skfuzzy_reference,
 )
-
-
-def build_skfuzzy(sets: FuzzySets, dx: float = 1e-3):
-    """scikit-fuzzy ControlSystemSimulation with the same sets (physical units)."""
-    import skfuzzy
-    from skfuzzy import control as ctrl
-
-    grid = np.linspace(-1.0, 1.0, round(2.0 / dx) + 1)
-    e_var = ctrl.Antecedent(grid / sets.k_e, "e")
-    v_var = ctrl.Antecedent(grid / sets.k_edot, "edot")
-    u_var = ctrl.Consequent(grid * sets.k_u, "u", defuzzify_method="centroid")
-    for var, terms, mf, scale in (
-        (e_var, E_TERMS, sets.e_mf, 1.0 / sets.k_e),
-        (v_var, EDOT_TERMS, sets.edot_mf, 1.0 / sets.k_edot),
-        (u_var, U_TERMS, sets.u_mf, sets.k_u),
-    ):
-        for name, abcd in zip(terms, mf, strict=True):
-            var[name] = skfuzzy.trapmf(var.universe, abcd * scale)
-    rules = [
-        ctrl.Rule(v_var[EDOT_TERMS[i]] & e_var[E_TERMS[j]], u_var[U_TERMS[RULES[i, j]]])
-        for i in range(5)
-        for j in range(5)
-    ]
-    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), clip_to_bounds=True, cache=False)
 
 
 def main() -> None:
@@ -90,7 +63,7 @@ def main() -> None:
     # scikit-fuzzy, same process, same sets.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sim = build_skfuzzy(sets)
+        sim = skfuzzy_reference(sets)
         m = 100
         sim.input["e"] = es[0]
         sim.input["edot"] = vs[0]

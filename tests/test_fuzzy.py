@@ -16,6 +16,7 @@ from hrcr.controllers.fuzzy_engine import (
     flc_eval,
     flc_output,
     membership,
+    skfuzzy_reference,
 )
 from hrcr.controllers.fuzzy_tuning import (
     STUDY_STEPS_DEG,
@@ -93,26 +94,8 @@ def test_exact_centroid_against_fine_grid(sets: FuzzySets) -> None:
 
 def _skfuzzy_sim(sets: FuzzySets, dx: float = 1e-3):
     """Same sets on skfuzzy universes of step dx (normalised) in physical units."""
-    skfuzzy = pytest.importorskip("skfuzzy")
-    from skfuzzy import control as ctrl
-
-    grid = np.linspace(-1.0, 1.0, round(2.0 / dx) + 1)
-    e_var = ctrl.Antecedent(grid / sets.k_e, "e")
-    v_var = ctrl.Antecedent(grid / sets.k_edot, "edot")
-    u_var = ctrl.Consequent(grid * sets.k_u, "u", defuzzify_method="centroid")
-    for var, terms, mf, scale in (
-        (e_var, E_TERMS, sets.e_mf, 1.0 / sets.k_e),
-        (v_var, EDOT_TERMS, sets.edot_mf, 1.0 / sets.k_edot),
-        (u_var, U_TERMS, sets.u_mf, sets.k_u),
-    ):
-        for name, abcd in zip(terms, mf, strict=True):
-            var[name] = skfuzzy.trapmf(var.universe, abcd * scale)
-    rules = [
-        ctrl.Rule(v_var[EDOT_TERMS[i]] & e_var[E_TERMS[j]], u_var[U_TERMS[RULES[i, j]]])
-        for i in range(5)
-        for j in range(5)
-    ]
-    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), clip_to_bounds=True, cache=False)
+    pytest.importorskip("skfuzzy")
+    return skfuzzy_reference(sets, dx)
 
 
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")

@@ -46,6 +46,7 @@ __all__ = [
     "flc_output",
     "membership",
     "peaks_to_trapezoids",
+    "skfuzzy_reference",
 ]
 
 #: Linguistic terms of the error input ``e`` (columns of Table 1).
@@ -656,3 +657,35 @@ def membership(
         mu = np.where((xs < a) | (xs > d), 0.0, mu)
         out[k] = mu
     return out
+
+
+def skfuzzy_reference(sets: FuzzySets | None = None, dx: float = 1e-3):
+    """The same controller built with scikit-fuzzy, as an independent reference.
+
+    Returns a ``skfuzzy.control.ControlSystemSimulation`` with inputs ``e`` (rad) and
+    ``edot`` (rad/s) and output ``u`` (rad/s²), on universes of normalised step ``dx``.
+    Used by the tests and the benchmark; needs the ``test`` extra (scikit-fuzzy, networkx).
+    """
+    import skfuzzy
+    from skfuzzy import control as ctrl
+
+    if sets is None:
+        sets = FuzzySets.paper_tuned()
+    grid = np.linspace(-1.0, 1.0, round(2.0 / dx) + 1)
+    e_var = ctrl.Antecedent(grid / sets.k_e, "e")
+    v_var = ctrl.Antecedent(grid / sets.k_edot, "edot")
+    u_var = ctrl.Consequent(grid * sets.k_u, "u", defuzzify_method="centroid")
+    for var, terms, mf, scale in (
+        (e_var, E_TERMS, sets.e_mf, 1.0 / sets.k_e),
+        (v_var, EDOT_TERMS, sets.edot_mf, 1.0 / sets.k_edot),
+        (u_var, U_TERMS, sets.u_mf, sets.k_u),
+    ):
+        for name, abcd in zip(terms, mf, strict=True):
+            var[name] = skfuzzy.trapmf(var.universe, abcd * scale)
+    rules = [
+        ctrl.Rule(v_var[EDOT_TERMS[i]] & e_var[E_TERMS[j]], u_var[U_TERMS[RULES[i, j]]])
+        for i in range(5)
+        for j in range(5)
+    ]
+    return ctrl.ControlSystemSimulation(ctrl.ControlSystem(rules), clip_to_bounds=True, cache=False)
+
