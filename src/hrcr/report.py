@@ -19,7 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, paper_values
-from .params import robot_to_dict, write_atomic
+from .io import write_atomic
+from .params import robot_to_dict
 from .robot import ContinuumRobot
 from .scenario import Scenario, load_scenario
 from .studies import (

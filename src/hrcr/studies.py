@@ -14,8 +14,8 @@ import numpy as np
 
 from . import paper_values
 from .controllers import make
+from .io import write_atomic
 from .metrics import result_step_metrics
-from .params import write_atomic
 from .robot import ContinuumRobot
 from .scenario import Scenario
 from .simulate import Result, simulate

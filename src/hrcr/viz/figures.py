@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..params import write_atomic
+from ..io import write_atomic
 
 __all__ = [
     "control_surface",
