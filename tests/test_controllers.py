@@ -313,7 +313,7 @@ def test_controller_validation():
 def test_controller_descriptions_and_amouri_gains():
     r = ContinuumRobot.paper()
     a = amouri_pid(r)  # Table 2 of the paper (Amouri et al.)
-    assert a.describe() == {"controller": "pid", "kp": [2.8] * 4, "kd": [0.38] * 4,
+    assert a.describe() == {"controller": "amouri_pid", "kp": [2.8] * 4, "kd": [0.38] * 4,
                             "ki": [0.004] * 4}
     s = SlidingMode(r).describe()
     assert s["lambda"] == [3.0] * 4 and s["mu"] == [9.0] * 4 and s["delta0"] == [0.1] * 4

@@ -67,7 +67,7 @@ def test_run_scenario_on_a_shortened_step(short_step):
         np.testing.assert_allclose(r.q[0], sc.step["q0"])
         np.testing.assert_allclose(r.q_ref[-1], sc.step["q_target"])
         assert r.meta["scenario"] == "step" and r.meta["integrator"]["dt_s"] == 0.005
-        assert r.meta["controller"]["controller"] == ("pid" if name == "amouri_pid" else name)
+        assert r.meta["controller"]["controller"] == name  # the registry name
     assert res["amouri_pid"].meta["controller"]["kp"] == [paper_values.AMOURI_GAINS["kp"]] * 4
 
 

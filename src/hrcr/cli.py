@@ -240,6 +240,8 @@ def _cmd_app(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
+    from .controllers import controller_names
+
     ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("model", help="print the robot model summary")
@@ -250,14 +252,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
     p.add_argument("--out", help="output folder for figures and data (default hrcr-out/step)")
     p.add_argument("--scenario", default="step", help="scenario name or TOML file")
-    p.add_argument("--controller", action="append", choices=["pid", "flc", "smc", "amouri_pid"],
+    p.add_argument("--controller", action="append", choices=controller_names(),
                    help="run only this controller (repeatable)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.set_defaults(func=_cmd_step)
 
     p = sub.add_parser("track", help="task-space tracking (section 7.2, Figs. 14-19)")
     p.add_argument("path", help="circle, sine, helix, or a scenario TOML file")
-    p.add_argument("--controller", default="all", choices=["pid", "flc", "smc", "all"])
+    p.add_argument("--controller", default="all", choices=[*controller_names(), "all"],
+                   help="controller to run (default all of the scenario's)")
     p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
     p.add_argument("--out", help="output folder (default hrcr-out/<path>)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
@@ -279,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("animate", help="3D animation of a run as MP4 or GIF")
     p.add_argument("scenario", nargs="?", default="step",
                    help="scenario name (step, circle, sine, helix) or TOML file")
-    p.add_argument("--controller", default="smc", choices=["pid", "flc", "smc", "amouri_pid"],
+    p.add_argument("--controller", default="smc", choices=controller_names(),
                    help="controller (default smc)")
     p.add_argument("--result", help="animate a saved result (.npz or .csv) instead")
     p.add_argument("--robot", help="robot parameter file (TOML) of the run")

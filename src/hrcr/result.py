@@ -31,6 +31,10 @@ class Result:
     tips : (T, N, 3) m — section tips
     meta : dict — controller, robot, scenario and integrator description
     tip_ref : (T, 3) m or None — desired end-tip path (trajectory runs)
+    status : str — ``"ok"``, or ``"diverged"`` (a run of a batch, or
+        ``simulate(on_divergence="return")``) with the reason in ``message``
+    q_meas, qd_meas : (T, 2N) or None — what the controller saw (a non-ideal sensor)
+    tau_ext : (T, 2N) N·m or None — Σ J_kᵀF_k + τ_d of the loads (payload weight excluded)
     """
 
     t: np.ndarray
@@ -46,6 +50,19 @@ class Result:
     coordinates: list[str] = field(default_factory=list)
     meta: dict[str, Any] = field(default_factory=dict)
     tip_ref: np.ndarray | None = None
+    status: str = "ok"
+    message: str = ""
+    q_meas: np.ndarray | None = None
+    qd_meas: np.ndarray | None = None
+    tau_ext: np.ndarray | None = None
+
+    #: arrays saved only when present
+    _OPTIONAL = ("tip_ref", "q_meas", "qd_meas", "tau_ext")
+
+    @property
+    def ok(self) -> bool:
+        """True unless the run diverged."""
+        return self.status == "ok"
 
     @property
     def tip_error(self) -> np.ndarray:
@@ -105,7 +122,9 @@ class Result:
                 state_names=np.array(self.state_names, dtype=str),
                 coordinates=np.array(self.coordinates, dtype=str),
                 meta=np.array(json.dumps(self.meta)),
-                **({} if self.tip_ref is None else {"tip_ref": self.tip_ref}),
+                status=np.array(self.status),
+                message=np.array(self.message),
+                **{k: getattr(self, k) for k in self._OPTIONAL if getattr(self, k) is not None},
             )
             write_atomic(path, buf.getvalue())
         elif path.suffix == ".csv":
@@ -160,7 +179,9 @@ class Result:
                     state_names=[str(s) for s in d["state_names"]],
                     coordinates=[str(s) for s in d["coordinates"]],
                     meta=json.loads(str(d["meta"])),
-                    tip_ref=d["tip_ref"] if "tip_ref" in d else None,
+                    status=str(d["status"]) if "status" in d else "ok",
+                    message=str(d["message"]) if "message" in d else "",
+                    **{k: d[k] for k in cls._OPTIONAL if k in d},
                 )
         if path.suffix == ".csv":
             with open(path) as fh:

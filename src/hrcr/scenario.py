@@ -39,6 +39,18 @@ UNITS: dict[str, tuple[float, str]] = {
     "_s": (1.0, "s"),
     "_m_s2": (1.0, "m/s²"),
     "_nm": (1.0, "N·m"),
+    "_n": (1.0, "N"),
+    "_kg": (1.0, "kg"),
+    "_hz": (1.0, "Hz"),
+    # controller gains (the registry's units)
+    "_1_s": (1.0, "1/s"),
+    "_1_s2": (1.0, "1/s²"),
+    "_1_s3": (1.0, "1/s³"),
+    "_rad_s2": (1.0, "rad/s²"),
+    "_1_rad": (1.0, "1/rad"),
+    "_s_rad": (1.0, "s/rad"),
+    "_nm_rad": (1.0, "N·m/rad"),
+    "_nm_s_rad": (1.0, "N·m·s/rad"),
 }
 
 # allowed names per table: name → "unitless" or the set of dimensions it may take
@@ -71,7 +83,14 @@ _REQUIRED = {
     "csv": {"path": {"file"}},
 }
 _TOP_REQUIRED = {"name", "kind", "t_final", "controllers"}
-_CONTROLLERS = ("pid", "flc", "smc", "amouri_pid")
+_LOAD = {"type": "text", "section": "int", "s": "m", "force": "N", "mass": "kg",
+         "profile": "text", "t0": "s", "t1": "s", "frequency": "Hz", "phase": "rad",
+         "file": "text"}
+_DISTURBANCE = {"torque": "N·m", "profile": "text", "t0": "s", "t1": "s", "frequency": "Hz",
+                "phase": "rad", "file": "text"}
+_SENSOR = {"noise_q": "rad", "noise_qd": "rad/s", "rate": "Hz", "delay_samples": "int",
+           "seed": "int"}
+_TABLES = ("robot", "step", "path", "controller", "disturbance", "sensor")
 
 
 def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, Any]:
@@ -133,9 +152,141 @@ _TYPE_NAME = {"text": "a string", "list": "a list", "int": "an integer", "float"
 
 
 def _key_hint(name: str, dim: str) -> str:
-    return {
-        "rad": f"{name}_deg", "s": f"{name}_s", "m": f"{name}_m", "N·m": f"{name}_nm",
-    }.get(dim, name)
+    suffix = {"rad": "deg", "rad/s": "deg_s", "N·m": "nm"}.get(dim)
+    if suffix is None:
+        suffix = next((k[1:] for k, (_, u) in UNITS.items() if u == dim), None)
+    return f"{name}_{suffix}" if suffix else name
+
+
+def _profile(tab: dict[str, Any], where: str, dim: int, base_dir: Path | None, columns):
+    from .loads import profile_from_dict
+
+    d = {"profile": tab.get("profile", "constant")}
+    for key, out in (("t0", "t0_s"), ("t1", "t1_s"), ("frequency", "frequency_hz"),
+                     ("phase", "phase_rad"), ("file", "file")):
+        if key in tab:
+            d[out] = tab[key]
+    return profile_from_dict(d, where, dim, base_dir, columns)
+
+
+def _parse_loads(items: Any, where: str, robot: RobotParams, base_dir: Path | None) -> list:
+    from .loads import PointForce, TipPayload
+
+    if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+        raise ValueError(f"{where}: loads must be an array of tables ([[loads]])")
+    out = []
+    for k, raw in enumerate(items):
+        w = f"{where} [[loads]] #{k + 1}"
+        tab = _parse_table(raw, _LOAD, w)
+        kind = tab.get("type")
+        if kind == "tip_payload":
+            extra = set(tab) - {"type", "mass"}
+            if extra or "mass" not in tab:
+                raise ValueError(f"{w}: a tip_payload takes exactly 'mass_kg'"
+                                 + (f" (not {sorted(extra)})" if extra else ""))
+            try:
+                out.append(TipPayload(mass=float(tab["mass"])))
+            except ValueError as exc:
+                raise ValueError(f"{w}: mass_kg: {exc}") from None
+        elif kind == "point_force":
+            for req, key in (("section", "section"), ("s", "s_m"), ("force", "force_n")):
+                if req not in tab:
+                    raise ValueError(f"{w}: missing field {key!r}")
+            if "mass" in tab:
+                raise ValueError(f"{w}: key 'mass_kg' does not apply to a point_force")
+            sec = tab["section"]
+            if not 1 <= sec <= robot.n_sections:
+                raise ValueError(f"{w}: section = {sec} is invalid: allowed range is "
+                                 f"1..{robot.n_sections} (sections count from the base)")
+            length = robot.sections[sec - 1].length
+            if not (isinstance(tab["s"], float) and 0 <= tab["s"] <= length):
+                raise ValueError(f"{w}: s_m = {tab['s']!r} is invalid: allowed range is "
+                                 f"[0, {length:g}] m")
+            if np.shape(tab["force"]) != (3,):
+                raise ValueError(f"{w}: force_n has {np.size(tab['force'])} values: allowed "
+                                 "are 3 (world frame, N)")
+            out.append(PointForce(section=sec - 1, s=tab["s"],
+                                  force=tuple(np.asarray(tab["force"]).tolist()),
+                                  profile=_profile(tab, w, 3, base_dir,
+                                                   ("fx_N", "fy_N", "fz_N"))))
+        else:
+            raise ValueError(f"{w}: type = {kind!r} is invalid: allowed are point_force, "
+                             "tip_payload")
+    return out
+
+
+def _parse_disturbance(raw: dict, where: str, n: int, base_dir: Path | None):
+    from .loads import Disturbance
+
+    w = f"{where} [disturbance]"
+    tab = _parse_table(raw, _DISTURBANCE, w)
+    prof = tab.get("profile", "constant")
+    if prof != "table":
+        if "torque" not in tab:
+            raise ValueError(f"{w}: missing field 'torque_nm'")
+        if np.shape(tab["torque"]) != (n,):
+            raise ValueError(f"{w}: torque_nm has {np.size(tab['torque'])} values: the robot "
+                             f"has {n} coordinates")
+    torque = tuple(np.asarray(tab.get("torque", np.ones(n))).tolist())
+    cols = [f"tau{j + 1}_Nm" for j in range(n)]
+    return Disturbance(torque=torque, profile=_profile(tab, w, n, base_dir, cols))
+
+
+def _parse_sensor(raw: dict, where: str, n: int):
+    from .sensors import Sensor
+
+    w = f"{where} [sensor]"
+    tab = _parse_table(raw, _SENSOR, w)
+    kw: dict[str, Any] = {}
+    for key, out in (("noise_q", "noise_q"), ("noise_qd", "noise_qd")):
+        if key in tab:
+            v = tab[key]
+            if np.ndim(v) == 1 and np.size(v) != n:
+                raise ValueError(f"{w}: {key} has {np.size(v)} values: the robot has {n} "
+                                 "coordinates")
+            kw[out] = float(v) if np.ndim(v) == 0 else tuple(np.asarray(v).tolist())
+    if "rate" in tab:
+        kw["rate_hz"] = tab["rate"]
+    for key in ("delay_samples", "seed"):
+        if key in tab:
+            kw[key] = tab[key]
+    try:
+        return Sensor(**kw)
+    except ValueError as exc:
+        raise ValueError(f"{w}: {exc}") from None
+
+
+def _parse_gains(raw: Any, where: str, n: int) -> dict[str, dict[str, Any]]:
+    from .controllers.registry import REGISTRY, UNIT_LABELS
+
+    if not isinstance(raw, dict) or not all(isinstance(v, dict) for v in raw.values()):
+        raise ValueError(f"{where}: [controller] must hold one table per controller, e.g. "
+                         "[controller.pid]")
+    out: dict[str, dict[str, Any]] = {}
+    for name, tab in raw.items():
+        w = f"{where} [controller.{name}]"
+        if name not in REGISTRY:
+            raise ValueError(f"{w}: controller {name!r} is unknown: allowed are "
+                             f"{', '.join(REGISTRY)}")
+        spec = REGISTRY[name]
+        schema = {g.name: (UNIT_LABELS[g.unit] if g.unit else "float") for g in spec.gains}
+        vals = _parse_table(tab, schema, w)
+        gains: dict[str, Any] = {}
+        for g in spec.gains:
+            if g.name not in vals:
+                continue
+            v = vals[g.name]
+            if np.ndim(v) == 1 and (not g.per_coordinate or np.size(v) != n):
+                allowed = f"one value or {n}" if g.per_coordinate else "one value"
+                raise ValueError(f"{w}: {g.key} has {np.size(v)} values: allowed is {allowed}")
+            bad = (np.asarray(v) <= 0) if g.positive else (np.asarray(v) < 0)
+            if np.any(bad):
+                rng = "(0, inf)" if g.positive else "[0, inf)"
+                shown = v if np.ndim(v) == 0 else np.asarray(v).tolist()
+                raise ValueError(f"{w}: {g.key} = {shown} is invalid: allowed range is {rng}")
+            gains[g.name] = float(v) if np.ndim(v) == 0 else np.asarray(v, dtype=float)
+        out[name] = gains
+    return out
 
 
 @dataclass(frozen=True)
@@ -152,6 +303,9 @@ class Scenario:
     step : dict — ``q0``, ``q_target`` (rad) for a step
     path : dict — path parameters (SI) for a trajectory
     source : str — where the scenario was read from
+    loads : tuple — :mod:`hrcr.loads` objects from ``[[loads]]`` and ``[disturbance]``
+    sensor : Sensor or None — from ``[sensor]``
+    gains : {controller: {gain: value}} — from ``[controller.NAME]`` tables
     """
 
     name: str
@@ -166,6 +320,9 @@ class Scenario:
     step: dict[str, Any] = field(default_factory=dict)
     path: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    loads: tuple = ()
+    sensor: Any = None
+    gains: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def with_duration(self, t_final: float) -> Scenario:
         """A copy with another duration (for shortened studies)."""
@@ -179,6 +336,8 @@ def scenario_from_dict(
 ) -> Scenario:
     """Build a :class:`Scenario` from a parsed TOML document."""
     where = f"scenario {source}"
+    data = dict(data)
+    raw_loads = data.pop("loads", [])
     tables = {k: v for k, v in data.items() if isinstance(v, dict)}
     flat = {k: v for k, v in data.items() if not isinstance(v, dict)}
     top = _parse_table(flat, _TOP, where)
@@ -190,8 +349,9 @@ def scenario_from_dict(
     if kind not in _REQUIRED:
         raise ValueError(f"{where}: kind = {kind!r} is invalid: allowed are {sorted(_REQUIRED)}")
     for t in tables:
-        if t not in ("robot", "step", "path"):
-            raise ValueError(f"{where}: unknown table [{t}]; allowed are [robot], [step], [path]")
+        if t not in _TABLES:
+            raise ValueError(f"{where}: unknown table [{t}]; allowed are "
+                             f"{', '.join(f'[{x}]' for x in _TABLES)}, [[loads]]")
     robot_tab = _parse_table(tables.get("robot", {}), _ROBOT, f"{where} [robot]")
     n = int(robot_tab.get("n_sections", 2))
     if "file" in robot_tab:
@@ -225,9 +385,17 @@ def scenario_from_dict(
                 f"{where} [step]: {key} has {np.size(parsed['step'][key])} values: the robot "
                 f"has {nq} coordinates"
             )
+    from .controllers.registry import REGISTRY
+
     ctrls = top["controllers"]
-    if not isinstance(ctrls, list) or not ctrls or any(c not in _CONTROLLERS for c in ctrls):
-        raise ValueError(f"{where}: controllers = {ctrls!r} is invalid: allowed are {_CONTROLLERS}")
+    if not isinstance(ctrls, list) or not ctrls or any(c not in REGISTRY for c in ctrls):
+        raise ValueError(f"{where}: controllers = {ctrls!r} is invalid: allowed are "
+                         f"{', '.join(REGISTRY)}")
+    loads = _parse_loads(raw_loads, where, robot, base_dir)
+    if "disturbance" in tables:
+        loads.append(_parse_disturbance(tables["disturbance"], where, nq, base_dir))
+    sensor = _parse_sensor(tables["sensor"], where, nq) if "sensor" in tables else None
+    gains = _parse_gains(tables.get("controller", {}), where, nq)
     for key in ("t_final", "dt"):
         if key in top and not top[key] > 0:
             raise ValueError(f"{where}: {key} = {top[key]} s is invalid: allowed range is (0, inf)")
@@ -239,7 +407,7 @@ def scenario_from_dict(
         controllers=tuple(ctrls), robot=robot, title=str(top.get("title", "")),
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
-        source=source,
+        source=source, loads=tuple(loads), sensor=sensor, gains=gains,
     )
 
 

@@ -1,40 +1,79 @@
 """Closed-loop simulation: plant + controller, integrated together, one entry point.
 
 ``simulate(robot, controller, reference, t_final=..., dt=...)`` returns a
-:class:`Result`. The default integrator is a compiled fixed-step RK4 in which the
-plant, the controller's model and its outer law run in one compiled loop (no Python
-per stage); the controller's states (PID integral, SMC boundary layer) are integrated
-with the plant. ``method="adaptive"`` uses SciPy's DOP853 (tolerances ``rtol``/``atol``)
-as a reference solution.
+:class:`~hrcr.result.Result`; ``simulate_batch`` runs many variants in one compiled call
+over numba's threads. The plant is
+
+    M(q)q̈ + V(q, q̇)q̇ + G(q) + Dq̇ = τ_act + Σ_k J_kᵀ(q) F_k(t) + τ_d(t)
+
+and every evaluation of the closed loop passes through named stages:
+
+1. **reference** — q_d, q̇_d, q̈_d at the stage's time (precomputed on the step grid);
+2. **sensor** — what the controller sees (:mod:`hrcr.sensors`: ideal, or sampled with
+   noise and delay);
+3. **controller** — τ from the controller's compiled law, with its own model's M̂, V̂q̇, Ĝ
+   (:mod:`hrcr.controllers.law`);
+4. **actuation** — τ clipped to the torque limits;
+5. **loads** — point forces, tip payload and disturbances (:mod:`hrcr.loads`);
+6. **plant** — q̈ from the plant's model by a Cholesky solve.
+
+The default integrator is a compiled fixed-step RK4 in which all of that runs in one
+compiled loop (no Python per stage); the controller's states (PID integral, SMC boundary
+layer) are integrated with the plant. ``method="adaptive"`` uses SciPy's DOP853
+(tolerances ``rtol``/``atol``, an evaluation and wall-time budget) as a reference solution.
 
 Default step: each controller's ``default_dt``, 5 ms, with the kink refinement of
-:func:`simulate` for the SMC's saturation and the FLC's min/max switching. On the paper's step study
-every controller then agrees with an adaptive DOP853 solution at rtol = 1e-10 to better
-than 1e-6 rad in all joints (``benchmarks/bench_simulate.py`` checks this).
+:func:`simulate` for the SMC's saturation and the FLC's min/max switching. On the paper's
+step study every controller then agrees with an adaptive DOP853 solution at rtol = 1e-10
+to better than 1e-6 rad in all joints (``benchmarks/bench_simulate.py`` checks this).
+
+A run diverges — :class:`DivergenceError`, or a result with ``status = "diverged"`` in a
+batch — on a non-finite state, |q̇| > ``qd_bound``, |θ| > ``q_bound`` (the bending
+coordinates; φ is periodic), |τ| > ``tau_bound`` or a mass matrix that is not positive
+definite; the message says when, which coordinate and why.
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Sequence
+from typing import NamedTuple
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange, typed
 
-from .controllers._laws import outer_law
 from .controllers.base import Controller
+from .controllers.law import compiled_law
+from .controllers.python import PythonController
 from .dynamics.model import cho_solve_ws, eval_fast_ws, make_fast_workspace
+from .kinematics import chain, chain_buffers, point
+from .loads import LoadArrays, describe_loads, pack_loads, profile_eval
 from .result import Result
 from .robot import ContinuumRobot
+from .sensors import Sensor, SensorArrays
 from .trajectories import Reference
 
-__all__ = ["DivergenceError", "Result", "simulate"]
+__all__ = ["DivergenceError", "Result", "simulate", "simulate_batch"]
 
-DEFAULT_QD_BOUND = 1e3  # rad/s
+#: |q̇| above this (rad/s) is divergence
+DEFAULT_QD_BOUND = 1e3
+#: |θ| above this (rad) is divergence: two full loops of a section, far beyond any PCC arc
+DEFAULT_Q_BOUND = 4.0 * math.pi
+#: |τ| above this (N·m) is divergence (the paper's runs stay below 1e3 N·m; a PID with
+#: K_p = 1e6 1/s² on its 80° step needs ~1e7)
+DEFAULT_TAU_BOUND = 1e8
+#: the most memory (bytes) one run may allocate for its grids and outputs
+DEFAULT_MEMORY_LIMIT = 2 * 1024**3
 
 _STATUS = {
     1: "a non-finite state",
     2: "|q̇| beyond the bound",
     3: "a mass matrix that is not positive definite",
+    4: "|q| beyond the bound",
+    5: "|τ| beyond the bound",
+    6: "a non-finite torque",
 }
 
 
@@ -52,71 +91,210 @@ def coordinate_names(n_sections: int) -> list[str]:
     return [f"{a}{i}" for i in range(1, n_sections + 1) for a in ("theta", "phi")]
 
 
-# --- compiled closed loop ------------------------------------------------------------
+class Limits(NamedTuple):
+    """Actuation limits and divergence bounds for the compiled loop."""
+
+    tau_lo: np.ndarray  # (n,) N·m
+    tau_hi: np.ndarray  # (n,) N·m
+    bounded: np.ndarray  # (n,) 1 where |q| is bounded (θ), 0 where periodic (φ)
+    q_bound: float  # rad
+    qd_bound: float  # rad/s
+    tau_bound: float  # N·m
+
+
+class Work(NamedTuple):
+    """Work arrays of one closed loop (allocated once per run)."""
+
+    wsc: tuple
+    wsp: tuple
+    Mc: np.ndarray
+    hc: np.ndarray
+    Gc: np.ndarray
+    Mp: np.ndarray
+    hp: np.ndarray
+    Gp: np.ndarray
+    law_work: np.ndarray
+    rq: np.ndarray
+    rqd: np.ndarray
+    rqdd: np.ndarray
+    fext: np.ndarray
+    vec: np.ndarray
+    dvec: np.ndarray
+    x: np.ndarray
+    J: np.ndarray
+    Jd: np.ndarray
+    scratch: np.ndarray
+    chain: tuple
 
 
 @njit(cache=True)
-def _stage(kind, g, Ac, Ap, same, q, qd, z, ref, ir, tau_lo, tau_hi, W, qdd, zdot, tau):
-    """One evaluation of the closed loop: τ from the controller, q̈ from the plant.
+def _make_work(n):
+    N = n // 2
+    return Work(make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n),
+                np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n),
+                np.empty(max(4 * n, 8)), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                np.empty(3), np.empty(n), np.empty(3), np.zeros((3, n)), np.zeros((3, n)),
+                np.empty(21), chain_buffers(N))
 
-    The reference is ``ref[ir]`` = (q_d, q̇_d, q̈_d). Returns (ok, regime): ok is False
-    when a mass matrix is not positive definite; regime identifies the controller's
-    smooth piece (see :func:`hrcr.controllers._laws.outer_law`).
-    """
-    wsc, wsp, Mc, hc, Gc, Mp, hp, Gp, e, ed, a, rqdd = W
-    n = q.shape[0]
-    eval_fast_ws(q, qd, Ac, Mc, hc, Gc, wsc)
-    for j in range(n):
-        e[j] = ref[ir, 0, j] - q[j]
-        ed[j] = ref[ir, 1, j] - qd[j]
-        rqdd[j] = ref[ir, 2, j]
-    regime = outer_law(kind, g, e, ed, rqdd, z, a, zdot)
+
+# --- compiled stages -----------------------------------------------------------------
+
+
+@njit(cache=True)
+def _actuation(tau, lim):
+    """Stage 4: clip τ to the limits in place; returns True if any element was clipped."""
     clipped = False
+    for r in range(tau.shape[0]):
+        if tau[r] > lim.tau_hi[r]:
+            tau[r] = lim.tau_hi[r]
+            clipped = True
+        elif tau[r] < lim.tau_lo[r]:
+            tau[r] = lim.tau_lo[r]
+            clipped = True
+    return clipped
+
+
+@njit(cache=True)
+def _loads(t, q, qd, Ap, LA, W, M, h, G):
+    """Stage 5: the generalised external force Σ J_kᵀF_k(t) + τ_d(t) into ``W.fext``, and
+    the tip payload's inertia, velocity and weight terms added to the plant's M, h, G.
+    Returns the profiles' piece (for kink refinement)."""
+    n = q.shape[0]
+    N = n // 2
+    L = Ap.length
+    fext = W.fext
     for r in range(n):
-        acc = hc[r] + Gc[r] + Ac.damping[r] * qd[r]
+        fext[r] = 0.0
+    K = LA.f_sec.shape[0]
+    pay = LA.payload[0]
+    piece = 0
+    if K == 0 and LA.d_vec.shape[0] == 0 and pay == 0.0:
+        return piece
+    Rp, Pp, Om, Vp, u, w, ud, wd = W.chain
+    x, J, Jd, f = W.x, W.J, W.Jd, W.vec
+    if K > 0 or pay > 0.0:
+        chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd)
+    for k in range(K):
+        pk = profile_eval(LA.f_kind[k], LA.f_par[k], LA.f_vec[k], LA.f_tab_t, LA.f_tab_v,
+                          LA.f_lo[k], LA.f_hi[k], t, f)
+        piece = piece * 7 + pk
+        point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, LA.f_sec[k], LA.f_s[k], x, J, Jd,
+              W.scratch)
         for c in range(n):
-            acc += Mc[r, c] * a[c]
-        if acc > tau_hi[r]:
-            acc = tau_hi[r]
-            clipped = True
-        elif acc < tau_lo[r]:
-            acc = tau_lo[r]
-            clipped = True
-        tau[r] = acc
-    if clipped:
-        regime = regime * 31 + 7
-    if same and not clipped:
+            fext[c] += J[0, c] * f[0] + J[1, c] * f[1] + J[2, c] * f[2]
+    dv = W.dvec
+    for k in range(LA.d_vec.shape[0]):
+        pk = profile_eval(LA.d_kind[k], LA.d_par[k], LA.d_vec[k], LA.d_tab_t, LA.d_tab_v,
+                          LA.d_lo[k], LA.d_hi[k], t, dv)
+        piece = piece * 7 + pk
+        for c in range(n):
+            fext[c] += dv[c]
+    if pay > 0.0:
+        point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, N - 1, L[N - 1], x, J, Jd, W.scratch)
+        g = Ap.gravity
+        for a in range(3):
+            acc = 0.0
+            for c in range(n):
+                acc += Jd[a, c] * qd[c]
+            f[a] = acc  # J̇q̇ of the tip
+        for r in range(n):
+            hr = 0.0
+            gr = 0.0
+            for a in range(3):
+                hr += J[a, r] * f[a]
+                gr += J[a, r] * g[a]
+            h[r] += pay * hr
+            G[r] -= pay * gr
+            for c in range(n):
+                acc = 0.0
+                for a in range(3):
+                    acc += J[a, r] * J[a, c]
+                M[r, c] += pay * acc
+    return piece
+
+
+@njit(cache=True)
+def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot, tau):
+    """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
+
+    In sampled mode ``tau`` holds the controller's last output and the controller is not
+    evaluated (ż = 0). Returns (ok, regime): ok is False when a mass matrix is not
+    positive definite; regime identifies the smooth piece of the law and of the loads.
+    """
+    n = q.shape[0]
+    regime = 0
+    clipped = False
+    # 1 reference
+    for j in range(n):
+        W.rq[j] = ref[ir, 0, j]
+        W.rqd[j] = ref[ir, 1, j]
+        W.rqdd[j] = ref[ir, 2, j]
+    if sampled:
+        for j in range(zdot.shape[0]):
+            zdot[j] = 0.0
+    else:
+        # 2 sensor (ideal: the true state) and 3 controller
+        eval_fast_ws(q, qd, Ac, W.Mc, W.hc, W.Gc, W.wsc)
+        regime = law(t, g, q, qd, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping,
+                     W.law_work, tau, zdot)
+        # 4 actuation
+        clipped = _actuation(tau, lim)
+        if clipped:
+            regime = regime * 31 + 7
+    loaded = LA.f_sec.shape[0] > 0 or LA.d_vec.shape[0] > 0 or LA.payload[0] > 0.0
+    if same and not sampled and not clipped and not loaded:
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
-            qdd[r] = tau[r] - hc[r] - Gc[r] - Ac.damping[r] * qd[r]
-        return cho_solve_ws(Mc, qdd, wsc[12]), regime
-    if same:
-        Mq, hq, Gq = Mc, hc, Gc
+            qdd[r] = tau[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
+        return cho_solve_ws(W.Mc, qdd, W.wsc[12]), regime
+    # 6 plant terms
+    if same and not sampled:
+        if loaded:
+            for r in range(n):
+                W.hp[r] = W.hc[r]
+                W.Gp[r] = W.Gc[r]
+                for c in range(n):
+                    W.Mp[r, c] = W.Mc[r, c]
+            Mq, hq, Gq = W.Mp, W.hp, W.Gp
+        else:
+            Mq, hq, Gq = W.Mc, W.hc, W.Gc
     else:
-        eval_fast_ws(q, qd, Ap, Mp, hp, Gp, wsp)
-        Mq, hq, Gq = Mp, hp, Gp
-    for r in range(n):
-        qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
-    return cho_solve_ws(Mq, qdd, wsp[12]), regime
+        eval_fast_ws(q, qd, Ap, W.Mp, W.hp, W.Gp, W.wsp)
+        Mq, hq, Gq = W.Mp, W.hp, W.Gp
+    # 5 loads
+    if loaded:
+        regime = regime * 1000003 + _loads(t, q, qd, Ap, LA, W, Mq, hq, Gq)
+        for r in range(n):
+            qdd[r] = tau[r] + W.fext[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+    else:
+        for r in range(n):
+            qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+    return cho_solve_ws(Mq, qdd, W.wsp[12]), regime
 
 
 @njit(cache=True)
-def _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, di, h, tau_lo, tau_hi, W, K, out, tau):
-    """One RK4 step of size h from (q, q̇, z) at reference index i0 (midpoint i0 + di, end
-    i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). Returns (ok, regime_changed)."""
-    k1v, k2v, k3v, k4v, k1z, k2z, k3z, k4z, tq, tv, tz, tau_dummy = K
+def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, lim, W, K, out,
+              tau):
+    """One RK4 step of size h from (q, q̇, z) at time t, reference index i0 (midpoint
+    i0 + di, end i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). ``tau`` receives
+    the first stage's torque. Returns (ok, regime_changed)."""
+    k1v, k2v, k3v, k4v, k1z, k2z, k3z, k4z, tq, tv, tz, tau_s = K
     qn, qdn, zn = out
     n = q.shape[0]
     nz = z.shape[0]
-    ok1, r1 = _stage(kind, g, Ac, Ap, same, q, qd, z, ref, i0, tau_lo, tau_hi, W, k1v, k1z, tau)
+    if sampled:
+        for j in range(n):
+            tau_s[j] = tau[j]
+    ok1, r1 = _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, lim, W, k1v,
+                     k1z, tau)
     h2 = 0.5 * h
     for j in range(n):
         tq[j] = q[j] + h2 * qd[j]
         tv[j] = qd[j] + h2 * k1v[j]
     for j in range(nz):
         tz[j] = z[j] + h2 * k1z[j]
-    ok2, r2 = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, i0 + di, tau_lo, tau_hi, W, k2v,
-                     k2z, tau_dummy)
+    ok2, r2 = _stage(law, g, Ac, Ap, same, LA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
+                     W, k2v, k2z, tau_s)
     for j in range(n):
         k2q = tv[j]
         tq[j] = q[j] + h2 * k2q
@@ -124,8 +302,8 @@ def _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, di, h, tau_lo, tau_hi, W
         qn[j] = qd[j] + 2.0 * k2q  # running sum of the q̇ stages
     for j in range(nz):
         tz[j] = z[j] + h2 * k2z[j]
-    ok3, r3 = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, i0 + di, tau_lo, tau_hi, W, k3v,
-                     k3z, tau_dummy)
+    ok3, r3 = _stage(law, g, Ac, Ap, same, LA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
+                     W, k3v, k3z, tau_s)
     for j in range(n):
         k3q = tv[j]
         tq[j] = q[j] + h * k3q
@@ -133,8 +311,8 @@ def _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, di, h, tau_lo, tau_hi, W
         qn[j] += 2.0 * k3q
     for j in range(nz):
         tz[j] = z[j] + h * k3z[j]
-    ok4, r4 = _stage(kind, g, Ac, Ap, same, tq, tv, tz, ref, i0 + 2 * di, tau_lo, tau_hi, W,
-                     k4v, k4z, tau_dummy)
+    ok4, r4 = _stage(law, g, Ac, Ap, same, LA, sampled, t + h, tq, tv, tz, ref, i0 + 2 * di,
+                     lim, W, k4v, k4z, tau_s)
     for j in range(n):
         qn[j] = q[j] + h / 6.0 * (qn[j] + tv[j])
         qdn[j] = qd[j] + h / 6.0 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
@@ -144,60 +322,126 @@ def _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, di, h, tau_lo, tau_hi, W
 
 
 @njit(cache=True)
-def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
-              tau_lo, tau_hi, qd_bound, m):
-    """Fixed-step RK4 of (q, q̇, z) with refinement at the controller's kinks.
+def _check(q, qd, z, tau, lim):
+    """Divergence checks after a step: (status, coordinate) or (0, 0)."""
+    n = q.shape[0]
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
+            return 1, j
+        if abs(qd[j]) > lim.qd_bound:
+            return 2, j
+        if lim.bounded[j] and abs(q[j]) > lim.q_bound:
+            return 4, j
+    for j in range(z.shape[0]):
+        if not math.isfinite(z[j]):
+            return 1, n + j
+    for j in range(n):
+        if not math.isfinite(tau[j]):
+            return 6, j
+        if abs(tau[j]) > lim.tau_bound:
+            return 5, j
+    return 0, 0
 
-    ``ref`` is (2·m·nsteps + 1, 3, n): the reference every dt/(2m). A step whose four
-    stages do not all lie on the same smooth piece of the control law (a saturation
-    switching, a fuzzy set boundary crossed: see ``outer_law``'s regime) is redone as m
-    substeps, so the O(h²) error of a kink inside a step shrinks by m². Returns
-    (Q, QD, Z, TAU, status, fail_step, fail_coord, n_refined).
+
+@njit(cache=True)
+def _sample(law, g, Ac, SA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
+    """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
+    the law (held until the next sample), the states advanced by forward Euler over
+    ``hold`` s. ``ybuf`` (delay + 1, 2, n) is the ring buffer of measurements."""
+    n = q.shape[0]
+    nb = ybuf.shape[0]
+    slot = jsample % nb
+    for j in range(n):
+        # numba's per-thread generator (the legacy API is what numba compiles)
+        nq = np.random.standard_normal() if SA.sigma_q[j] > 0.0 else 0.0  # noqa: NPY002
+        nd = np.random.standard_normal() if SA.sigma_qd[j] > 0.0 else 0.0  # noqa: NPY002
+        ybuf[slot, 0, j] = q[j] + SA.sigma_q[j] * nq
+        ybuf[slot, 1, j] = qd[j] + SA.sigma_qd[j] * nd
+    use = jsample - SA.delay
+    if use < 0:
+        use = 0
+    use = use % nb
+    ym = ybuf[use, 0]
+    ydm = ybuf[use, 1]
+    for j in range(n):
+        W.rq[j] = ref[ir, 0, j]
+        W.rqd[j] = ref[ir, 1, j]
+        W.rqdd[j] = ref[ir, 2, j]
+    eval_fast_ws(ym, ydm, Ac, W.Mc, W.hc, W.Gc, W.wsc)
+    law(t, g, ym, ydm, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping, W.law_work, tau,
+        zdot)
+    _actuation(tau, lim)
+    for j in range(z.shape[0]):
+        z[j] += hold * zdot[j]
+    return use
+
+
+@njit(cache=True)
+def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end, save_every,
+         m, lim, Q, QD, Z, TAU, QM, si0, ybuf, js0):
+    """Integrate from global step k0 for ``nsteps`` steps (the run ends at step k_end);
+    (q, q̇, z, τ) are updated in place, rows are written to Q, QD, Z, TAU (and the
+    measurements to QM) from row si0 on at every ``save_every``-th global step.
+
+    ``ref`` is (2·m·k_end + 1, 3, n): the reference every dt/(2m). A step whose four
+    stages do not all lie on the same smooth piece of the control law or of the loads (a
+    saturation switching, a fuzzy set boundary crossed, a load step: the stages' regime)
+    is redone as m substeps, so the O(h²) error of a kink inside a step shrinks by m².
+    Returns (status, fail_step, fail_coord, n_refined, rows_written, samples_taken).
     """
-    n = q0.shape[0]
-    nz = z0.shape[0]
-    W = (make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
-         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-         np.empty(n))
+    n = q.shape[0]
+    nz = z.shape[0]
+    W = _make_work(n)
     K = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
          np.empty(nz), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(n))
-    S = nsteps // save_every + 1
-    Q = np.empty((S, n))
-    QD = np.empty((S, n))
-    Z = np.empty((S, nz))
-    TAU = np.empty((S, n))
-    q = q0.copy()
-    qd = qd0.copy()
-    z = z0.copy()
     out = (np.empty(n), np.empty(n), np.empty(nz))
     sub = (np.empty(n), np.empty(n), np.empty(nz))
-    tau = np.empty(n)
     tau_sub = np.empty(n)
-    si = 0
+    zdot = np.empty(nz)
+    sampled = SA.sampled != 0
+    period = SA.period
+    if sampled and k0 == 0 and (SA.sigma_q.sum() > 0.0 or SA.sigma_qd.sum() > 0.0):
+        np.random.seed(SA.seed)  # noqa: NPY002 (numba's per-thread generator)
+    si = si0
+    js = js0
+    use = 0
     refined = 0
-    for k in range(nsteps + 1):
+    for kk in range(nsteps + 1):
+        k = k0 + kk
+        t = k * dt
         i0 = 2 * m * k
-        if k == nsteps:
-            ok, _ = _stage(kind, g, Ac, Ap, same, q, qd, z, ref, i0, tau_lo, tau_hi, W,
-                           K[0], K[4], tau)
-            if not ok:
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0, refined
-            if k % save_every == 0:
-                Q[si] = q
-                QD[si] = qd
-                Z[si] = z
-                TAU[si] = tau
-                si += 1
+        if sampled and k % period == 0 and k < k_end:
+            use = _sample(law, g, Ac, SA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
+                          period * dt, zdot, tau)
+            js += 1
+        if kk == nsteps:
+            if k == k_end:
+                ok, _ = _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, lim, W,
+                               K[0], K[4], tau)
+                if not ok:
+                    return 3, k, 0, refined, si, js
+                if k % save_every == 0:
+                    Q[si] = q
+                    QD[si] = qd
+                    Z[si] = z
+                    TAU[si] = tau
+                    if QM.shape[0]:
+                        QM[si, :n] = ybuf[use, 0]
+                        QM[si, n:] = ybuf[use, 1]
+                    si += 1
             break
-        ok, changed = _rk4_step(kind, g, Ac, Ap, same, q, qd, z, ref, i0, m, dt, tau_lo,
-                                tau_hi, W, K, out, tau)
+        ok, changed = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, m, dt,
+                                lim, W, K, out, tau)
         if not ok:
-            return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0, refined
+            return 3, k, 0, refined, si, js
         if k % save_every == 0:
             Q[si] = q
             QD[si] = qd
             Z[si] = z
             TAU[si] = tau
+            if QM.shape[0]:
+                QM[si, :n] = ybuf[use, 0]
+                QM[si, n:] = ybuf[use, 1]
             si += 1
         if changed and m > 1:
             refined += 1
@@ -205,11 +449,13 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
             qs[:] = q
             qds[:] = qd
             zs[:] = z
+            for j in range(n):
+                tau_sub[j] = tau[j]
             for j in range(m):
-                ok, _ = _rk4_step(kind, g, Ac, Ap, same, qs, qds, zs, ref, i0 + 2 * j, 1,
-                                  dt / m, tau_lo, tau_hi, W, K, out, tau_sub)
+                ok, _ = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t + j * dt / m, qs, qds,
+                                  zs, ref, i0 + 2 * j, 1, dt / m, lim, W, K, out, tau_sub)
                 if not ok:
-                    return Q[:si], QD[:si], Z[:si], TAU[:si], 3, k, 0, refined
+                    return 3, k, 0, refined, si, js
                 qs[:] = out[0]
                 qds[:] = out[1]
                 zs[:] = out[2]
@@ -220,22 +466,46 @@ def _rk4_loop(kind, g, Ac, Ap, same, q0, qd0, z0, ref, dt, nsteps, save_every,
             q[:] = out[0]
             qd[:] = out[1]
             z[:] = out[2]
-        for j in range(n):
-            if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, j, refined
-            if abs(qd[j]) > qd_bound:
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 2, k + 1, j, refined
-        for j in range(nz):
-            if not math.isfinite(z[j]):
-                return Q[:si], QD[:si], Z[:si], TAU[:si], 1, k + 1, n + j, refined
-    return Q[:si], QD[:si], Z[:si], TAU[:si], 0, nsteps, 0, refined
+        st, j = _check(q, qd, z, tau, lim)
+        if st:
+            return st, k + 1, j, refined, si, js
+    return 0, k0 + nsteps, 0, refined, si, js
+
+
+@njit(cache=True, parallel=True)
+def _run_batch(law, G, Acs, Aps, same, LAs, SAs, Q0, QD0, Z0, ref, dt, nsteps, save_every, m,
+               lim, Q, QD, Z, TAU, QM, nbuf, info):
+    """:func:`_run` for B runs over numba's threads; ``info`` (B, 5) receives status,
+    fail step, fail coordinate, refined steps and rows written of each run."""
+    B = Q0.shape[0]
+    n = Q0.shape[1]
+    for b in prange(B):
+        q = Q0[b].copy()
+        qd = QD0[b].copy()
+        z = Z0[b].copy()
+        tau = np.zeros(n)
+        ybuf = np.zeros((nbuf, 2, n))
+        st, kf, jf, nr, rows, _ = _run(law, G[b], Acs[b], Aps[b], same[b], LAs[b], SAs[b], q,
+                                       qd, z, tau, ref, dt, 0, nsteps, nsteps, save_every, m,
+                                       lim, Q[b], QD[b], Z[b], TAU[b], QM[b], 0, ybuf, 0)
+        info[b, 0] = st
+        info[b, 1] = kf
+        info[b, 2] = jf
+        info[b, 3] = nr
+        info[b, 4] = rows
+
+
+@compiled_law
+def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
+    """τ = g: the torque a Python controller computed, held over its sample."""
+    for j in range(tau.shape[0]):
+        tau[j] = g[j]
+    return 0
 
 
 @njit(cache=True)
-def _rhs(kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, tau_lo, tau_hi):
-    W = (make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n), np.empty(n),
-         np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
-         np.empty(n))
+def _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim):
+    W = _make_work(n)
     ref = np.empty((1, 3, n))
     ref[0, 0] = rq
     ref[0, 1] = rqd
@@ -244,28 +514,125 @@ def _rhs(kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, tau_lo, tau_hi):
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    ok, _ = _stage(kind, g, Ac, Ap, same, y[:n].copy(), y[n:2 * n].copy(), y[2 * n:].copy(),
-                   ref, 0, tau_lo, tau_hi, W, qdd, zdot, tau)
+    ok, _ = _stage(law, g, Ac, Ap, same, LA, False, t, y[:n].copy(), y[n:2 * n].copy(),
+                   y[2 * n:].copy(), ref, 0, lim, W, qdd, zdot, tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
     out[2 * n:] = zdot
     return out, tau, ok
 
 
-# --- entry point ---------------------------------------------------------------------
+# --- entry points --------------------------------------------------------------------
 
 
-def _limits(torque_limit, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _limits(torque_limit, n: int, robot: ContinuumRobot, q_bound, qd_bound, tau_bound
+            ) -> Limits:
     if torque_limit is None:
-        return np.full(n, -np.inf), np.full(n, np.inf)
-    lim = np.asarray(torque_limit, dtype=np.float64)
-    lim = np.full(n, float(lim)) if lim.ndim == 0 else lim
-    if lim.shape != (n,) or np.any(~(lim > 0)):
+        lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    else:
+        lim = np.asarray(torque_limit, dtype=np.float64)
+        lim = np.full(n, float(lim)) if lim.ndim == 0 else lim
+        if lim.shape != (n,) or np.any(~(lim > 0)):
+            raise ValueError(
+                f"torque_limit = {np.asarray(torque_limit).tolist()} is invalid: allowed is a "
+                f"positive scalar or ({n},) positive values (N·m)"
+            )
+        lo, hi = -lim, lim
+    for name, v in (("q_bound", q_bound), ("qd_bound", qd_bound), ("tau_bound", tau_bound)):
+        if not (isinstance(v, int | float) and not isinstance(v, bool) and v > 0
+                and not math.isnan(v)):
+            raise ValueError(f"{name} = {v!r} is invalid: allowed range is (0, inf]")
+    return Limits(lo, hi, _bounded_mask(robot), float(q_bound), float(qd_bound),
+                  float(tau_bound))
+
+
+def _bounded_mask(robot: ContinuumRobot) -> np.ndarray:
+    """1 for coordinates whose magnitude is bounded (θ; all of κ), 0 for periodic φ."""
+    if getattr(robot, "coordinates", "angles") == "angles":
+        return np.tile(np.array([1, 0], dtype=np.int64), robot.n_sections)
+    return np.ones(robot.n_q, dtype=np.int64)
+
+
+def _check_time(t_final, dt, save_every, refine) -> int:
+    if not (isinstance(t_final, int | float) and not isinstance(t_final, bool)
+            and math.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
+    if not (isinstance(refine, int) and 1 <= refine <= 64):
+        raise ValueError(f"refine = {refine!r} is invalid: allowed range is integers 1..64")
+    if not (isinstance(dt, int | float) and not isinstance(dt, bool) and math.isfinite(dt)
+            and 0 < dt <= t_final):
+        raise ValueError(f"dt = {dt!r} is invalid: allowed range is (0, t_final] s")
+    if not (isinstance(save_every, int) and save_every >= 1):
+        raise ValueError(f"save_every = {save_every!r} is invalid: allowed range is >= 1")
+    steps = t_final / dt
+    if steps > 2**40:
+        raise ValueError(f"t_final = {t_final:g} s at dt = {dt:g} s is {steps:.3g} steps: "
+                         "allowed are at most 2**40")
+    nsteps = int(round(steps))
+    if abs(nsteps * dt - t_final) > 1e-9 * t_final:
+        raise ValueError(f"t_final = {t_final} is not a multiple of dt = {dt}")
+    return nsteps
+
+
+def _fmt_bytes(b: float) -> str:
+    for unit, f in (("GiB", 1024**3), ("MiB", 1024**2), ("KiB", 1024)):
+        if b >= f:
+            return f"{b / f:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def run_memory(n: int, n_sections: int, n_states: int, nsteps: int, save_every: int,
+               refine: int, runs: int = 1) -> int:
+    """Bytes a run (or ``runs`` runs of a batch) allocates: the reference grid, the saved
+    time series (q, q̇, τ, states, measurements) and the tips."""
+    rows = nsteps // save_every + 1
+    grid = (2 * refine * nsteps + 1) * 3 * n * 8
+    per_run = rows * (5 * n + n_states + 3 * n_sections + 6) * 8
+    return int(grid + runs * per_run)
+
+
+def _check_memory(need: int, limit: float, t_final: float, dt: float) -> None:
+    if not (isinstance(limit, int | float) and limit > 0):
+        raise ValueError(f"memory_limit = {limit!r} is invalid: allowed range is (0, inf) bytes")
+    if need > limit:
         raise ValueError(
-            f"torque_limit = {np.asarray(torque_limit).tolist()} is invalid: allowed is a "
-            f"positive scalar or ({n},) positive values (N·m)"
+            f"the run would need {_fmt_bytes(need)} of memory (t_final = {t_final:g} s at "
+            f"dt = {dt:g} s); allowed is {_fmt_bytes(limit)} (memory_limit): shorten "
+            "t_final, raise dt or save_every"
         )
-    return -lim, lim
+
+
+def _initial_state(reference: Reference, n: int, q0, qd0) -> tuple[np.ndarray, np.ndarray,
+                                                                      np.ndarray]:
+    r0 = reference.evaluate(np.array([0.0]))
+    m = np.shape(r0[0])[-1]
+    if m != n:
+        raise ValueError(f"reference has {m} coordinates: the robot has {n}")
+    q0 = r0[0][0].copy() if q0 is None else np.asarray(q0, dtype=np.float64)
+    qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=np.float64)
+    for name, v in (("q0", q0), ("qd0", qd0)):
+        if v.shape != (n,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite values")
+    return q0, qd0, r0
+
+
+def _reference_grid(reference: Reference, nsteps: int, dt: float, m: int, t_final: float):
+    th = np.arange(2 * m * nsteps + 1) * (0.5 * dt / m)
+    th[-1] = min(th[-1], t_final)
+    rq, rqd, rqdd = reference.evaluate(th)
+    return np.ascontiguousarray(np.stack([rq, rqd, rqdd], axis=1)), rq, rqd, rqdd
+
+
+def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, states,
+                        controller_name: str) -> tuple[str, float, str]:
+    t_fail = kfail * dt
+    if status == 3:
+        coord, where = "mass matrix", ""
+    else:
+        coord = names[jfail] if jfail < len(names) else states[jfail - len(names)]
+        where = f" in {coord}"
+    return (f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]}{where}"
+            f" (controller {controller_name})", t_fail, coord)
 
 
 def simulate(
@@ -277,13 +644,21 @@ def simulate(
     dt: float | None = None,
     q0: np.ndarray | None = None,
     qd0: np.ndarray | None = None,
+    loads: Sequence | None = None,
+    sensor: Sensor | None = None,
     method: str = "rk4",
     rtol: float = 1e-10,
     atol: float = 1e-12,
     torque_limit: float | np.ndarray | None = None,
+    q_bound: float = DEFAULT_Q_BOUND,
     qd_bound: float = DEFAULT_QD_BOUND,
+    tau_bound: float = DEFAULT_TAU_BOUND,
     save_every: int = 1,
     refine: int = 8,
+    memory_limit: float = DEFAULT_MEMORY_LIMIT,
+    max_evaluations: int = 2_000_000,
+    time_budget_s: float = 600.0,
+    on_divergence: str = "raise",
     meta: dict | None = None,
 ) -> Result:
     """Simulate the closed loop of ``robot`` (the plant) under ``controller``.
@@ -293,9 +668,12 @@ def simulate(
     robot : ContinuumRobot
         The plant.
     controller : Controller
-        The controller, with its own model (``controller.model``).
+        The controller, with its own model (``controller.model``): a compiled law (built-in
+        or :func:`~hrcr.controllers.law.compiled_law`) or a
+        :class:`~hrcr.controllers.python.PythonController` (sampled, slower).
     reference : Reference
-        Desired q_d(t), q̇_d(t), q̈_d(t) (see :mod:`hrcr.trajectories`).
+        Desired q_d(t), q̇_d(t), q̈_d(t) (see :mod:`hrcr.trajectories`); as many
+        coordinates as the robot.
     t_final : float
         Duration, s (> 0).
     dt : float, optional
@@ -304,18 +682,31 @@ def simulate(
         with ``method="adaptive"``, the output sampling.
     q0, qd0 : (2N,) arrays, optional
         Initial state (default: the reference at t = 0 for q, zero for q̇).
+    loads : list, optional
+        :class:`~hrcr.loads.PointForce`, :class:`~hrcr.loads.TipPayload`,
+        :class:`~hrcr.loads.Disturbance` acting on the plant.
+    sensor : Sensor, optional
+        What the controller sees (default ideal: the true state at every stage).
     method : {"rk4", "adaptive"}
-        Compiled fixed-step RK4, or SciPy DOP853 with ``rtol``/``atol``.
+        Compiled fixed-step RK4, or SciPy DOP853 with ``rtol``/``atol`` (ideal sensor and
+        compiled controllers only), limited to ``max_evaluations`` right-hand sides and
+        ``time_budget_s`` seconds.
     torque_limit : float or (2N,) array, optional
         Symmetric saturation of τ, N·m.
-    qd_bound : float
-        |q̇| above this (rad/s) counts as divergence.
+    q_bound, qd_bound, tau_bound : float
+        |θ| (rad; all coordinates in curvature coordinates), |q̇| (rad/s) and the applied
+        |τ| (N·m) above these count as divergence.
     save_every : int
         Keep every k-th RK4 step.
     refine : int
-        Substeps (1–64) for an RK4 step across which the control law changes its smooth
-        piece (saturation in the SMC, set boundaries in the FLC): the kink's O(h²)
-        error shrinks by refine². 1 disables.
+        Substeps (1–64) for an RK4 step across which the control law or a load changes its
+        smooth piece (saturation in the SMC, set boundaries in the FLC, a load step): the
+        kink's O(h²) error shrinks by refine². 1 disables.
+    memory_limit : float
+        Bytes the run may allocate; a longer run is refused before allocating.
+    on_divergence : {"raise", "return"}
+        Raise :class:`DivergenceError`, or return the result up to the divergence with
+        ``status = "diverged"`` and the message in ``message``.
     meta : dict, optional
         Extra metadata stored in the result (scenario name, ...).
 
@@ -326,130 +717,454 @@ def simulate(
     Raises
     ------
     DivergenceError
-        On a non-finite state, |q̇| > ``qd_bound`` or a non-SPD mass matrix, naming the
+        On a non-finite state, a bound exceeded or a non-SPD mass matrix, naming the
         time and the coordinate.
     """
     n = robot.n_q
+    if not isinstance(controller, Controller):
+        raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
     if controller.n_q != n:
         raise ValueError(f"controller acts on {controller.n_q} coordinates, the robot has {n}")
-    if not (isinstance(t_final, int | float) and math.isfinite(t_final) and t_final > 0):
-        raise ValueError(f"t_final = {t_final!r} is invalid: allowed range is (0, inf) s")
-    if dt is None:
-        dt = controller.default_dt
-    if not (isinstance(refine, int) and 1 <= refine <= 64):
-        raise ValueError(f"refine = {refine!r} is invalid: allowed range is integers 1..64")
-    if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= t_final):
-        raise ValueError(f"dt = {dt!r} is invalid: allowed range is (0, t_final] s")
-    if not (isinstance(save_every, int) and save_every >= 1):
-        raise ValueError(f"save_every = {save_every!r} is invalid: allowed range is >= 1")
+    if on_divergence not in ("raise", "return"):
+        raise ValueError(f"on_divergence = {on_divergence!r} is invalid: allowed are 'raise', "
+                         "'return'")
+    dt = controller.default_dt if dt is None else dt
+    nsteps = _check_time(t_final, dt, save_every, refine)
     if method not in ("rk4", "adaptive"):
         raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'adaptive'")
-    nsteps = int(round(t_final / dt))
-    if abs(nsteps * dt - t_final) > 1e-9 * t_final:
-        raise ValueError(f"t_final = {t_final} is not a multiple of dt = {dt}")
-    r0 = reference.evaluate(np.array([0.0]))
-    q0 = r0[0][0].copy() if q0 is None else np.asarray(q0, dtype=np.float64)
-    qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=np.float64)
-    for name, v in (("q0", q0), ("qd0", qd0)):
-        if v.shape != (n,) or not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite values")
-    z0 = controller.initial_state()
-    lo, hi = _limits(torque_limit, n)
-    same = controller.model is robot or controller.model.params == robot.params
-    g = controller.packed()
-    names = coordinate_names(robot.n_sections)
+    sensor = Sensor() if sensor is None else sensor
+    if not isinstance(sensor, Sensor):
+        raise TypeError(f"sensor must be a Sensor, got {type(sensor).__name__}")
+    if isinstance(controller, PythonController) and controller.rate_hz is not None \
+            and sensor.rate_hz is None:
+        from dataclasses import replace
 
-    if method == "rk4":
-        m = int(refine)
-        th = np.arange(2 * m * nsteps + 1) * (0.5 * dt / m)
-        th[-1] = min(th[-1], t_final)
-        rq, rqd, rqdd = reference.evaluate(th)
-        ref = np.ascontiguousarray(np.stack([rq, rqd, rqdd], axis=1))
-        Q, QD, Z, TAU, status, kfail, jfail, n_refined = _rk4_loop(
-            controller.kind, g, controller.model.arrays, robot.arrays, same, q0, qd0, z0, ref,
-            float(dt), nsteps, save_every, lo, hi, float(qd_bound), m,
-        )
-        if status:
-            t_fail = kfail * dt
-            states = [f"{s}_{c}" for s in controller.state_names for c in names]
-            if status == 3:
-                coord = "mass matrix"
-                where = ""
-            else:
-                coord = names[jfail] if jfail < n else states[jfail - n]
-                where = f" in {coord}"
-            raise DivergenceError(
-                f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]}{where}"
-                f" (controller {controller.name})",
-                t_fail,
-                coord,
-            )
-        t = np.arange(Q.shape[0]) * dt * save_every
-        sel = slice(0, None, 2 * m * save_every)
-        q_ref, qd_ref, qdd_ref = rq[sel], rqd[sel], rqdd[sel]
-    else:
-        Q, QD, Z, TAU, t = _adaptive(robot, controller, reference, q0, qd0, z0, lo, hi, same,
-                                     t_final, dt * save_every, rtol, atol, qd_bound, names)
+        sensor = replace(sensor, rate_hz=controller.rate_hz)
+    lim = _limits(torque_limit, n, robot, q_bound, qd_bound, tau_bound)
+    q0, qd0, _ = _initial_state(reference, n, q0, qd0)
+    LA = pack_loads(loads, robot)
+    z0 = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
+    same = controller.model is robot or controller.model.params == robot.params
+    names = coordinate_names(robot.n_sections)
+    state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
+    python = not controller.compiled
+    if method == "adaptive":
+        if python or not sensor.ideal:
+            raise ValueError("method = 'adaptive' is invalid with a sampled controller (a "
+                             "Python controller or a non-ideal sensor): use method = 'rk4'")
+        _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, 1),
+                      memory_limit, t_final, dt)
+        g = np.ascontiguousarray(controller.packed(), dtype=np.float64)
+        Q, QD, Z, TAU, t, status, message = _adaptive(
+            robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_final,
+            dt * save_every, rtol, atol, names, max_evaluations, time_budget_s)
+        QM = None
         q_ref, qd_ref, qdd_ref = reference.evaluate(t)
-    tips = robot.section_tips(Q)
-    info = {
+        if status and on_divergence == "raise":
+            raise DivergenceError(message[0], message[1], message[2])
+        info = {"method": method, "dt_s": dt, "rtol": rtol, "atol": atol}
+        stat = ("diverged", message[0]) if status else ("ok", "")
+    else:
+        m = int(refine)
+        SA = sensor.pack(n, dt)
+        _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
+                      memory_limit, t_final, dt)
+        ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
+        S = nsteps // save_every + 1
+        Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, n))
+        Z = np.empty((S, z0.size))
+        QM = np.empty((S if SA.sampled else 0, 2 * n))
+        q, qd, z, tau = q0.copy(), qd0.copy(), z0.copy(), np.zeros(n)
+        if python:
+            status, kfail, jfail, n_refined, rows = _run_python(
+                controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt, nsteps,
+                save_every, m, lim, Q, QD, Z, TAU, QM)
+        else:
+            ybuf = np.zeros((int(SA.delay) + 1, 2, n))
+            status, kfail, jfail, n_refined, rows, _ = _run(
+                controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
+                controller.model.arrays, robot.arrays, same, LA, SA, q, qd, z, tau, ref,
+                float(dt), 0, nsteps, nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, 0, ybuf,
+                0)
+        Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
+        QM = QM[:rows] if QM.shape[0] else None
+        stat = ("ok", "")
+        if status:
+            msg = _divergence_message(status, kfail, jfail, dt, names, state_names,
+                                      controller.name)
+            if on_divergence == "raise":
+                raise DivergenceError(*msg)
+            stat = ("diverged", msg[0])
+        t = np.arange(rows) * dt * save_every
+        sel = slice(0, 2 * m * save_every * rows, 2 * m * save_every)
+        q_ref, qd_ref, qdd_ref = rq[sel], rqd[sel], rqdd[sel]
+        info = {"method": "rk4", "dt_s": dt, "refine": refine,
+                "refined_steps": int(n_refined)}
+    return _result(robot, controller, reference, loads, sensor, same, torque_limit, lim,
+                   t_final, info, meta, t, Q, QD, Z, TAU, QM, q_ref, qd_ref, qdd_ref,
+                   state_names, names, stat)
+
+
+def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt, nsteps,
+                save_every, m, lim, Q, QD, Z, TAU, QM):
+    """Sample a Python controller: measure, call it, hold its τ over one control period
+    while the compiled loop integrates the plant (with the built-in hold law)."""
+    n = q.shape[0]
+    period = int(SA.period)
+    rng = np.random.default_rng(int(SA.seed))
+    sq, sqd = np.asarray(SA.sigma_q), np.asarray(SA.sigma_qd)
+    buf: list[tuple[np.ndarray, np.ndarray]] = []
+    ideal_sa = SensorArrays(np.int64(1), np.int64(period), np.int64(0), np.int64(0),
+                            np.zeros(n), np.zeros(n))
+    ybuf = np.zeros((1, 2, n))
+    controller.reset()
+    rows = 0
+    refined = 0
+    k = 0
+    while k < nsteps or k == nsteps:
+        yq = q + (sq * rng.standard_normal(n) if np.any(sq) else 0.0)
+        yqd = qd + (sqd * rng.standard_normal(n) if np.any(sqd) else 0.0)
+        buf.append((yq, yqd))
+        ym, ydm = buf[max(0, len(buf) - 1 - int(SA.delay))]
+        if len(buf) > int(SA.delay) + 1:
+            buf.pop(0)
+        i0 = 2 * m * k
+        r = (ref[i0, 0].copy(), ref[i0, 1].copy(), ref[i0, 2].copy())
+        cmd = controller(k * dt, ym.copy(), ydm.copy(), r)
+        steps = min(period, nsteps - k)
+        first = rows
+        st, kf, jf, nr, rows, _ = _run(
+            _hold_law, np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
+            robot.arrays, same, LA, ideal_sa, q, qd, z, tau, ref, float(dt), k, steps, nsteps,
+            save_every, m, lim, Q, QD, Z, TAU, QM, rows, ybuf, 0)
+        refined += nr
+        if QM.shape[0]:
+            QM[first:rows, :n] = ym
+            QM[first:rows, n:] = ydm
+        if st:
+            return st, kf, jf, refined, rows
+        if steps == 0:
+            break
+        k += steps
+    return 0, nsteps, 0, refined, rows
+
+
+def _result(robot, controller, reference, loads, sensor, same, torque_limit, lim, t_final,
+            info, meta, t, Q, QD, Z, TAU, QM, q_ref, qd_ref, qdd_ref, state_names, names,
+            stat) -> Result:
+    tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
+    desc = {
         "controller": controller.describe(),
-        "integrator": {"method": method, "dt_s": dt, "rtol": rtol, "atol": atol}
-        if method == "adaptive"
-        else {"method": "rk4", "dt_s": dt, "refine": refine, "refined_steps": int(n_refined)},
+        "integrator": info,
         "same_model": bool(same),
-        "torque_limit": None if torque_limit is None else hi.tolist(),
+        "torque_limit": None if torque_limit is None else lim.tau_hi.tolist(),
+        "bounds": {"q_bound_rad": lim.q_bound, "qd_bound_rad_s": lim.qd_bound,
+                   "tau_bound_nm": lim.tau_bound},
         "t_final_s": t_final,
     }
-    info.update(meta or {})
-    info["reference"] = reference.describe()
-    state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
+    if loads:
+        desc["loads"] = describe_loads(loads)
+    if not sensor.ideal:
+        desc["sensor"] = sensor.describe()
+    desc.update(meta or {})
+    desc["reference"] = reference.describe()
     path = getattr(reference, "path", None)
-    return Result(
+    res = Result(
         t=t, q=Q, qd=QD, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, tau=TAU, states=Z,
-        tips=tips, state_names=state_names, coordinates=names, meta=info,
-        tip_ref=None if path is None else path.evaluate(t)[0],
+        tips=tips, state_names=state_names, coordinates=names, meta=desc,
+        tip_ref=None if path is None or not len(t) else path.evaluate(t)[0],
     )
+    res.status, res.message = stat
+    if QM is not None:
+        n = robot.n_q
+        res.q_meas, res.qd_meas = QM[:, :n], QM[:, n:]
+    if loads and len(t):
+        res.tau_ext = external_torque(robot, loads, t, Q, QD)
+    return res
 
 
-def _adaptive(robot, controller, reference, q0, qd0, z0, lo, hi, same, t_final, dt_out, rtol,
-              atol, qd_bound, names):
+def external_torque(robot: ContinuumRobot, loads: Sequence, t: np.ndarray, q: np.ndarray,
+                    qd: np.ndarray) -> np.ndarray:
+    """Σ J_kᵀF_k(t) + τ_d(t) along a run (the payload's weight excluded), (T, 2N) N·m."""
+    LA = pack_loads(loads, robot)
+    return _external_torque(robot.arrays, LA, np.ascontiguousarray(t, dtype=np.float64),
+                            np.ascontiguousarray(q), np.ascontiguousarray(qd))
+
+
+@njit(cache=True)
+def _external_torque(A, LA, t, Q, QD):
+    T, n = Q.shape
+    out = np.empty((T, n))
+    W = _make_work(n)
+    LA0 = LoadArrays(LA.f_sec, LA.f_s, LA.f_vec, LA.f_kind, LA.f_par, LA.f_lo, LA.f_hi,
+                     LA.f_tab_t, LA.f_tab_v, LA.d_vec, LA.d_kind, LA.d_par, LA.d_lo, LA.d_hi,
+                     LA.d_tab_t, LA.d_tab_v, np.zeros(1))
+    M = np.zeros((n, n))
+    h = np.zeros(n)
+    G = np.zeros(n)
+    for k in range(T):
+        _loads(t[k], Q[k], QD[k], A, LA0, W, M, h, G)
+        out[k] = W.fext
+    return out
+
+
+def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_final, dt_out,
+              rtol, atol, names, max_evaluations, time_budget_s):
     from scipy.integrate import solve_ivp
 
+    if not (isinstance(max_evaluations, int) and max_evaluations > 0):
+        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
+                         "is integers >= 1")
+    if not (isinstance(time_budget_s, int | float) and time_budget_s > 0):
+        raise ValueError(f"time_budget_s = {time_budget_s!r} is invalid: allowed range is "
+                         "(0, inf) s")
     n = robot.n_q
     nz = z0.shape[0]
-    g = controller.packed()
     Ac, Ap = controller.model.arrays, robot.arrays
+    law = controller.law
+    counter = {"n": 0, "t": 0.0}
+    start = time.perf_counter()
+
+    class _Stop(Exception):
+        def __init__(self, status, t, coord, why):
+            self.args = (status, t, coord, why)
 
     def f(t, y):
+        counter["n"] += 1
+        counter["t"] = t
+        if counter["n"] > max_evaluations:
+            raise _Stop(7, t, "all", f"more than max_evaluations = {max_evaluations} "
+                        "right-hand sides (stiff or diverging)")
+        if counter["n"] % 256 == 0 and time.perf_counter() - start > time_budget_s:
+            raise _Stop(8, t, "all", f"more than time_budget_s = {time_budget_s:g} s of "
+                        "integration (stiff or diverging)")
         rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
-        out, _, ok = _rhs(controller.kind, g, Ac, Ap, same, y, n, nz, rq, rqd, rqdd, lo, hi)
+        out, _, ok = _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim)
         if not ok:
-            raise DivergenceError(f"simulation diverged at t = {t:.6g} s: "
-                                  f"{_STATUS[3]}", t, "mass matrix")
+            raise _Stop(3, t, "mass matrix", _STATUS[3])
         bad = ~np.isfinite(out)
         if np.any(bad):
             j = int(np.argmax(bad)) % n
-            raise DivergenceError(f"simulation diverged at t = {t:.6g} s: "
-                                  f"{_STATUS[1]} in {names[j]}", t, names[j])
+            raise _Stop(1, t, names[j], f"{_STATUS[1]} in {names[j]}")
         return out
 
     t_eval = np.linspace(0.0, t_final, int(round(t_final / dt_out)) + 1)
-    sol = solve_ivp(f, (0.0, t_final), np.concatenate([q0, qd0, z0]), method="DOP853",
-                    t_eval=t_eval, rtol=rtol, atol=atol)
-    if not sol.success:
-        raise DivergenceError(f"adaptive integration failed: {sol.message}", sol.t[-1], "all")
-    Y = sol.y.T
+    stop = None
+    try:
+        sol = solve_ivp(f, (0.0, t_final), np.concatenate([q0, qd0, z0]), method="DOP853",
+                        t_eval=t_eval, rtol=rtol, atol=atol)
+        if not sol.success:
+            stop = (9, float(sol.t[-1]) if len(sol.t) else counter["t"], "all",
+                    f"the solver failed: {sol.message}")
+    except _Stop as exc:
+        stop = exc.args
+        sol = None
+    if stop is not None:
+        t_fail, why = stop[1], stop[3]
+        msg = (f"simulation diverged at t = {t_fail:.6g} s: {why} (controller "
+               f"{controller.name}, method adaptive)")
+    if sol is None:
+        Y, t_out = np.empty((0, 2 * n + nz)), np.empty(0)
+    else:
+        Y, t_out = sol.y.T, sol.t
     Q, QD, Z = Y[:, :n], Y[:, n:2 * n], Y[:, 2 * n:]
-    bad = np.abs(QD) > qd_bound
-    if np.any(bad):
-        k, j = np.argwhere(bad)[0]
-        raise DivergenceError(
-            f"simulation diverged at t = {sol.t[k]:.6g} s: |q̇| beyond the bound in {names[j]}",
-            sol.t[k], names[j])
     TAU = np.empty_like(Q)
-    rq, rqd, rqdd = reference.evaluate(sol.t)
-    for k in range(len(sol.t)):
-        _, TAU[k], _ = _rhs(controller.kind, g, Ac, Ap, same, Y[k], n, nz, rq[k], rqd[k],
-                            rqdd[k], lo, hi)
-    return Q, QD, Z, TAU, sol.t
+    rq, rqd, rqdd = reference.evaluate(t_out) if len(t_out) else (Q, Q, Q)
+    for k in range(len(t_out)):
+        _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
+                            rqdd[k], lim)
+        st, j = _check(Q[k], QD[k], Z[k], TAU[k], lim)
+        if st:
+            coord = names[j] if j < n else "state"
+            msg = (f"simulation diverged at t = {t_out[k]:.6g} s: {_STATUS[st]} in {coord}"
+                   f" (controller {controller.name}, method adaptive)")
+            return (Q[:k], QD[:k], Z[:k], TAU[:k], t_out[:k], st,
+                    (msg, float(t_out[k]), coord))
+    if stop is not None:
+        return Q, QD, Z, TAU, t_out, stop[0], (msg, stop[1], stop[2])
+    return Q, QD, Z, TAU, t_out, 0, ("", 0.0, "")
+
+
+# --- batches -------------------------------------------------------------------------
+
+
+def simulate_batch(
+    robots: ContinuumRobot | Sequence[ContinuumRobot],
+    controllers: Sequence[Controller],
+    reference: Reference,
+    *,
+    t_final: float,
+    dt: float | None = None,
+    q0: np.ndarray | None = None,
+    qd0: np.ndarray | None = None,
+    loads: Sequence | None = None,
+    sensor: Sensor | Sequence[Sensor] | None = None,
+    torque_limit: float | np.ndarray | None = None,
+    q_bound: float = DEFAULT_Q_BOUND,
+    qd_bound: float = DEFAULT_QD_BOUND,
+    tau_bound: float = DEFAULT_TAU_BOUND,
+    save_every: int = 1,
+    refine: int = 8,
+    memory_limit: float = 8 * 1024**3,
+    meta: dict | None = None,
+) -> list[Result]:
+    """B closed-loop runs in one compiled call over numba's threads.
+
+    Each run b is ``simulate(robots[b], controllers[b], reference, q0=q0[b], loads=loads[b],
+    sensor=sensor[b], ...)`` and its result is identical to that call's. A run that
+    diverges does not stop the others: its result has ``status = "diverged"`` and the
+    message of :class:`DivergenceError` in ``message``, with the time series up to there.
+
+    Parameters
+    ----------
+    robots : ContinuumRobot or B of them — the plant(s)
+    controllers : B controllers, each with its own gains and model; runs whose controllers
+        share a compiled law run together (Python controllers run one by one)
+    reference : Reference — the same for every run
+    q0, qd0 : (2N,) or (B, 2N) arrays, optional
+    loads : one list of loads for every run, or B lists, optional
+    sensor : Sensor or B sensors (e.g. with different seeds), optional
+    memory_limit : float — bytes the whole batch may allocate
+
+    Returns
+    -------
+    list of B Result
+    """
+    controllers = list(controllers)
+    B = len(controllers)
+    if B == 0:
+        raise ValueError("controllers is empty: allowed is a list of at least one controller")
+    plants = [robots] * B if isinstance(robots, ContinuumRobot) else list(robots)
+    if len(plants) != B:
+        raise ValueError(f"robots has {len(plants)} entries: expected 1 or {B} (one per "
+                         "controller)")
+    n = plants[0].n_q
+    if any(p.n_q != n for p in plants):
+        raise ValueError("robots must all have the same number of sections")
+    per_loads = _per_run(loads, B, "loads", is_list=True)
+    sensors = _per_run(sensor, B, "sensor", is_list=False)
+    sensors = [Sensor() if s is None else s for s in sensors]
+    Q0 = _per_run_array(q0, B, n, "q0")
+    QD0 = _per_run_array(qd0, B, n, "qd0")
+    dts = {c.default_dt if dt is None else dt for c in controllers}
+    if len(dts) > 1:
+        raise ValueError(f"controllers have different default steps {sorted(dts)}: pass dt")
+    step = dts.pop()
+    nsteps = _check_time(t_final, step, save_every, refine)
+    m = int(refine)
+    for c in controllers:
+        if not isinstance(c, Controller):
+            raise TypeError(f"controllers must be Controllers, got {type(c).__name__}")
+        if c.n_q != n:
+            raise ValueError(f"a controller acts on {c.n_q} coordinates, the robots have {n}")
+    nz_max = max(c.n_states for c in controllers)
+    _check_memory(run_memory(n, n // 2, nz_max, nsteps, save_every, m, runs=B), memory_limit,
+                  t_final, step)
+    results: list[Result | None] = [None] * B
+    groups: dict[object, list[int]] = {}
+    for b, c in enumerate(controllers):
+        groups.setdefault(c.law if c.compiled else ("python", b), []).append(b)
+    for key, idx in groups.items():
+        if isinstance(key, tuple):
+            b = idx[0]
+            results[b] = simulate(plants[b], controllers[b], reference, t_final=t_final,
+                                  dt=step, q0=Q0[b] if q0 is not None else None,
+                                  qd0=QD0[b] if qd0 is not None else None, loads=per_loads[b],
+                                  sensor=sensors[b], torque_limit=torque_limit, q_bound=q_bound,
+                                  qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every,
+                                  refine=refine, on_divergence="return", meta=meta)
+            continue
+        for b, res in zip(idx, _batch_group(
+                [plants[b] for b in idx], [controllers[b] for b in idx], reference, t_final,
+                step, nsteps, None if q0 is None else Q0[idx],
+                None if qd0 is None else QD0[idx], [per_loads[b] for b in idx],
+                [sensors[b] for b in idx], torque_limit, q_bound, qd_bound, tau_bound,
+                save_every, m, meta), strict=True):
+            results[b] = res
+    return results  # type: ignore[return-value]
+
+
+def _per_run(value, B: int, name: str, *, is_list: bool) -> list:
+    if value is None:
+        return [None] * B
+    if is_list:
+        value = list(value)
+        if value and all(isinstance(v, list | tuple) or v is None for v in value):
+            if len(value) != B:
+                raise ValueError(f"{name} has {len(value)} lists: expected {B} (one per run)")
+            return value
+        return [value] * B
+    if isinstance(value, list | tuple):
+        if len(value) != B:
+            raise ValueError(f"{name} has {len(value)} entries: expected {B} (one per run)")
+        return list(value)
+    return [value] * B
+
+
+def _per_run_array(value, B: int, n: int, name: str) -> np.ndarray:
+    if value is None:
+        return np.zeros((B, n))
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape == (n,):
+        arr = np.broadcast_to(arr, (B, n))
+    if arr.shape != (B, n) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has shape {arr.shape}: allowed is ({n},) or ({B}, {n}) finite "
+                         "values")
+    return np.ascontiguousarray(arr)
+
+
+def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, loads, sensors,
+                 torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta):
+    B = len(controllers)
+    n = plants[0].n_q
+    robot0 = plants[0]
+    lim = _limits(torque_limit, n, robot0, q_bound, qd_bound, tau_bound)
+    starts = [_initial_state(reference, n, None if q0 is None else q0[b],
+                             None if qd0 is None else qd0[b]) for b in range(B)]
+    Q0 = np.ascontiguousarray([s[0] for s in starts])
+    QD0 = np.ascontiguousarray([s[1] for s in starts])
+    z0s = [np.asarray(c.initial_state(), dtype=np.float64) for c in controllers]
+    nz = z0s[0].size
+    Z0 = np.ascontiguousarray(np.array(z0s).reshape(B, nz))
+    G = np.ascontiguousarray(np.array([c.packed() for c in controllers], dtype=np.float64))
+    same = np.array([c.model is p or c.model.params == p.params
+                     for c, p in zip(controllers, plants, strict=True)])
+    Acs, Aps, LAs, SAs = typed.List(), typed.List(), typed.List(), typed.List()
+    for c, p, ld, s in zip(controllers, plants, loads, sensors, strict=True):
+        Acs.append(c.model.arrays)
+        Aps.append(p.arrays)
+        LAs.append(pack_loads(ld, p))
+        SAs.append(s.pack(n, dt))
+    ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
+    S = nsteps // save_every + 1
+    sampled = any(not s.ideal for s in sensors)
+    Q, QD, TAU = np.empty((B, S, n)), np.empty((B, S, n)), np.empty((B, S, n))
+    Z = np.empty((B, S, nz))
+    QM = np.empty((B, S if sampled else 0, 2 * n))
+    info = np.zeros((B, 5), dtype=np.int64)
+    nbuf = max(int(s.delay_samples) for s in sensors) + 1
+    _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, Q0, QD0, Z0, ref, float(dt),
+               nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, nbuf, info)
+    out = []
+    names = coordinate_names(robot0.n_sections)
+    for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
+        status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
+        state_names = [f"{s}_{cn}" for s in c.state_names for cn in names]
+        stat = ("ok", "")
+        if status:
+            stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
+                                                    state_names, c.name)[0])
+        t = np.arange(rows) * dt * save_every
+        sel = slice(0, 2 * m * save_every * rows, 2 * m * save_every)
+        qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
+        info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
+        out.append(_result(p, c, reference, loads[b], sensors[b], bool(same[b]), torque_limit,
+                           lim, t_final, info_b, meta, t, Q[b, :rows], QD[b, :rows],
+                           Z[b, :rows], TAU[b, :rows], qm, rq[sel], rqd[sel], rqdd[sel],
+                           state_names, names, stat))
+    return out
+
+
+def batch_threads() -> int:
+    """numba's thread count (what :func:`simulate_batch` runs on)."""
+    return numba.get_num_threads()

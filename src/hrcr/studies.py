@@ -59,7 +59,8 @@ def run_scenario(
     scenario : Scenario
     controllers : names, optional — default: the scenario's list
     robot : ContinuumRobot, optional — default: built from ``scenario.robot``
-    gains : {controller: kwargs}, optional — constructor arguments per controller
+    gains : {controller: kwargs}, optional — gains per controller, over the scenario's
+        ``[controller.NAME]`` tables and the registry's defaults
     progress : callable, optional — called with each controller name after its run
     timings : dict, optional — filled with ``build_s`` and ``simulate_s``
 
@@ -73,10 +74,11 @@ def run_scenario(
     t1 = time.perf_counter()
     out = {}
     for name in controllers or scenario.controllers:
-        ctrl = make(name, robot, **(gains or {}).get(name, {}))
+        ctrl = make(name, robot, **{**scenario.gains.get(name, {}), **(gains or {}).get(name, {})})
         out[name] = simulate(
             robot, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
-            q0=q0, torque_limit=scenario.torque_limit,
+            q0=q0, torque_limit=scenario.torque_limit, loads=list(scenario.loads),
+            sensor=scenario.sensor,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},
         )
         if progress is not None:

@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from ..controllers.registry import REGISTRY
 from ..params import RobotParams, paper, paper_consistent
 from ..robot import ContinuumRobot
 from ..viz import scene as S
@@ -61,16 +62,11 @@ KIN_N = 16
 RING_POINTS = 16
 MAX_SECTIONS = 8
 TRAJECTORY_KINDS = ("step", "circle", "sine", "helix")
-CONTROLLERS = (("smc", "SMC (sliding mode)"), ("pid", "PID (inverse dynamics)"),
-               ("flc", "FLC (fuzzy logic)"), ("amouri_pid", "PID of Amouri et al."))
-#: gain inputs per controller: (id, label, default)
-GAINS = {
-    "pid": (("kp", "K_p [1/s²]", 16.0), ("kd", "K_d [1/s]", 8.5), ("ki", "K_i [1/s³]", 17.0)),
-    "smc": (("lam", "λ [1/s]", 3.0), ("mu", "μ [rad/s²]", 9.0), ("delta0", "δ(0) [rad/s]", 0.1)),
-    "flc": (("k_e", "k_e [1/rad]", 1.6), ("k_edot", "k_ė [s/rad]", 0.8571),
-            ("k_u", "k_u [rad/s²]", 14.47)),
-    "amouri_pid": (),
-}
+#: (name, label) of the controllers offered, from the registry (the paper's first)
+CONTROLLERS = tuple((n, REGISTRY[n].label) for n in
+                    ("smc", "pid", "flc", *[m for m in REGISTRY if m not in ("smc", "pid", "flc")]))
+#: gain inputs per controller: (id, label, default), from the registry
+GAINS = {n: tuple((g.name, g.label, g.default) for g in REGISTRY[n].gains) for n, _ in CONTROLLERS}
 GAIN_IDS = [f"gain-{c}-{g}" for c, gs in GAINS.items() for g, _, _ in gs]
 ROBOT_IDS = ["robot-n", "robot-preset", "robot-length", "robot-alpha", "robot-damping"]
 ROBOT_DEFAULTS = {"robot-n": 2, "robot-preset": "paper", "robot-length": 0.5,
@@ -176,13 +172,8 @@ def controller_gains(controller: str, values: dict) -> dict:
     if controller not in GAINS:
         raise InputError(f"controller = {controller!r} is invalid: allowed are {list(GAINS)}")
     label = dict(CONTROLLERS)[controller]
-    g = {key: _number(f"{label}: {lab}", values.get(key), lo=0)
-         for key, lab, _ in GAINS[controller]}
-    if controller == "flc":
-        from ..controllers import FuzzySets
-
-        return {"sets": replace(FuzzySets.paper_tuned(), **g)}
-    return g
+    return {key: _number(f"{label}: {lab}", values.get(key), lo=0)
+            for key, lab, _ in GAINS[controller]}
 
 
 @dataclass

@@ -1,22 +1,32 @@
-"""Controllers: one file each under one small interface (:class:`.base.Controller`)."""
+"""Controllers: one file each under one small interface (:class:`.base.Controller`), one
+registry (:mod:`.registry`) that every part of hrcr reads."""
 
-from .base import Controller
+from .base import Controller, InverseDynamicsController
 from .fuzzy import FuzzyLogic
 from .fuzzy_engine import FuzzySets
+from .law import LAW_SIG, compiled_law, inverse_dynamics_torque
 from .pid import PID, amouri_pid
+from .python import PythonController
+from .registry import REGISTRY, ControllerSpec, Gain, controller_names, make, register, spec
 from .smc import SlidingMode
 
-__all__ = ["PID", "Controller", "FuzzyLogic", "FuzzySets", "SlidingMode", "amouri_pid", "make"]
-
-
-def make(name: str, model, **kwargs) -> Controller:
-    """Controller by name: ``pid``, ``flc``, ``smc`` or ``amouri_pid``."""
-    if name == "pid":
-        return PID(model, **kwargs)
-    if name == "flc":
-        return FuzzyLogic(model, **kwargs)
-    if name == "smc":
-        return SlidingMode(model, **kwargs)
-    if name == "amouri_pid":
-        return amouri_pid(model)
-    raise ValueError(f"controller = {name!r} is invalid: allowed are pid, flc, smc, amouri_pid")
+__all__ = [
+    "LAW_SIG",
+    "PID",
+    "REGISTRY",
+    "Controller",
+    "ControllerSpec",
+    "FuzzyLogic",
+    "FuzzySets",
+    "Gain",
+    "InverseDynamicsController",
+    "PythonController",
+    "SlidingMode",
+    "amouri_pid",
+    "compiled_law",
+    "controller_names",
+    "inverse_dynamics_torque",
+    "make",
+    "register",
+    "spec",
+]

@@ -12,13 +12,14 @@ import numpy as np
 from numba import njit
 
 from ..robot import ContinuumRobot
-from .base import Controller
+from .base import InverseDynamicsController
 from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws
+from .law import compiled_law, inverse_dynamics_body
 
 __all__ = ["FuzzyLogic"]
 
 
-class FuzzyLogic(Controller):
+class FuzzyLogic(InverseDynamicsController):
     """Fuzzy-logic inverse-dynamics controller.
 
     Parameters
@@ -28,19 +29,28 @@ class FuzzyLogic(Controller):
     sets : FuzzySets, optional
         Membership functions and scaling gains (default :meth:`FuzzySets.paper_tuned`),
         the same for every coordinate.
+    k_e, k_edot, k_u : float, optional
+        Override the scaling gains of ``sets`` (1/rad, s/rad, rad/s²).
     """
 
-    kind = 2
     name = "flc"
     #: with kink refinement, 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~1e-7 rad
     #: on §7.1 (benchmarks/bench_simulate.py)
     default_dt = 5e-3
 
-    def __init__(self, model: ContinuumRobot, sets: FuzzySets | None = None) -> None:
+    def __init__(self, model: ContinuumRobot, sets: FuzzySets | None = None, *,
+                 k_e: float | None = None, k_edot: float | None = None,
+                 k_u: float | None = None) -> None:
         super().__init__(model)
         self.sets = FuzzySets.paper_tuned() if sets is None else sets
         if not isinstance(self.sets, FuzzySets):
             raise TypeError(f"sets must be FuzzySets, got {type(self.sets).__name__}")
+        scale = {k: float(v) for k, v in (("k_e", k_e), ("k_edot", k_edot), ("k_u", k_u))
+                 if v is not None}
+        if scale:
+            from dataclasses import replace
+
+            self.sets = replace(self.sets, **scale)
         s = self.sets
         self._packed = np.concatenate(
             [
@@ -83,3 +93,14 @@ def flc_law(g, e, edot, qdd_d, z, a, zdot):
                            iws)
         regime = regime * 1000003 + iws[20]
     return regime
+
+
+@compiled_law
+def flc_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
+    """The compiled law of :class:`FuzzyLogic` (:data:`hrcr.controllers.law.LAW_SIG`)."""
+    return inverse_dynamics_body(flc_law, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau,
+                                 zdot)
+
+
+FuzzyLogic.accel_law = flc_law
+FuzzyLogic.law = flc_torque

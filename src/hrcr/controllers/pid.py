@@ -10,12 +10,18 @@ import numpy as np
 from numba import njit
 
 from ..robot import ContinuumRobot
-from .base import Controller, per_coordinate
+from .base import InverseDynamicsController, per_coordinate
+from .law import compiled_law, inverse_dynamics_body
 
-__all__ = ["PID", "amouri_pid"]
+__all__ = ["AMOURI_GAINS", "PAPER_GAINS", "PID", "amouri_pid"]
+
+#: the paper's gains (§7): K_p = 16 1/s², K_d = 8.5 1/s, K_i = 17 1/s³
+PAPER_GAINS = {"kp": 16.0, "kd": 8.5, "ki": 17.0}
+#: Amouri et al.'s gains (Table 2: k_p = 2.8, k_i = 0.004, k_d = 0.38)
+AMOURI_GAINS = {"kp": 2.8, "kd": 0.38, "ki": 0.004}
 
 
-class PID(Controller):
+class PID(InverseDynamicsController):
     """Inverse-dynamics PID controller.
 
     Parameters
@@ -27,13 +33,13 @@ class PID(Controller):
     ki : float or (2N,) array, 1/s³ — integral gain (paper: 17); 0 disables.
     """
 
-    kind = 0
     name = "pid"
     state_names = ("integral",)
     #: smooth law: 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~5e-9 rad on §7.1
     default_dt = 5e-3
 
-    def __init__(self, model: ContinuumRobot, kp=16.0, kd=8.5, ki=17.0) -> None:
+    def __init__(self, model: ContinuumRobot, kp=PAPER_GAINS["kp"], kd=PAPER_GAINS["kd"],
+                 ki=PAPER_GAINS["ki"]) -> None:
         super().__init__(model)
         n = self.n_q
         self.kp = per_coordinate("kp", kp, n, positive=False)
@@ -55,7 +61,8 @@ class PID(Controller):
 def amouri_pid(model: ContinuumRobot) -> PID:
     """The PID of Amouri et al. (Table 2: k_p = 2.8, k_i = 0.004, k_d = 0.38), used in
     section 6 for the model validation, run as the inverse-dynamics PID above."""
-    ctrl = PID(model, kp=2.8, kd=0.38, ki=0.004)
+    ctrl = PID(model, **AMOURI_GAINS)
+    ctrl.name = "amouri_pid"
     return ctrl
 
 
@@ -67,3 +74,14 @@ def pid_law(g, e, edot, qdd_d, z, a, zdot):
         a[j] = qdd_d[j] + g[j] * e[j] + g[n + j] * edot[j] + g[2 * n + j] * z[j]
         zdot[j] = e[j]
     return 0
+
+
+@compiled_law
+def pid_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
+    """The compiled law of :class:`PID` (:data:`hrcr.controllers.law.LAW_SIG`)."""
+    return inverse_dynamics_body(pid_law, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau,
+                                 zdot)
+
+
+PID.accel_law = pid_law
+PID.law = pid_torque

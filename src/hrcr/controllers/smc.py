@@ -16,16 +16,19 @@ import numpy as np
 from numba import njit
 
 from ..robot import ContinuumRobot
-from .base import Controller, per_coordinate
+from .base import InverseDynamicsController, per_coordinate
+from .law import compiled_law, inverse_dynamics_body
 
 __all__ = ["SlidingMode"]
 
 #: default δ(0) (rad/s): the equilibrium μ/λ of eq. 38 for the paper's gains would make
 #: δ constant; see :class:`SlidingMode` for the choice.
 DELTA0_DEFAULT = 0.1
+#: the paper's gains (§7): λ = 3 1/s, μ = 9 rad/s²
+PAPER_GAINS = {"lam": 3.0, "mu": 9.0}
 
 
-class SlidingMode(Controller):
+class SlidingMode(InverseDynamicsController):
     """Sliding-mode controller with boundary layer.
 
     Parameters
@@ -41,14 +44,14 @@ class SlidingMode(Controller):
         1.00–1.04 s, 5 % settling 1.46–1.51 s for δ(0) from 0.01 to 1 rad/s).
     """
 
-    kind = 1
     name = "smc"
     state_names = ("delta",)
     #: with kink refinement, 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~6e-8 rad
     #: on §7.1 (benchmarks/bench_simulate.py)
     default_dt = 5e-3
 
-    def __init__(self, model: ContinuumRobot, lam=3.0, mu=9.0, delta0=DELTA0_DEFAULT) -> None:
+    def __init__(self, model: ContinuumRobot, lam=PAPER_GAINS["lam"], mu=PAPER_GAINS["mu"],
+                 delta0=DELTA0_DEFAULT) -> None:
         super().__init__(model)
         n = self.n_q
         self.lam = per_coordinate("lam", lam, n)
@@ -100,3 +103,14 @@ def smc_law(g, e, edot, qdd_d, z, a, zdot):
         a[j] = qdd_d[j] - lam * esd - mu * sat
         zdot[j] = mu - lam * d
     return regime
+
+
+@compiled_law
+def smc_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
+    """The compiled law of :class:`SlidingMode` (:data:`hrcr.controllers.law.LAW_SIG`)."""
+    return inverse_dynamics_body(smc_law, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau,
+                                 zdot)
+
+
+SlidingMode.accel_law = smc_law
+SlidingMode.law = smc_torque

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..controllers.registry import RegistryView
 from ..io import write_atomic
 
 __all__ = [
@@ -24,8 +25,9 @@ __all__ = [
     "validation_figure",
 ]
 
-COLORS = {"pid": "tab:blue", "flc": "tab:green", "smc": "tab:red", "amouri_pid": "tab:purple"}
-LABELS = {"pid": "PID", "flc": "FLC", "smc": "SMC", "amouri_pid": "Amouri et al. PID"}
+#: line colours and short labels per controller, from the registry
+COLORS = RegistryView("color")
+LABELS = RegistryView("short")
 COORD_TEX = {"theta": r"\theta", "phi": r"\varphi"}
 
 
