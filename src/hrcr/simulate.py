@@ -218,12 +218,16 @@ def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd,
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
 
     In sampled mode ``tau`` holds the controller's last output and the controller is not
-    evaluated (ż = 0). Returns (ok, regime): ok is False when a mass matrix is not
-    positive definite; regime identifies the smooth piece of the law and of the loads.
+    evaluated (ż = 0). Returns (status, regime): status 0, or the reason (1 a non-finite
+    state, 6 a non-finite τ, 3 a mass matrix that is not positive definite) plus 16 × the
+    coordinate; regime identifies the smooth piece of the law and of the loads.
     """
     n = q.shape[0]
     regime = 0
     clipped = False
+    for j in range(n):
+        if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
+            return 1 + 16 * j, regime
     # 1 reference
     for j in range(n):
         W.rq[j] = ref[ir, 0, j]
@@ -237,6 +241,9 @@ def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd,
         eval_fast_ws(q, qd, Ac, W.Mc, W.hc, W.Gc, W.wsc)
         regime = law(t, g, q, qd, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping,
                      W.law_work, tau, zdot)
+        for j in range(n):
+            if not math.isfinite(tau[j]):
+                return 6 + 16 * j, regime
         # 4 actuation
         clipped = _actuation(tau, lim)
         if clipped:
@@ -246,7 +253,7 @@ def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd,
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
             qdd[r] = tau[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
-        return cho_solve_ws(W.Mc, qdd, W.wsc[12]), regime
+        return 0 if cho_solve_ws(W.Mc, qdd, W.wsc[12]) else 3, regime
     # 6 plant terms
     if same and not sampled:
         if loaded:
@@ -269,7 +276,7 @@ def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd,
     else:
         for r in range(n):
             qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
-    return cho_solve_ws(Mq, qdd, W.wsp[12]), regime
+    return 0 if cho_solve_ws(Mq, qdd, W.wsp[12]) else 3, regime
 
 
 @njit(cache=True)
@@ -277,7 +284,8 @@ def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, li
               tau):
     """One RK4 step of size h from (q, q̇, z) at time t, reference index i0 (midpoint
     i0 + di, end i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). ``tau`` receives
-    the first stage's torque. Returns (ok, regime_changed)."""
+    the first stage's torque. Returns (status of the first failing stage or 0,
+    regime_changed)."""
     k1v, k2v, k3v, k4v, k1z, k2z, k3z, k4z, tq, tv, tz, tau_s = K
     qn, qdn, zn = out
     n = q.shape[0]
@@ -318,7 +326,8 @@ def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, li
         qdn[j] = qd[j] + h / 6.0 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
     for j in range(nz):
         zn[j] = z[j] + h / 6.0 * (k1z[j] + 2.0 * k2z[j] + 2.0 * k3z[j] + k4z[j])
-    return ok1 and ok2 and ok3 and ok4, not (r1 == r2 and r2 == r3 and r3 == r4)
+    st = ok1 if ok1 else (ok2 if ok2 else (ok3 if ok3 else ok4))
+    return st, not (r1 == r2 and r2 == r3 and r3 == r4)
 
 
 @njit(cache=True)
@@ -410,16 +419,16 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
         k = k0 + kk
         t = k * dt
         i0 = 2 * m * k
-        if sampled and k % period == 0 and k < k_end:
+        if sampled and k % period == 0 and kk < nsteps:
             use = _sample(law, g, Ac, SA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
                           period * dt, zdot, tau)
             js += 1
         if kk == nsteps:
             if k == k_end:
-                ok, _ = _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, lim, W,
+                st, _ = _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, lim, W,
                                K[0], K[4], tau)
-                if not ok:
-                    return 3, k, 0, refined, si, js
+                if st:
+                    return st & 15, k, st >> 4, refined, si, js
                 if k % save_every == 0:
                     Q[si] = q
                     QD[si] = qd
@@ -430,10 +439,10 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
                         QM[si, n:] = ybuf[use, 1]
                     si += 1
             break
-        ok, changed = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, m, dt,
+        st, changed = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, m, dt,
                                 lim, W, K, out, tau)
-        if not ok:
-            return 3, k, 0, refined, si, js
+        if st:
+            return st & 15, k, st >> 4, refined, si, js
         if k % save_every == 0:
             Q[si] = q
             QD[si] = qd
@@ -452,10 +461,10 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
             for j in range(n):
                 tau_sub[j] = tau[j]
             for j in range(m):
-                ok, _ = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t + j * dt / m, qs, qds,
+                st, _ = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t + j * dt / m, qs, qds,
                                   zs, ref, i0 + 2 * j, 1, dt / m, lim, W, K, out, tau_sub)
-                if not ok:
-                    return 3, k, 0, refined, si, js
+                if st:
+                    return st & 15, k, st >> 4, refined, si, js
                 qs[:] = out[0]
                 qds[:] = out[1]
                 zs[:] = out[2]
@@ -479,7 +488,8 @@ def _run_batch(law, G, Acs, Aps, same, LAs, SAs, Q0, QD0, Z0, ref, dt, nsteps, s
     fail step, fail coordinate, refined steps and rows written of each run."""
     B = Q0.shape[0]
     n = Q0.shape[1]
-    for b in prange(B):
+    for c in prange(B):
+        b = np.int64(c)  # prange's index is unsigned; typed lists take a signed one
         q = Q0[b].copy()
         qd = QD0[b].copy()
         z = Z0[b].copy()
@@ -514,12 +524,12 @@ def _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim):
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    ok, _ = _stage(law, g, Ac, Ap, same, LA, False, t, y[:n].copy(), y[n:2 * n].copy(),
+    st, _ = _stage(law, g, Ac, Ap, same, LA, False, t, y[:n].copy(), y[n:2 * n].copy(),
                    y[2 * n:].copy(), ref, 0, lim, W, qdd, zdot, tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
     out[2 * n:] = zdot
-    return out, tau, ok
+    return out, tau, st
 
 
 # --- entry points --------------------------------------------------------------------
@@ -575,7 +585,7 @@ def _check_time(t_final, dt, save_every, refine) -> int:
 
 
 def _fmt_bytes(b: float) -> str:
-    for unit, f in (("GiB", 1024**3), ("MiB", 1024**2), ("KiB", 1024)):
+    for unit, f in (("TiB", 1024**4), ("GiB", 1024**3), ("MiB", 1024**2), ("KiB", 1024)):
         if b >= f:
             return f"{b / f:.3g} {unit}"
     return f"{b:.0f} B"
@@ -678,8 +688,9 @@ def simulate(
         Duration, s (> 0).
     dt : float, optional
         RK4 step, s; default: the controller's ``default_dt`` (chosen so that the paper's
-        step study agrees with an adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad);
-        with ``method="adaptive"``, the output sampling.
+        step study agrees with an adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad), or
+        with a sensor rate the largest step not above it that divides the control period
+        (:func:`default_step`); with ``method="adaptive"``, the output sampling.
     q0, qd0 : (2N,) arrays, optional
         Initial state (default: the reference at t = 0 for q, zero for q̇).
     loads : list, optional
@@ -728,8 +739,6 @@ def simulate(
     if on_divergence not in ("raise", "return"):
         raise ValueError(f"on_divergence = {on_divergence!r} is invalid: allowed are 'raise', "
                          "'return'")
-    dt = controller.default_dt if dt is None else dt
-    nsteps = _check_time(t_final, dt, save_every, refine)
     if method not in ("rk4", "adaptive"):
         raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'adaptive'")
     sensor = Sensor() if sensor is None else sensor
@@ -740,6 +749,8 @@ def simulate(
         from dataclasses import replace
 
         sensor = replace(sensor, rate_hz=controller.rate_hz)
+    dt = default_step(controller, sensor) if dt is None else dt
+    nsteps = _check_time(t_final, dt, save_every, refine)
     lim = _limits(torque_limit, n, robot, q_bound, qd_bound, tau_bound)
     q0, qd0, _ = _initial_state(reference, n, q0, qd0)
     LA = pack_loads(loads, robot)
@@ -821,7 +832,7 @@ def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt,
     rows = 0
     refined = 0
     k = 0
-    while k < nsteps or k == nsteps:
+    while k < nsteps:
         yq = q + (sq * rng.standard_normal(n) if np.any(sq) else 0.0)
         yqd = qd + (sqd * rng.standard_normal(n) if np.any(sqd) else 0.0)
         buf.append((yq, yqd))
@@ -843,8 +854,6 @@ def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt,
             QM[first:rows, n:] = ydm
         if st:
             return st, kf, jf, refined, rows
-        if steps == 0:
-            break
         k += steps
     return 0, nsteps, 0, refined, rows
 
@@ -939,9 +948,11 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_fin
             raise _Stop(8, t, "all", f"more than time_budget_s = {time_budget_s:g} s of "
                         "integration (stiff or diverging)")
         rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
-        out, _, ok = _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim)
-        if not ok:
-            raise _Stop(3, t, "mass matrix", _STATUS[3])
+        out, _, st = _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim)
+        if st:
+            code, j = st & 15, st >> 4
+            where = "mass matrix" if code == 3 else names[j]
+            raise _Stop(code, t, where, _STATUS[code] + ("" if code == 3 else f" in {where}"))
         bad = ~np.isfinite(out)
         if np.any(bad):
             j = int(np.argmax(bad)) % n
@@ -1046,7 +1057,8 @@ def simulate_batch(
     sensors = [Sensor() if s is None else s for s in sensors]
     Q0 = _per_run_array(q0, B, n, "q0")
     QD0 = _per_run_array(qd0, B, n, "qd0")
-    dts = {c.default_dt if dt is None else dt for c in controllers}
+    dts = {default_step(c, s) if dt is None else dt
+           for c, s in zip(controllers, sensors, strict=True)}
     if len(dts) > 1:
         raise ValueError(f"controllers have different default steps {sorted(dts)}: pass dt")
     step = dts.pop()
@@ -1082,6 +1094,16 @@ def simulate_batch(
                 save_every, m, meta), strict=True):
             results[b] = res
     return results  # type: ignore[return-value]
+
+
+def default_step(controller: Controller, sensor: Sensor | None = None) -> float:
+    """The plant step when none is given: the controller's ``default_dt``, or, with a
+    sensor rate, the largest step not above it that divides the control period."""
+    dt = controller.default_dt
+    if sensor is None or sensor.rate_hz is None:
+        return dt
+    period = 1.0 / sensor.rate_hz
+    return period / math.ceil(period / dt - 1e-9)
 
 
 def _per_run(value, B: int, name: str, *, is_list: bool) -> list:

@@ -1,7 +1,7 @@
 """Controllers: one file each under one small interface (:class:`.base.Controller`), one
 registry (:mod:`.registry`) that every part of hrcr reads."""
 
-from .base import Controller, InverseDynamicsController
+from .base import Controller, InverseDynamicsController, per_coordinate
 from .fuzzy import FuzzyLogic
 from .fuzzy_engine import FuzzySets
 from .law import LAW_SIG, compiled_law, inverse_dynamics_torque
@@ -27,6 +27,7 @@ __all__ = [
     "controller_names",
     "inverse_dynamics_torque",
     "make",
+    "per_coordinate",
     "register",
     "spec",
 ]
