@@ -475,7 +475,7 @@ def test_adaptive_has_an_evaluation_budget():
                  method="adaptive", max_evaluations=50)
     r = simulate(robot, SlidingMode(robot), StepReference(QT), t_final=1.0, q0=Q0,
                  method="adaptive", max_evaluations=50, on_divergence="return")
-    assert r.status == "diverged" and "budget" not in r.message or "max_evaluations" in r.message
+    assert (r.status == "diverged" and "budget" not in r.message) or "max_evaluations" in r.message
 
 
 # --- scenarios -------------------------------------------------------------------------
