@@ -199,9 +199,9 @@ def test_loads_are_checked_against_the_robot(soft):
     ]:
         with pytest.raises((ValueError, TypeError), match=match):
             simulate(soft, Passive(soft), ref, t_final=0.01, loads=loads)
-    with pytest.raises(ValueError, match="TipPayload.mass"):
+    with pytest.raises(ValueError, match=r"TipPayload\.mass"):
         TipPayload(mass=-1.0)
-    with pytest.raises(ValueError, match="PointForce.force"):
+    with pytest.raises(ValueError, match=r"PointForce\.force"):
         PointForce(section=0, s=0.1, force=(1.0, np.nan, 0.0))
 
 

@@ -1,0 +1,186 @@
+"""The open engine's speed figures (issue 8 §4), each beside its target and a baseline
+measured in this process.
+
+Run: ``python benchmarks/bench_engine.py`` (about a minute; ``--runs`` sets the batch
+size, default 1000; ``--cold`` adds a first ``hrcr reproduce`` with an empty numba cache in
+a subprocess, a few minutes more). Nothing is asserted; PASS/FAIL is printed.
+
+1. One 10 s step of §7.1 per controller at default settings: real-time factor (target
+   ≥ 1000× for PID and SMC, ≥ 300× for FLC), and its ratio to the model-evaluation floor
+   (4 RK4 stages × steps × one ``eval_fast_ws``, timed here) — the loop's own overhead.
+2. A batch of ``--runs`` step runs with random gains (±30 %) on numba's threads (target
+   1000 runs ≤ 8 s on 2 threads): runs/s and the speed-up over single ``simulate`` calls
+   (200 of them timed, scaled).
+3. A Python controller (the same PID written in Python, sampled every step) against the
+   compiled PID: its cost per sample.
+4. ``robot.forward_dynamics``: one call from Python (target ≤ 5 µs) and batched per
+   configuration (target ≤ 1 µs on 2 threads).
+5. With ``--cold``: the first ``hrcr reproduce --no-figures`` with an empty numba cache
+   (target ≤ 30 s for the whole first reproduce).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numba
+import numpy as np
+
+try:
+    import hrcr
+except ImportError:  # running from a clone without installing
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
+    import hrcr
+
+from hrcr.controllers import PID, PythonController, make  # noqa: E402
+from hrcr.dynamics.model import eval_fast_ws, make_fast_workspace  # noqa: E402
+from hrcr.scenario import load_scenario  # noqa: E402
+from hrcr.sensors import Sensor  # noqa: E402
+from hrcr.simulate import simulate, simulate_batch  # noqa: E402
+from hrcr.trajectories import StepReference  # noqa: E402
+
+RT_TARGET = {"pid": 1000.0, "smc": 1000.0, "flc": 300.0}
+
+
+@numba.njit(cache=True)
+def _evals(q, qd, A, k):
+    n = q.shape[0]
+    M = np.empty((n, n))
+    h = np.empty(n)
+    G = np.empty(n)
+    ws = make_fast_workspace(n)
+    acc = 0.0
+    for _ in range(k):
+        acc += eval_fast_ws(q, qd, A, M, h, G, ws)
+    return acc
+
+
+def best(fn, repeat=5):
+    out = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return min(out), statistics.median(out)
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=1000)
+    ap.add_argument("--cold", action="store_true")
+    args = ap.parse_args(argv)
+    sc = load_scenario("step")
+    robot = hrcr.ContinuumRobot(sc.robot)
+    ref = StepReference(sc.step["q_target"])
+    q0 = sc.step["q0"]
+    T = sc.t_final
+    print(f"hrcr on {os.cpu_count()} CPUs, numba threads {numba.get_num_threads()}; "
+          f"load average {os.getloadavg()[0]:.2f}")
+
+    # 1. single runs
+    q = sc.step["q_target"]
+    qd = np.full(4, 0.1)
+    _evals(q, qd, robot.arrays, 10)
+    print("\n1. one 10 s step, default settings (best / median of 5)")
+    print(f"{'ctrl':<5}{'wall ms':>9}{'x real time':>13}{'target':>9}{'floor ms':>10}"
+          f"{'loop/floor':>12}")
+    for name in ("pid", "smc", "flc"):
+        ctrl = make(name, robot)
+        res = simulate(robot, ctrl, ref, t_final=T, q0=q0)
+        steps = int(round(T / ctrl.default_dt))
+        evals = 4 * steps + 4 * 8 * res.meta["integrator"]["refined_steps"]
+        floor, _ = best(lambda evals=evals: _evals(q, qd, robot.arrays, evals))
+        w, wmed = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0))
+        print(f"{name:<5}{w * 1e3:9.2f}{T / w:13.0f}{RT_TARGET[name]:9.0f}{floor * 1e3:10.2f}"
+              f"{w / floor:12.2f}  {verdict(T / w >= RT_TARGET[name])} (median "
+              f"{T / wmed:.0f}x)")
+
+    # 2. batch
+    rng = np.random.default_rng(0)
+    B = args.runs
+    ctrls = [PID(robot, kp=16 * a, kd=8.5 * b, ki=17 * c)
+             for a, b, c in rng.uniform(0.7, 1.3, (B, 3))]
+    simulate_batch(robot, ctrls[:4], ref, t_final=T, q0=q0)  # compile / load
+    t = time.perf_counter()
+    out = simulate_batch(robot, ctrls, ref, t_final=T, q0=q0)
+    wb = time.perf_counter() - t
+    ok = sum(r.ok for r in out)
+    k = min(200, B)
+    t = time.perf_counter()
+    for c in ctrls[:k]:
+        simulate(robot, c, ref, t_final=T, q0=q0)
+    ws = (time.perf_counter() - t) * B / k
+    scaled = wb * 1000 / B
+    print(f"\n2. batch of {B} PID step runs, random gains ±30 %, {numba.get_num_threads()} "
+          f"threads: {wb:.2f} s ({B / wb:.0f} runs/s, {ok} ok); {B} single calls (from "
+          f"{k} timed) {ws:.2f} s: speed-up {ws / wb:.2f}x; scaled to 1000 runs "
+          f"{scaled:.2f} s vs target 8 s: {verdict(scaled <= 8.0)}")
+
+    # 3. Python controller
+    dt = 5e-3
+
+    def pid(t, q, qd, r, state):
+        q_d, qd_d, qdd_d = r
+        z = state.get("z", np.zeros(4))
+        state["z"] = z + dt * (q_d - q)
+        return robot.inverse_dynamics(q, qd, qdd_d + 16 * (q_d - q) + 8.5 * (qd_d - qd)
+                                      + 17 * z)
+
+    sen = Sensor(rate_hz=1 / dt)
+    py = PythonController(robot, pid)
+    wp, _ = best(lambda: simulate(robot, py, ref, t_final=T, q0=q0, sensor=sen), repeat=3)
+    wc, _ = best(lambda: simulate(robot, PID(robot), ref, t_final=T, q0=q0, sensor=sen))
+    print(f"\n3. the PID as a Python controller, sampled every 5 ms: {wp:.3f} s per 10 s run "
+          f"({T / wp:.0f}x real time), {wp / (T / dt) * 1e6:.1f} µs per sample; the compiled "
+          f"law sampled alike {wc * 1e3:.1f} ms: ratio {wp / wc:.0f}x")
+
+    # 4. forward dynamics
+    z4 = np.zeros(4)
+    robot.forward_dynamics(q, z4, z4)
+    n = 20000
+    one, _ = best(lambda: [robot.forward_dynamics(q, z4, z4) for _ in range(n)])
+    one /= n
+    kern, _ = best(lambda: _evals(q, z4, robot.arrays, n))
+    kern /= n
+    Qb = rng.uniform(-2, 2, (20000, 4))
+    Zb = np.zeros_like(Qb)
+    robot.forward_dynamics(Qb, Zb, Zb)
+    batch, _ = best(lambda: robot.forward_dynamics(Qb, Zb, Zb))
+    batch /= Qb.shape[0]
+    print(f"\n4. forward_dynamics: one call {one * 1e6:.2f} µs (target 5: "
+          f"{verdict(one <= 5e-6)}; model kernel alone {kern * 1e6:.2f} µs, ratio "
+          f"{one / kern:.2f}); batched {batch * 1e6:.2f} µs per configuration (target 1: "
+          f"{verdict(batch <= 1e-6)}; ratio to the kernel {batch / kern:.2f})")
+
+    # 5. cold reproduce
+    if args.cold:
+        with tempfile.TemporaryDirectory() as tmp:
+            env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(tmp) / "cache")}
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "hrcr.cli", "reproduce", "--out",
+                            str(Path(tmp) / "out"), "--no-figures"], env=env, check=True,
+                           stdout=subprocess.DEVNULL)
+            cold = time.perf_counter() - t
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "hrcr.cli", "reproduce", "--out",
+                            str(Path(tmp) / "out2"), "--no-figures"], env=env, check=True,
+                           stdout=subprocess.DEVNULL)
+            warm = time.perf_counter() - t
+        print(f"\n5. first hrcr reproduce --no-figures, empty numba cache: {cold:.1f} s "
+              f"(target 30 s: {verdict(cold <= 30)}); warm {warm:.1f} s; compiling "
+              f"{cold - warm:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
