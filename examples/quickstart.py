@@ -13,7 +13,7 @@ from hrcr.trajectories import StepReference
 robot = hrcr.ContinuumRobot.paper()  # Table 3; paper(n_sections=5) for five sections
 q = np.deg2rad([80, 90, 110, 180])  # [θ1, φ1, θ2, φ2]
 print("section tips [m]:\n", robot.section_tips(q))
-print("cable lengths [m]:\n", robot.cable_lengths(q))
+print("cable lengths [m]:\n", robot.section_cable_lengths(q))
 print("M(q) [kg·m²]:\n", robot.mass_matrix(q))
 print("G(q) [N·m]:", robot.gravity(q))
 

@@ -93,7 +93,7 @@ def test_cables_follow_eq18_and_rings_sit_on_the_disks(rng):
     q = rng.uniform(-2.0, 2.0, (2, 6))
     n = 300
     g = S.robot_geometry(robot, q, n=n, ring_points=24)
-    lengths = robot.cable_lengths(q)  # (F, N, C)
+    lengths = robot.section_cable_lengths(q)  # (F, N, C)
     for i, sec in enumerate(robot.params.sections):
         P = (i + 1) * n + 1
         C = sec.n_cables

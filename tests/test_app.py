@@ -147,7 +147,7 @@ def test_kinematics_shows_tip_and_cables():
     robot = ContinuumRobot.paper(2)
     tip = 1e3 * robot.tip(np.deg2rad(q))
     assert tip_text == "tip position: x = {:.1f} mm, y = {:.1f} mm, z = {:.1f} mm".format(*tip)
-    cab = 1e3 * robot.cable_lengths(np.deg2rad(q))
+    cab = 1e3 * robot.section_cable_lengths(np.deg2rad(q))
     assert f"{cab[1, 2]:.2f}" in text_of(table)
     names = [t["name"] for t in fig["data"]]
     assert "backbone" in names and "disks and cables" in names

@@ -41,7 +41,7 @@ def _quantities(robot_minus, robot_plus):
         "elastic_part": lambda q, qd: r.elastic(q),
         "gravity_part_if_gravity_along_plus_x0": lambda q, qd: rp.gravity(q) - rp.elastic(q),
         "section_tips": lambda q, qd: r.section_tips(q),
-        "cable_lengths": lambda q, qd: r.cable_lengths(q),
+        "cable_lengths": lambda q, qd: r.section_cable_lengths(q),
         "kinetic_energy": lambda q, qd: r.kinetic_energy(q, qd),
         "potential_energy": lambda q, qd: r.potential_energy(q),
         "forward_dynamics_tau0": lambda q, qd: r.forward_dynamics(q, qd, np.zeros(4)),
@@ -245,7 +245,7 @@ def independent_energies(robot, q, qd, pcc, fd):
         gx = x @ g
         pe -= line_g * np.sum(w * gx[: s.size]) + sec.disk_mass * np.sum(gx[s.size :])
         pe += 0.5 * sec.stiffness * q[2 * i] ** 2
-    ldot = fd.first(robot.cable_lengths, q, qd, h)  # (N, C), NaN where a section has < C
+    ldot = fd.first(robot.section_cable_lengths, q, qd, h)  # (N, C), NaN where a section has < C
     m_s = np.array([sec.cable.line_density * sec.length for sec in p.sections])
     ke += 0.5 * np.nansum(m_s[:, None] * ldot**2)
     return ke, pe
@@ -280,7 +280,7 @@ def test_cable_kinetic_identity(n_sections, robot, rng, make_q, fd):
     """ERRATA: with three holes 120° apart, Σ_j (dl_ij/dt)² = (3/2)α²(θ̇_i² + θ_i²(Σφ̇)²)."""
     q = make_q(rng, n_sections)
     qd = rng.normal(size=q.size)
-    ldot = fd.first(robot.cable_lengths, q, qd, 1e-3)
+    ldot = fd.first(robot.section_cable_lengths, q, qd, 1e-3)
     Phid = np.cumsum(qd[1::2])
     expected = 1.5 * 0.02**2 * (qd[0::2] ** 2 + q[0::2] ** 2 * Phid**2)
     np.testing.assert_allclose(np.sum(ldot**2, axis=-1), expected, rtol=1e-10)

@@ -142,7 +142,7 @@ def test_batched_kinematics(n_sections, robot, rng, make_q):
     nq = 2 * n_sections
     assert robot.section_tips(Q).shape == (2, 3, n_sections, 3)
     assert robot.backbone(Q, n=4).shape == (2, 3, 4 * n_sections + 1, 3)
-    assert robot.cable_lengths(Q).shape == (2, 3, n_sections, 3)
+    assert robot.section_cable_lengths(Q).shape == (2, 3, n_sections, 3)
     assert robot.jacobian(Q).shape == (2, 3, 3 * n_sections, nq)
     assert robot.tip_jacobian(Q).shape == (2, 3, 3, nq)
     assert robot.jacobian_dot_qd(Q, QD).shape == (2, 3, 3 * n_sections)
@@ -166,15 +166,15 @@ def test_cable_lengths_eq18(n_sections, robot, rng, make_q):
         q = make_q(rng, n_sections)
         Phi = np.cumsum(q[1::2])
         expected = 0.5 - alpha * q[0::2, None] * np.cos(offsets[None, :] - Phi[:, None])
-        np.testing.assert_allclose(robot.cable_lengths(q), expected, rtol=0, atol=4e-16)
+        np.testing.assert_allclose(robot.section_cable_lengths(q), expected, rtol=0, atol=4e-16)
         # three cables 120° apart: their mean length is the backbone length
-        np.testing.assert_allclose(robot.cable_lengths(q).sum(axis=-1), 1.5, rtol=1e-15)
+        np.testing.assert_allclose(robot.section_cable_lengths(q).sum(axis=-1), 1.5, rtol=1e-15)
 
 
 def test_cable_lengths_match_reference(reference):
     r = hrcr.ContinuumRobot.paper(2)
     for cfg in reference["configs"]:
-        np.testing.assert_allclose(r.cable_lengths(cfg["q"]), cfg["cable_lengths"],
+        np.testing.assert_allclose(r.section_cable_lengths(cfg["q"]), cfg["cable_lengths"],
                                    rtol=1e-14, atol=0, err_msg=cfg["name"])
 
 
@@ -199,7 +199,7 @@ def test_cable_lengths_are_geometric_offset_curves(rng, make_q, pcc):
         hole = X + alpha * mat @ np.array([np.cos(off), np.sin(off), 0.0])
         return np.linalg.norm(np.diff(hole, axis=0), axis=1).sum()
 
-    got = r.cable_lengths(q)
+    got = r.section_cable_lengths(q)
     for i in range(3):
         for j, off in enumerate(np.radians([0.0, 120.0, -120.0])):
             a, b = length(i, off, 200), length(i, off, 400)

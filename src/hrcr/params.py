@@ -106,6 +106,11 @@ class Section:
         Mass moment of inertia of one disk I_D, kg·m².
     n_cables : int
         Number of cables, evenly spaced (the paper: 3 at 0°, 120°, −120°).
+    hole_angle : float or None
+        Hole angle β of the section's first cable in the disks, rad, measured from the
+        untwisted x axis (the angle of eq. 18); cable j sits at β + j·2π/n_cables.
+        ``None`` (default): β_i = (i−1)·(2π/3)/N for section i of N, so that the holes
+        of different sections do not coincide (see :attr:`RobotParams.hole_angles`).
     """
 
     length: float
@@ -117,9 +122,17 @@ class Section:
     disk_mass: float
     disk_inertia: float
     n_cables: int = 3
+    hole_angle: float | None = None
 
     def __post_init__(self) -> None:
         _check_positive("Section", "length", self.length)
+        b = self.hole_angle
+        if b is not None and not (
+            isinstance(b, int | float) and not isinstance(b, bool) and math.isfinite(b)
+        ):
+            raise ValueError(
+                f"Section.hole_angle = {b!r} is invalid: allowed is a finite angle (rad) or None"
+            )
         _check_positive("Section", "disk_spacing", self.disk_spacing)
         _check_positive("Section", "cable_distance", self.cable_distance)
         _check_positive("Section", "disk_mass", self.disk_mass, allow_zero=True)
@@ -261,6 +274,21 @@ class RobotParams:
         return len(self.sections)
 
     @property
+    def hole_angles(self) -> tuple[float, ...]:
+        """Hole angle β_i of each section's first cable, rad (N values).
+
+        ``Section.hole_angle`` where set, else the default β_i = (i−1)·(2π/3)/N (section
+        i = 1…N), which keeps the holes of different sections apart when the distal
+        cables run through the proximal disks. Cable j of section i is at
+        β_i + j·2π/n_i (see :mod:`hrcr.actuation`).
+        """
+        N = self.n_sections
+        return tuple(
+            float(s.hole_angle) if s.hole_angle is not None else i * (2 * math.pi / 3) / N
+            for i, s in enumerate(self.sections)
+        )
+
+    @property
     def damping_vector(self) -> tuple[float, ...]:
         """Damping per coordinate (2N values), N·m·s/rad."""
         if isinstance(self.damping, tuple):
@@ -284,6 +312,7 @@ _PAPER_CABLE = Material(youngs_modulus=65e9, density=5000.0, area=7.85e-7, secon
 
 
 def _paper_section(backbone: Material) -> Section:
+    # eq. 18 puts every section's cables at 0°, ±120°: the preset keeps that (hole_angle 0)
     return Section(
         length=0.5,
         n_disks=5,
@@ -294,6 +323,7 @@ def _paper_section(backbone: Material) -> Section:
         disk_mass=0.01,
         disk_inertia=3.48e-7,
         n_cables=3,
+        hole_angle=0.0,
     )
 
 
@@ -307,6 +337,8 @@ def paper(n_sections: int = 2) -> RobotParams:
       :func:`paper_consistent`); the backbone then weighs 7.07 kg per section.
     * Cables are left out of gravity; 5 disks per section at s = 0.1…0.5 m.
     * Rotational kinetic terms of eq. 14/20 as printed; no damping.
+    * Every section's cables at 0°, 120°, −120° as eq. 18 prints (``hole_angle = 0``);
+      a robot file that leaves ``hole_angle_rad`` out gets staggered holes instead.
 
     Parameters
     ----------
@@ -345,6 +377,7 @@ _SECTION_KEYS = {
     "disk_mass": "disk_mass_kg",
     "disk_inertia": "disk_inertia_kg_m2",
     "n_cables": "n_cables",
+    "hole_angle": "hole_angle_rad",
 }
 _ROBOT_KEYS = {
     "gravity": "gravity_m_s2",
@@ -366,7 +399,8 @@ def robot_to_dict(p: RobotParams) -> dict[str, Any]:
         out[key] = list(v) if isinstance(v, tuple) else v
     out["sections"] = []
     for s in p.sections:
-        d = {key: getattr(s, name) for name, key in _SECTION_KEYS.items()}
+        d = {key: getattr(s, name) for name, key in _SECTION_KEYS.items()
+             if getattr(s, name) is not None}
         d["backbone"] = _material_to_dict(s.backbone)
         d["cable"] = _material_to_dict(s.cable)
         out["sections"].append(d)
@@ -413,7 +447,7 @@ def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
                     f"{where}.{part}: missing key(s) {sorted(_MATERIAL_KEYS[m] for m in missing)}"
                 )
             kw[part] = Material(**mk)
-        missing = {n for n in _SECTION_KEYS if n != "n_cables"} - set(kw)
+        missing = {n for n in _SECTION_KEYS if n not in ("n_cables", "hole_angle")} - set(kw)
         if missing:
             raise ValueError(f"{where}: missing key(s) {sorted(_SECTION_KEYS[m] for m in missing)}")
         sections.append(Section(**kw))

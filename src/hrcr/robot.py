@@ -16,6 +16,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from . import actuation as act
 from . import kinematics as kin
 from .dynamics.model import (
     ModelArrays,
@@ -52,6 +53,7 @@ class ContinuumRobot:
         self.params = params
         self.arrays: ModelArrays = pack(params)
         self._L = self.arrays.length
+        self._cables: dict[str, act.CableArrays] = {}
 
     # --- construction ---------------------------------------------------------------
     @classmethod
@@ -125,10 +127,59 @@ class ContinuumRobot:
         x, _, _ = kin.point_jacobians(q, self._L, sec_a, arc_a, jacobian=False)
         return x, kin.backbone_frames(q, self._L, sec_a, arc_a)
 
-    def cable_lengths(self, q: np.ndarray) -> np.ndarray:
-        """Cable lengths of eq. 18, (..., N, C) m (C = 3 for the paper).
+    # --- cables (hrcr.actuation) -------------------------------------------------------
+    @property
+    def n_cables(self) -> int:
+        """Number of cables C = Σ n_i (all sections)."""
+        return sum(s.n_cables for s in self.params.sections)
 
-        ``l_ij = l_i − α_i θ_i cos(offset_j − Σ_{k≤i} φ_k)`` with offsets (0, 120°, −120°).
+    def cable_arrays(self, routing: str = "through") -> act.CableArrays:
+        """The cables as plain arrays for the compiled kernels (:func:`hrcr.actuation.pack_cables`)."""
+        if routing not in self._cables:
+            self._cables[routing] = act.pack_cables(self.params, routing)
+        return self._cables[routing]
+
+    def cable_lengths(self, q: np.ndarray, routing: str = "through") -> np.ndarray:
+        """Lengths of all C cables, (..., C) m, ordered by section then hole.
+
+        ``l_c = Σ_k l_k − α_k θ_k cos(β_c − Σ_{m≤k} φ_m)`` over the sections k the cable
+        spans: 1…i for ``routing="through"`` (a cable ending at section i's tip runs
+        through the proximal disks), section i only for ``"paper"`` (eq. 18). β_c is the
+        hole angle (:attr:`hrcr.params.RobotParams.hole_angles`). See :mod:`hrcr.actuation`.
+        """
+        Q, shape = kin.as_batch(q, self.n_q)
+        out = act.lengths_batch(Q, self.cable_arrays(routing))
+        return out.reshape(shape + out.shape[1:])
+
+    def cable_jacobian(self, q: np.ndarray, routing: str = "through") -> np.ndarray:
+        """∂l/∂q of all cables, (..., C, 2N) m/rad (closed form, exact at θ = 0)."""
+        Q, shape = kin.as_batch(q, self.n_q)
+        out = act.jacobian_batch(Q, self.cable_arrays(routing))
+        return out.reshape(shape + out.shape[1:])
+
+    def cable_torque(self, q: np.ndarray, f: np.ndarray, routing: str = "through") -> np.ndarray:
+        """Generalised force of cable tensions, τ = −(∂l/∂q)ᵀ f, (..., 2N) N·m.
+
+        q : (..., 2N) rad; f : (..., C) N (tensions, broadcast against q; f ≥ 0 for real
+        cables, not enforced here). By virtual work (δW = −Σ f_c δl_c).
+        """
+        Q, shape = kin.as_batch(q, self.n_q)
+        C = self.n_cables
+        F = np.asarray(f, dtype=np.float64)
+        try:
+            F = np.broadcast_to(F, shape + (C,))
+        except ValueError:
+            raise ValueError(f"f has shape {F.shape}: expected (..., {C})") from None
+        F, _ = kin.as_batch(F, C, "f")
+        out = act.torque_batch(Q, F, self.cable_arrays(routing))
+        return out.reshape(shape + (self.n_q,))
+
+    def section_cable_lengths(self, q: np.ndarray) -> np.ndarray:
+        """Per-section cable lengths of eq. 18 (the paper's routing), (..., N, C_max) m.
+
+        ``l_ij = l_i − α_i θ_i cos(offset_j − Σ_{k≤i} φ_k)`` with the relative offsets
+        j·2π/n_i (0, 120°, −120° for three cables), as the paper's model (eq. 19) uses
+        them; NaN where a section has fewer than C_max cables.
         """
         Q, shape = kin.as_batch(q, self.n_q)
         th = Q[:, 0::2]

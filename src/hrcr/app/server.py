@@ -435,7 +435,7 @@ def kinematics_view(params: RobotParams, q: np.ndarray) -> tuple[dict, np.ndarra
     layout["height"] = 560
     traces = [t for t in S.plotly_traces(robot, geom, 0) if t["name"] != "travelled tip path"]
     fig = {"data": traces, "layout": layout}
-    return fig, robot.cable_lengths(q), geom.tips[0, -1]
+    return fig, robot.section_cable_lengths(q), geom.tips[0, -1]
 
 
 def default_q(n: int) -> list[float]:

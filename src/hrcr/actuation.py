@@ -1,0 +1,625 @@
+"""Cable actuation: routing, cable lengths, the actuation map and tension allocation.
+
+A real cable-driven robot only pulls cables, each with a tension f ≥ 0. This module maps
+tensions to the generalised forces of the Euler–Lagrange model and back.
+
+Routing
+-------
+Section i (1…N) has n_i cables at the hole angles β_i + j·2π/n_i (j = 0…n_i − 1, β_i from
+:attr:`hrcr.params.RobotParams.hole_angles`), measured from the untwisted x axis (the
+angle of eq. 18, see ERRATA). A cable ending at the tip of section i passes the holes of
+the sections it spans and its length is the sum over those sections k of eq. 18's term
+
+    l_c(q) = Σ_k  l_k − α_k θ_k cos(β_c − Φ_k),      Φ_k = Σ_{m≤k} φ_m.
+
+``routing="through"`` (the default for actuation, the usual physical routing): the cable
+of section i spans sections 1…i (distal cables run through the proximal disks).
+``routing="paper"``: it spans section i only (the paper's model, eq. 18).
+Cables are ordered by section, then by hole j: C = Σ n_i cables in all.
+
+The actuation map
+-----------------
+By virtual work, tensions f (C,) N produce the generalised force τ = −(∂l/∂q)ᵀ f. It
+factors through one 2-vector per section, the cables' moment in the untwisted base
+plane,
+
+    μ_k = α_k Σ_{c spans k} f_c (cos β_c, sin β_c)                      (N·m),
+
+    τ_θk = μ_k·e_r(Φ_k),  τ_Φk = θ_k μ_k·e_t(Φ_k),  τ_φm = Σ_{k≥m} τ_Φk,
+
+with e_r(Φ) = (cos Φ, sin Φ), e_t(Φ) = (−sin Φ, cos Φ) and τ_Φk the force conjugate to
+Φ_k. Given τ, the μ_k follow uniquely (τ_Φk = τ_φk − τ_φ(k+1), μ_k = τ_θk e_r +
+(τ_Φk/θ_k) e_t), except at θ_k = 0 where no tension makes τ_Φk: the map is singular
+there. Then the pull vector of each section's own cables, ν_i = Σ_j f_ij (cos β_ij,
+sin β_ij), follows from the μ's (``through``: ν_i = μ_i/α_i − μ_{i+1}/α_{i+1}; ``paper``:
+ν_i = μ_i/α_i). The null space of the map is what each section's cables can do without
+changing ν_i: for three cables 120° apart, equal tension increments (Σ_j u_j = 0).
+
+Tension allocation
+------------------
+The least-norm tensions with f_min ≤ f ≤ f_max and τ(f) = τ therefore decouple into one
+small problem per section: minimise ‖f_i‖² subject to U_i f_i = ν_i, f_i ≥ f_min, with
+U_i = [cos β_ij; sin β_ij] (2 × n_i, U_iU_iᵀ = (n_i/2) I). For three cables the solution
+is closed form: f = f⁰ + t·1 with f⁰_j = (2/3) ν·u_j and t = max(0, max_j (f_min,j − f⁰_j))
+(‖f⁰ + t1‖² = ‖f⁰‖² + 3t² because Σ_j f⁰_j = 0). For n_i > 3 cables a semismooth Newton
+solves the dual, f = max(f_min, U_iᵀλ), U_i f = ν_i, for λ ∈ R² (finite, a few steps).
+When a section's solution exceeds f_max, its ν_i is scaled down by the largest factor
+s ≤ 1 that fits (the bending plane is kept; the status says *saturated*); the sections
+are solved from the tip down, so a proximal section makes up, where it can, for what a
+distal one could not produce (``through`` routing).
+
+Example
+-------
+>>> import numpy as np, hrcr
+>>> from hrcr.actuation import allocate
+>>> robot = hrcr.ContinuumRobot.paper_consistent(2)
+>>> q = np.deg2rad([40.0, 30.0, 60.0, -45.0])
+>>> tau = robot.cable_torque(q, [4.0, 1.0, 1.0, 3.0, 1.0, 2.0])
+>>> a = allocate(robot, q, tau, f_min=1.0)
+>>> a.status, bool(np.allclose(robot.cable_torque(q, a.tensions), tau))
+('exact', True)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "EXACT",
+    "ROUTINGS",
+    "SATURATED",
+    "SINGULAR",
+    "Allocation",
+    "CableArrays",
+    "allocate",
+    "allocate_ws",
+    "cable_jacobian_ws",
+    "cable_lengths_ws",
+    "cable_moments_ws",
+    "cable_torque_ws",
+    "make_allocate_workspace",
+    "pack_cables",
+    "tension_metrics",
+    "torque_from_moments_ws",
+    "torque_jacobian_from_moments_ws",
+]
+
+#: status flags of :func:`allocate_ws` (bits; 0 = exact)
+EXACT = 0
+SATURATED = 1
+SINGULAR = 2
+ROUTINGS = ("through", "paper")
+
+
+class CableArrays(NamedTuple):
+    """The cables of a robot as plain arrays, as consumed by the compiled kernels.
+
+    Attributes (N sections, C cables ordered by section then hole)
+    ----------
+    length : (N,) m — section lengths l_k.
+    alpha : (N,) m — cable distance α_k from the backbone in section k.
+    beta : (C,) rad — hole angle of each cable (from the untwisted x axis).
+    sec : (C,) int64 — section (0-based) at whose tip the cable ends.
+    first : (C,) int64 — first section (0-based) the cable spans (0: ``through``,
+        ``sec``: ``paper``); the cable spans sections ``first[c]…sec[c]``.
+    start : (N + 1,) int64 — section i's cables are ``start[i]:start[i + 1]``.
+    """
+
+    length: np.ndarray
+    alpha: np.ndarray
+    beta: np.ndarray
+    sec: np.ndarray
+    first: np.ndarray
+    start: np.ndarray
+
+
+def pack_cables(params, routing: str = "through") -> CableArrays:
+    """:class:`CableArrays` of a :class:`~hrcr.params.RobotParams` for ``routing``
+    (``"through"`` or ``"paper"``)."""
+    if routing not in ROUTINGS:
+        raise ValueError(f"routing = {routing!r} is invalid: allowed are {', '.join(ROUTINGS)}")
+    beta, sec, first, start = [], [], [], [0]
+    for i, (s, b) in enumerate(zip(params.sections, params.hole_angles, strict=True)):
+        for j in range(s.n_cables):
+            beta.append(b + 2 * math.pi * j / s.n_cables)
+            sec.append(i)
+            first.append(0 if routing == "through" else i)
+        start.append(len(beta))
+    return CableArrays(
+        length=np.array([s.length for s in params.sections], dtype=np.float64),
+        alpha=np.array([s.cable_distance for s in params.sections], dtype=np.float64),
+        beta=np.array(beta, dtype=np.float64),
+        sec=np.array(sec, dtype=np.int64),
+        first=np.array(first, dtype=np.int64),
+        start=np.array(start, dtype=np.int64),
+    )
+
+
+# --- compiled kernels --------------------------------------------------------------------
+
+
+@njit(cache=True)
+def cable_lengths_ws(q, cab, out):
+    """Cable lengths l (C,) m at q (2N,) rad into ``out`` (C,)."""
+    for c in range(cab.beta.shape[0]):
+        acc = 0.0
+        Phi = 0.0
+        for k in range(cab.sec[c] + 1):
+            Phi += q[2 * k + 1]
+            if k >= cab.first[c]:
+                acc += cab.length[k] - cab.alpha[k] * q[2 * k] * np.cos(cab.beta[c] - Phi)
+        out[c] = acc
+
+
+@njit(cache=True)
+def cable_jacobian_ws(q, cab, J):
+    """∂l/∂q (C, 2N) m/rad at q (2N,) into ``J``; exact at θ = 0."""
+    n = q.shape[0]
+    for c in range(cab.beta.shape[0]):
+        for r in range(n):
+            J[c, r] = 0.0
+        Phi = 0.0
+        for k in range(cab.sec[c] + 1):
+            Phi += q[2 * k + 1]
+            if k >= cab.first[c]:
+                J[c, 2 * k] = -cab.alpha[k] * np.cos(cab.beta[c] - Phi)
+                d = -cab.alpha[k] * q[2 * k] * np.sin(cab.beta[c] - Phi)
+                for m in range(k + 1):
+                    J[c, 2 * m + 1] += d
+    return J
+
+
+@njit(cache=True)
+def cable_moments_ws(f, cab, mu):
+    """Section moments μ (N, 2) N·m of tensions f (C,) N:
+    μ_k = α_k Σ_{c spans k} f_c (cos β_c, sin β_c). They do not depend on q."""
+    N = cab.length.shape[0]
+    for k in range(N):
+        mu[k, 0] = 0.0
+        mu[k, 1] = 0.0
+    for c in range(cab.beta.shape[0]):
+        cb = np.cos(cab.beta[c])
+        sb = np.sin(cab.beta[c])
+        for k in range(cab.first[c], cab.sec[c] + 1):
+            mu[k, 0] += cab.alpha[k] * f[c] * cb
+            mu[k, 1] += cab.alpha[k] * f[c] * sb
+
+
+@njit(cache=True)
+def torque_from_moments_ws(q, mu, tau):
+    """τ (2N,) N·m of section moments μ (N, 2) at q: τ_θk = μ_k·e_r(Φ_k),
+    τ_φm = Σ_{k≥m} θ_k μ_k·e_t(Φ_k)."""
+    N = mu.shape[0]
+    Phi = 0.0
+    for k in range(N):
+        Phi += q[2 * k + 1]
+        c = np.cos(Phi)
+        s = np.sin(Phi)
+        tau[2 * k] = mu[k, 0] * c + mu[k, 1] * s
+        tau[2 * k + 1] = q[2 * k] * (mu[k, 1] * c - mu[k, 0] * s)
+    for k in range(N - 2, -1, -1):
+        tau[2 * k + 1] += tau[2 * k + 3]
+
+
+@njit(cache=True)
+def torque_jacobian_from_moments_ws(q, mu, D):
+    """∂τ/∂q (2N, 2N) N·m/rad of the cable torque at fixed tensions (moments μ (N, 2));
+    symmetric (it is −∂²(Σ f_c l_c)/∂q²)."""
+    N = mu.shape[0]
+    n = 2 * N
+    for r in range(n):
+        for c in range(n):
+            D[r, c] = 0.0
+    Phi = 0.0
+    for k in range(N):
+        Phi += q[2 * k + 1]
+        c = np.cos(Phi)
+        s = np.sin(Phi)
+        a = mu[k, 0] * c + mu[k, 1] * s  # μ·e_r
+        b = mu[k, 1] * c - mu[k, 0] * s  # μ·e_t
+        th = q[2 * k]
+        for m in range(k + 1):
+            D[2 * k, 2 * m + 1] += b  # ∂τ_θk/∂φ_m
+            D[2 * m + 1, 2 * k] += b  # ∂τ_φm/∂θ_k
+            for p in range(k + 1):
+                D[2 * m + 1, 2 * p + 1] -= th * a  # ∂τ_φm/∂φ_p, k ≥ max(m, p)
+    return D
+
+
+@njit(cache=True)
+def cable_torque_ws(q, f, cab, tau, mu):
+    """Generalised force τ = −(∂l/∂q)ᵀ f (2N,) N·m of tensions f (C,) N at q (2N,),
+    into ``tau``; ``mu`` is (N, 2) work (left holding the section moments)."""
+    cable_moments_ws(f, cab, mu)
+    torque_from_moments_ws(q, mu, tau)
+
+
+@njit(cache=True)
+def make_allocate_workspace(N, C):
+    """Work arrays for :func:`allocate_ws` (N sections, C cables)."""
+    return np.empty((N, 2)), np.empty((N, 2)), np.empty(C), np.empty(C)
+
+
+@njit(cache=True)
+def _psi(s, lb):
+    """∫ max(lb, s) ds (the dual of the lower-bounded least-norm problem)."""
+    if s <= lb:
+        return lb * s
+    return 0.5 * (s * s + lb * lb)
+
+
+@njit(cache=True)
+def _section_lower(nu0, nu1, beta, i0, n, lo, f):
+    """Least-norm f[i0:i0+n] ≥ lo with Σ_j f_j (cos β_j, sin β_j) = (nu0, nu1)."""
+    if n == 3:
+        t = 0.0
+        for j in range(3):
+            b = beta[i0 + j]
+            f[i0 + j] = (2.0 / 3.0) * (nu0 * np.cos(b) + nu1 * np.sin(b))
+            t = max(t, lo[i0 + j] - f[i0 + j])
+        for j in range(3):
+            f[i0 + j] += t
+        return
+    # semismooth Newton on the dual: f = max(lo, Uᵀλ), U f = ν
+    l0 = 2.0 * nu0 / n
+    l1 = 2.0 * nu1 / n
+    scale = abs(nu0) + abs(nu1)
+    for j in range(n):
+        scale += abs(lo[i0 + j])
+    for _ in range(60):
+        F0 = -nu0
+        F1 = -nu1
+        H00 = 0.0
+        H01 = 0.0
+        H11 = 0.0
+        phi = -(nu0 * l0 + nu1 * l1)
+        for j in range(n):
+            cb = np.cos(beta[i0 + j])
+            sb = np.sin(beta[i0 + j])
+            s = cb * l0 + sb * l1
+            lb = lo[i0 + j]
+            v = max(lb, s)
+            F0 += v * cb
+            F1 += v * sb
+            phi += _psi(s, lb)
+            if s > lb:
+                H00 += cb * cb
+                H01 += cb * sb
+                H11 += sb * sb
+        if abs(F0) + abs(F1) <= 1e-15 * scale:
+            break
+        reg = 1e-12 * n
+        H00 += reg
+        H11 += reg
+        det = H00 * H11 - H01 * H01
+        d0 = -(H11 * F0 - H01 * F1) / det
+        d1 = -(-H01 * F0 + H00 * F1) / det
+        slope = F0 * d0 + F1 * d1
+        a = 1.0
+        for _ls in range(50):
+            m0 = l0 + a * d0
+            m1 = l1 + a * d1
+            p = -(nu0 * m0 + nu1 * m1)
+            for j in range(n):
+                p += _psi(np.cos(beta[i0 + j]) * m0 + np.sin(beta[i0 + j]) * m1, lo[i0 + j])
+            if p <= phi + 1e-4 * a * slope + 1e-16 * abs(phi):
+                break
+            a *= 0.5
+        l0 += a * d0
+        l1 += a * d1
+    for j in range(n):
+        s = np.cos(beta[i0 + j]) * l0 + np.sin(beta[i0 + j]) * l1
+        f[i0 + j] = max(lo[i0 + j], s)
+
+
+@njit(cache=True)
+def _fits(f, hi, i0, n):
+    for j in range(n):
+        if f[i0 + j] > hi[i0 + j] * (1.0 + 1e-14):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _section_solve(nu0, nu1, beta, i0, n, lo, hi, f):
+    """:func:`_section_lower`, with ν scaled into the range when f_max is exceeded.
+    Returns True when it had to scale (saturated)."""
+    _section_lower(nu0, nu1, beta, i0, n, lo, f)
+    if _fits(f, hi, i0, n):
+        return False
+    a = 0.0
+    b = 1.0
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        _section_lower(m * nu0, m * nu1, beta, i0, n, lo, f)
+        if _fits(f, hi, i0, n):
+            a = m
+        else:
+            b = m
+    _section_lower(a * nu0, a * nu1, beta, i0, n, lo, f)
+    for j in range(n):  # only when even ν = 0 does not fit (f_min > f_max somewhere)
+        f[i0 + j] = min(f[i0 + j], hi[i0 + j])
+    return True
+
+
+@njit(cache=True)
+def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
+    """Least-norm cable tensions for a generalised force, for use inside compiled loops.
+
+    Calling convention (all float64 unless noted; nothing is allocated)::
+
+        status = allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work)
+
+    Parameters
+    ----------
+    q : (2N,) array, rad — configuration [θ1, φ1, …].
+    tau : (2N,) array, N·m — requested generalised force.
+    cab : CableArrays — from :func:`pack_cables` (routing fixed there).
+    f_min, f_max : (C,) arrays, N — tension bounds per cable (0 ≤ f_min ≤ f_max; f_max
+        may be ``inf``).
+    theta_tol : float, rad — |θ_k| ≤ theta_tol counts as straight (singular map).
+    f_out : (C,) array, N — output: tensions, f_min ≤ f ≤ f_max.
+    tau_out : (2N,) array, N·m — output: the generalised force f_out produces,
+        −(∂l/∂q)ᵀ f_out (equal to tau when the status is exact).
+    work : tuple — from ``make_allocate_workspace(N, C)``.
+
+    Returns
+    -------
+    status : int — bit flags: 0 ``EXACT``; ``SATURATED`` (1): some section needed more than
+        f_max and its pull was scaled down; ``SINGULAR`` (2): some θ_k is within theta_tol
+        of 0, where no tension makes the force conjugate to Φ_k (that part of tau is
+        dropped; the status is set whenever the map is singular at q).
+    """
+    mu, nu, _, _ = work
+    N = cab.length.shape[0]
+    status = 0
+    # section moments μ_k from τ
+    Phi = 0.0
+    for k in range(N):
+        Phi += q[2 * k + 1]
+        c = np.cos(Phi)
+        s = np.sin(Phi)
+        tP = tau[2 * k + 1] - (tau[2 * k + 3] if k + 1 < N else 0.0)
+        th = q[2 * k]
+        if abs(th) > theta_tol:
+            tt = tP / th
+        else:
+            tt = 0.0
+            status |= SINGULAR
+        mu[k, 0] = tau[2 * k] * c - tt * s
+        mu[k, 1] = tau[2 * k] * s + tt * c
+    # sections from the tip down: ν_i = μ_i/α_i − Σ (ν actually produced by the
+    # distal sections whose cables span section i)
+    for i in range(N - 1, -1, -1):
+        t0 = mu[i, 0] / cab.alpha[i]
+        t1 = mu[i, 1] / cab.alpha[i]
+        for j in range(i + 1, N):
+            if cab.start[j] < cab.start[j + 1] and cab.first[cab.start[j]] <= i:
+                t0 -= nu[j, 0]
+                t1 -= nu[j, 1]
+        i0 = cab.start[i]
+        n = cab.start[i + 1] - i0
+        if _section_solve(t0, t1, cab.beta, i0, n, f_min, f_max, f_out):
+            status |= SATURATED
+        a0 = 0.0
+        a1 = 0.0
+        for j in range(n):
+            a0 += f_out[i0 + j] * np.cos(cab.beta[i0 + j])
+            a1 += f_out[i0 + j] * np.sin(cab.beta[i0 + j])
+        nu[i, 0] = a0
+        nu[i, 1] = a1
+    cable_torque_ws(q, f_out, cab, tau_out, mu)
+    return status
+
+
+# --- batched kernels behind the Python API ----------------------------------------------
+
+
+@njit(cache=True)
+def _lengths_batch(Q, cab):
+    out = np.empty((Q.shape[0], cab.beta.shape[0]))
+    for b in range(Q.shape[0]):
+        cable_lengths_ws(Q[b], cab, out[b])
+    return out
+
+
+@njit(cache=True)
+def _jacobian_batch(Q, cab):
+    out = np.empty((Q.shape[0], cab.beta.shape[0], Q.shape[1]))
+    for b in range(Q.shape[0]):
+        cable_jacobian_ws(Q[b], cab, out[b])
+    return out
+
+
+@njit(cache=True)
+def _torque_batch(Q, F, cab):
+    out = np.empty_like(Q)
+    mu = np.empty((cab.length.shape[0], 2))
+    for b in range(Q.shape[0]):
+        cable_torque_ws(Q[b], F[b], cab, out[b], mu)
+    return out
+
+
+@njit(cache=True)
+def _allocate_batch(Q, TAU, cab, lo, hi, theta_tol):
+    B = Q.shape[0]
+    C = cab.beta.shape[0]
+    F = np.empty((B, C))
+    T = np.empty_like(Q)
+    flags = np.empty(B, dtype=np.int64)
+    work = make_allocate_workspace(cab.length.shape[0], C)
+    for b in range(B):
+        flags[b] = allocate_ws(Q[b], TAU[b], cab, lo, hi, theta_tol, F[b], T[b], work)
+    return F, T, flags
+
+
+def lengths_batch(Q: np.ndarray, cab: CableArrays) -> np.ndarray:
+    """Cable lengths (B, C) m of a (B, 2N) batch."""
+    return _lengths_batch(Q, cab)
+
+
+def jacobian_batch(Q: np.ndarray, cab: CableArrays) -> np.ndarray:
+    """∂l/∂q (B, C, 2N) m/rad of a (B, 2N) batch."""
+    return _jacobian_batch(Q, cab)
+
+
+def torque_batch(Q: np.ndarray, F: np.ndarray, cab: CableArrays) -> np.ndarray:
+    """−(∂l/∂q)ᵀ f (B, 2N) N·m of a (B, 2N) batch and tensions (B, C) N."""
+    return _torque_batch(Q, F, cab)
+
+
+# --- Python API --------------------------------------------------------------------------
+
+_STATUS = {EXACT: "exact", SATURATED: "saturated"}
+
+
+def _status_name(flag: int) -> str:
+    return "singular" if flag & SINGULAR else _STATUS[flag & SATURATED]
+
+
+@dataclass(frozen=True)
+class Allocation:
+    """Result of :func:`allocate`.
+
+    Attributes
+    ----------
+    tensions : (..., C) array, N — f_min ≤ f ≤ f_max.
+    tau : (..., 2N) array, N·m — the generalised force the tensions produce.
+    residual : (...,) array, N·m — ‖tau − requested τ‖ (0 up to rounding when exact).
+    flags : (...,) int array — bit flags of :func:`allocate_ws` (1 saturated, 2 singular).
+    """
+
+    tensions: np.ndarray
+    tau: np.ndarray
+    residual: np.ndarray
+    flags: np.ndarray
+
+    @property
+    def status(self):
+        """``"exact"``, ``"saturated"`` (f_max reached; see ``tau`` and ``residual``) or
+        ``"singular"`` (some θ_k = 0: no tension makes the force conjugate to its Φ_k);
+        a string for one configuration, an array of strings for a batch."""
+        f = np.asarray(self.flags)
+        if f.ndim == 0:
+            return _status_name(int(f))
+        return np.vectorize(_status_name, otypes=[object])(f).astype(str)
+
+
+def _bounds(f_min, f_max, C: int) -> tuple[np.ndarray, np.ndarray]:
+    lo = np.broadcast_to(np.asarray(f_min, dtype=np.float64), (C,)).copy()
+    hi = np.broadcast_to(np.asarray(f_max, dtype=np.float64), (C,)).copy()
+    if not np.all(np.isfinite(lo)) or np.any(lo < 0):
+        raise ValueError(f"f_min = {f_min!r} N is invalid: allowed range is [0, inf)")
+    if np.any(np.isnan(hi)) or np.any(hi < lo):
+        raise ValueError(f"f_max = {f_max!r} N is invalid: allowed range is [f_min, inf]")
+    return lo, hi
+
+
+def allocate(
+    robot,
+    q: np.ndarray,
+    tau: np.ndarray,
+    *,
+    f_min: float | np.ndarray = 1.0,
+    f_max: float | np.ndarray = np.inf,
+    routing: str = "through",
+    theta_tol: float = 1e-9,
+) -> Allocation:
+    """Least-norm cable tensions that produce a generalised force.
+
+    Finds f with −(∂l/∂q)ᵀ f = τ, f_min ≤ f ≤ f_max and ‖f‖ least among those (exact, by
+    the decomposition in the module notes; the same kernel :func:`allocate_ws` runs
+    inside compiled loops).
+
+    Parameters
+    ----------
+    robot : ContinuumRobot
+    q : (..., 2N) array, rad
+    tau : (..., 2N) array, N·m — broadcast against q.
+    f_min : float or (C,) array, N — pretension (> 0 keeps the cables taut); default 1 N.
+    f_max : float or (C,) array, N — tension limit (default unlimited).
+    routing : ``"through"`` (default) or ``"paper"``.
+    theta_tol : float, rad — |θ_k| at or below this counts as straight (singular).
+
+    Returns
+    -------
+    Allocation
+        ``.tensions`` (..., C) N, ``.status``, ``.residual`` (...,) N·m, ``.tau``.
+    """
+    from .kinematics import as_batch
+
+    cab = robot.cable_arrays(routing)
+    Q, shape = as_batch(q, robot.n_q)
+    full = shape + (robot.n_q,)
+    T = np.asarray(tau, dtype=np.float64)
+    try:
+        T = np.broadcast_to(T, full)
+    except ValueError:
+        raise ValueError(f"tau has shape {T.shape}: expected {full}") from None
+    TAU, _ = as_batch(T, robot.n_q, "tau")
+    C = cab.beta.shape[0]
+    lo, hi = _bounds(f_min, f_max, C)
+    if not (np.isfinite(theta_tol) and theta_tol >= 0):
+        raise ValueError(f"theta_tol = {theta_tol!r} is invalid: allowed range is [0, inf)")
+    F, Tout, flags = _allocate_batch(Q, TAU, cab, lo, hi, float(theta_tol))
+    res = np.linalg.norm(Tout - TAU, axis=-1)
+    return Allocation(
+        tensions=F.reshape(shape + (C,)),
+        tau=Tout.reshape(full),
+        residual=res.reshape(shape) if shape else res[0],
+        flags=flags.reshape(shape) if shape else flags[0],
+    )
+
+
+def tension_metrics(
+    t: np.ndarray,
+    tensions: np.ndarray,
+    f_min: float | np.ndarray = 0.0,
+    f_max: float | np.ndarray = np.inf,
+    *,
+    rtol: float = 1e-9,
+) -> dict:
+    """Peak and RMS tension and the time spent at a limit, for a run.
+
+    Parameters
+    ----------
+    t : (T,) array, s — sample times (increasing).
+    tensions : (T, C) array, N — cable tensions at those times.
+    f_min, f_max : float or (C,) array, N — the bounds the allocation used.
+    rtol : float — a tension within ``rtol·max(1, |limit|)`` of a limit counts as at it.
+
+    Returns
+    -------
+    dict
+        ``peak_N`` and ``rms_N`` (over all cables and the run), ``peak_per_cable_N`` and
+        ``rms_per_cable_N`` (lists, C), ``time_at_max_s`` / ``time_at_min_s`` (time during
+        which at least one cable is at f_max / f_min, left Riemann sum over the
+        samples), ``fraction_at_max`` (of the run's duration).
+    """
+    t = np.asarray(t, dtype=np.float64)
+    f = np.asarray(tensions, dtype=np.float64)
+    if t.ndim != 1 or f.ndim != 2 or f.shape[0] != t.shape[0]:
+        raise ValueError(f"tensions has shape {f.shape}: expected (T, C) with T = {t.shape}")
+    if t.shape[0] >= 2 and np.any(np.diff(t) <= 0):
+        raise ValueError("t must be strictly increasing")
+    C = f.shape[1]
+    lo, hi = _bounds(f_min, f_max, C)
+    at_max = np.any(np.isfinite(hi) & (f >= hi - rtol * np.maximum(1.0, np.abs(hi))), axis=1)
+    at_min = np.any(f <= lo + rtol * np.maximum(1.0, np.abs(lo)), axis=1)
+    dt = np.diff(t)
+    dur = float(t[-1] - t[0]) if t.shape[0] >= 2 else 0.0
+    t_max = float(np.sum(dt * at_max[:-1]))
+    return {
+        "peak_N": float(np.max(f)),
+        "rms_N": float(np.sqrt(np.mean(f**2))),
+        "peak_per_cable_N": np.max(f, axis=0).tolist(),
+        "rms_per_cable_N": np.sqrt(np.mean(f**2, axis=0)).tolist(),
+        "time_at_max_s": t_max,
+        "time_at_min_s": float(np.sum(dt * at_min[:-1])),
+        "fraction_at_max": t_max / dur if dur > 0 else float(at_max[0]),
+    }
