@@ -242,7 +242,7 @@ def cable_torque_ws(q, f, cab, tau, mu):
 @njit(cache=True)
 def make_allocate_workspace(N, C):
     """Work arrays for :func:`allocate_ws` (N sections, C cables)."""
-    return np.empty((N, 2)), np.empty((N, 2)), np.empty(C), np.empty(C)
+    return np.empty((N, 2)), np.empty((N, 2)), np.empty(2 * N)
 
 
 @njit(cache=True)
@@ -263,7 +263,7 @@ def _section_lower(nu0, nu1, beta, i0, n, lo, f):
             f[i0 + j] = (2.0 / 3.0) * (nu0 * np.cos(b) + nu1 * np.sin(b))
             t = max(t, lo[i0 + j] - f[i0 + j])
         for j in range(3):
-            f[i0 + j] += t
+            f[i0 + j] = max(f[i0 + j] + t, lo[i0 + j])  # max: rounding of f⁰ + (lo − f⁰)
         return
     # semismooth Newton on the dual: f = max(lo, Uᵀλ), U f = ν
     l0 = 2.0 * nu0 / n
@@ -372,27 +372,49 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     -------
     status : int — bit flags: 0 ``EXACT``; ``SATURATED`` (1): some section needed more than
         f_max and its pull was scaled down; ``SINGULAR`` (2): some θ_k is within theta_tol
-        of 0, where no tension makes the force conjugate to Φ_k (that part of tau is
-        dropped; the status is set whenever the map is singular at q).
+        of 0, where no tension makes the force conjugate to Φ_k: every tension then gives
+        τ_φk = τ_φ(k+1) (τ_φ(N+1) = 0), and tau is first projected onto that subspace
+        (least squares; the residual is the part removed). Set whenever the map is
+        singular at q, even if tau lies in its range.
     """
-    mu, nu, _, _ = work
+    mu, nu, tp = work
     N = cab.length.shape[0]
     status = 0
-    # section moments μ_k from τ
+    # at a straight section k, τ_φk = τ_φ(k+1) (τ_φ(N+1) = 0) for every tension: project
+    # tau onto that (least squares: the mean over each chain of equal φ torques)
+    for r in range(2 * N):
+        tp[r] = tau[r]
+    k = 0
+    while k < N:
+        if abs(q[2 * k]) > theta_tol:
+            k += 1
+            continue
+        status |= SINGULAR
+        m = k
+        while m < N and abs(q[2 * m]) <= theta_tol:
+            m += 1
+        if m == N:  # the chain ends at the tip: those φ torques are 0
+            for j in range(k, N):
+                tp[2 * j + 1] = 0.0
+        else:
+            acc = 0.0
+            for j in range(k, m + 1):
+                acc += tau[2 * j + 1]
+            acc /= m + 1 - k
+            for j in range(k, m + 1):
+                tp[2 * j + 1] = acc
+        k = m + 1
+    # section moments μ_k from the projected τ
     Phi = 0.0
     for k in range(N):
         Phi += q[2 * k + 1]
         c = np.cos(Phi)
         s = np.sin(Phi)
-        tP = tau[2 * k + 1] - (tau[2 * k + 3] if k + 1 < N else 0.0)
+        tP = tp[2 * k + 1] - (tp[2 * k + 3] if k + 1 < N else 0.0)
         th = q[2 * k]
-        if abs(th) > theta_tol:
-            tt = tP / th
-        else:
-            tt = 0.0
-            status |= SINGULAR
-        mu[k, 0] = tau[2 * k] * c - tt * s
-        mu[k, 1] = tau[2 * k] * s + tt * c
+        tt = tP / th if abs(th) > theta_tol else 0.0
+        mu[k, 0] = tp[2 * k] * c - tt * s
+        mu[k, 1] = tp[2 * k] * s + tt * c
     # sections from the tip down: ν_i = μ_i/α_i − Σ (ν actually produced by the
     # distal sections whose cables span section i)
     for i in range(N - 1, -1, -1):

@@ -134,7 +134,7 @@ class ContinuumRobot:
         return sum(s.n_cables for s in self.params.sections)
 
     def cable_arrays(self, routing: str = "through") -> act.CableArrays:
-        """The cables as plain arrays for the compiled kernels (:func:`hrcr.actuation.pack_cables`)."""
+        """The cables as arrays for the compiled kernels (:func:`hrcr.actuation.pack_cables`)."""
         if routing not in self._cables:
             self._cables[routing] = act.pack_cables(self.params, routing)
         return self._cables[routing]

@@ -347,7 +347,7 @@ def _spurious(robot, q, mu, L3, tol):
     make an equilibrium. Returns (k, lateral force 2-vector in the untwisted base plane)
     of the first section whose straight state is not balanced, or None."""
     N = robot.n_sections
-    r, sc = _resid(robot, q, mu, 1.0, L3)
+    _, sc = _resid(robot, q, mu, 1.0, L3)
     for k in range(N):
         if abs(q[2 * k]) > 1e-7:
             continue
@@ -527,7 +527,7 @@ def equilibrium(
     else:
         raise EquilibriumError("no equilibrium found: Newton's method keeps returning to a "
                                "straight section whose lateral load is not balanced; try q0")
-    rr, Hq, _ = _residual_and_hessian(robot, q, mu, 1.0, L3)
+    _, Hq, _ = _residual_and_hessian(robot, q, mu, 1.0, L3)
     # the residual, independently: G of the exact-integral model
     res = robot.gravity(q) - robot.cable_torque(q, f, routing)
     parts = [robot.gravity(q) - robot.elastic(q), robot.elastic(q),
