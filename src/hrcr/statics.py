@@ -69,8 +69,10 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
     r = G(q) − τ_c − Σ_k J_kᵀF_k with gravity and loads scaled by ``gscale``; ``mu``
     (N, 2) N·m are the cable moments of the tensions (:func:`cable_moments_ws`), ``A`` the
     :class:`~hrcr.dynamics.model.ModelArrays`, loads ``lsec`` (P,) int section, ``ls``
-    (P,) m arc length, ``lF`` (P, 3) N. Returns the scale of the terms (N·m), the sum of
-    the norms of gravity, elastic, cable and load parts, for relative tolerances.
+    (P,) m arc length, ``lF`` (P, 3) N. Returns (scale, V): the scale of the terms
+    (N·m), the sum of the norms of gravity, elastic, cable and load parts, for relative
+    tolerances; and the total potential V (J) up to a constant: gravity −Σ m g·x,
+    elasticity ½Σ k θ², cables Σ f_c l_c = const − Σ_k θ_k μ_k·e_r(Φ_k), loads −Σ F·x.
     """
     n = q.shape[0]
     N = n // 2
@@ -86,6 +88,7 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
             for d in range(n):
                 H[c, d] = 0.0
     P = A.pts_s.shape[1]
+    V = 0.0
     ndir = n if want_H else 1
     for j in range(ndir):
         if want_H:
@@ -98,6 +101,8 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
                 if mg == 0.0:
                     continue
                 point(e, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, A.pts_s[i, m], x, J, Jd, scratch)
+                if j == 0:
+                    V -= mg * (g[0] * x[0] + g[1] * x[1] + g[2] * x[2])
                 for c in range(ncols):
                     if j == 0:
                         gpart[c] -= mg * (J[0, c] * g[0] + J[1, c] * g[1] + J[2, c] * g[2])
@@ -109,6 +114,8 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
             F0 = lF[p, 0] * gscale
             F1 = lF[p, 1] * gscale
             F2 = lF[p, 2] * gscale
+            if j == 0:
+                V -= F0 * x[0] + F1 * x[1] + F2 * x[2]
             for c in range(2 * (i + 1)):
                 if j == 0:
                     lpart[c] += J[0, c] * F0 + J[1, c] * F1 + J[2, c] * F2
@@ -117,6 +124,12 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
         if want_H:
             e[j] = 0.0
     torque_from_moments_ws(q, mu, tc)
+    Phi = 0.0
+    for k in range(N):
+        Phi += q[2 * k + 1]
+        th = q[2 * k]
+        V += 0.5 * A.stiffness[k] * th * th - th * (mu[k, 0] * np.cos(Phi)
+                                                     + mu[k, 1] * np.sin(Phi))
     sg = 0.0
     se = 0.0
     scab = 0.0
@@ -141,7 +154,7 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
                 v = 0.5 * (H[c, d] + H[d, c])
                 H[c, d] = v
                 H[d, c] = v
-    return np.sqrt(sg) + np.sqrt(se) + np.sqrt(scab) + np.sqrt(sl)
+    return np.sqrt(sg) + np.sqrt(se) + np.sqrt(scab) + np.sqrt(sl), V
 
 
 @njit(cache=True)
@@ -194,7 +207,7 @@ def newton_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
     scale = 0.0
     rn = 0.0
     for it in range(max_iter + 1):
-        scale = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, True, ws)
+        scale, _ = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, True, ws)
         rn = 0.0
         for c in range(n):
             rn += r[c] * r[c]
@@ -236,6 +249,104 @@ def newton_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
             if rtn <= (1.0 - 1e-4 * a) * rn * rn:
                 accepted = True
                 break
+            a *= 0.5
+        if not accepted:
+            return it, False, rn, scale
+        for c in range(n):
+            q[c] = qt[c]
+    return max_iter, False, rn, scale
+
+
+@njit(cache=True)
+def minimize_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
+    """Modified Newton descent on the total potential V from q (2N,), in place: finds a
+    stable equilibrium (a local minimum of V). Same arguments and return as
+    :func:`newton_ws`.
+
+    Each step solves (H + σI) d = −r with the exact Hessian H, σ = 0 where H is positive
+    definite (then it is Newton's step, and convergence is quadratic), else σ shifts the
+    spectrum positive; at a saddle (r ≈ 0, H indefinite) the step follows the direction of
+    most negative curvature. Steps are capped at 0.5 rad; the line search asks for
+    V(q + a d) ≤ V + 10⁻⁴ a (r·d + ½ a min(0, dᵀHd)), or, once V stops changing within
+    rounding, for a smaller ‖r‖. Converged: ‖r‖ ≤ tol·scale and H positive semi-definite
+    (up to 10⁻⁹ of its largest eigenvalue).
+    """
+    n = q.shape[0]
+    W = ws[17]
+    d = ws[18]
+    qt = ws[19]
+    rt = ws[20]
+    scale = 0.0
+    rn = 0.0
+    for it in range(max_iter + 1):
+        scale, V = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, True, ws)
+        rn = 0.0
+        for c in range(n):
+            rn += r[c] * r[c]
+        rn = np.sqrt(rn)
+        w, U = np.linalg.eigh(H)
+        hmax = max(abs(w[0]), abs(w[n - 1]), 1e-300)
+        psd = w[0] >= -1e-9 * hmax
+        if (rn <= tol * scale or rn == 0.0) and psd:
+            return it, True, rn, scale
+        if it == max_iter:
+            break
+        delta = 1e-10 * hmax
+        sigma = 0.0 if w[0] > delta else -w[0] + max(delta, 1e-6 * hmax)
+        for k in range(n):
+            acc = 0.0
+            for c in range(n):
+                acc += U[c, k] * r[c]
+            rt[k] = acc  # Uᵀr
+        slope = 0.0
+        for c in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc -= U[c, k] * rt[k] / (w[k] + sigma)
+            d[c] = acc
+            slope += r[c] * acc
+        if not psd and rn <= 1e-6 * scale:
+            # (near) saddle: the direction of most negative curvature, downhill
+            sgn = 1.0
+            if rt[0] > 0.0:
+                sgn = -1.0
+            for c in range(n):
+                d[c] = 0.1 * sgn * U[c, 0]
+            slope = 0.0
+            for c in range(n):
+                slope += r[c] * d[c]
+        dmax = 0.0
+        for c in range(n):
+            dmax = max(dmax, abs(d[c]))
+        if dmax == 0.0:
+            return it, False, rn, scale
+        cap = 1.0 if dmax <= 0.5 else 0.5 / dmax
+        for c in range(n):
+            d[c] *= cap
+        slope *= cap
+        curv = 0.0
+        for c in range(n):
+            acc = 0.0
+            for k in range(n):
+                acc += H[c, k] * d[k]
+            curv += d[c] * acc
+        curv = min(0.0, curv)
+        a = 1.0
+        accepted = False
+        for _ls in range(50):
+            for c in range(n):
+                qt[c] = q[c] + a * d[c]
+            _, Vt = statics_residual_ws(qt, mu, A, gscale, lsec, ls, lF, rt, W, False, ws)
+            if Vt <= V + 1e-4 * a * (slope + 0.5 * a * curv):
+                accepted = True
+                break
+            if abs(Vt - V) <= 1e-13 * (abs(V) + scale):
+                rtn = 0.0
+                for c in range(n):
+                    rtn += rt[c] * rt[c]
+                if rtn < rn * rn:
+                    accepted = True
+                    break
             a *= 0.5
         if not accepted:
             return it, False, rn, scale
@@ -402,7 +513,7 @@ def _residual_and_hessian(robot, q, mu, gscale, L3, want_H=True):
     r = np.empty(n)
     H = np.empty((n, n))
     ws = make_statics_workspace(n)
-    scale = statics_residual_ws(np.ascontiguousarray(q, dtype=np.float64), mu, robot.arrays,
+    scale, _ = statics_residual_ws(np.ascontiguousarray(q, dtype=np.float64), mu, robot.arrays,
                                 gscale, *L3, r, H, want_H, ws)
     return r, H, scale
 
@@ -422,15 +533,16 @@ def _stable(robot, q, H) -> bool:
     return bool(np.linalg.norm(J @ Z) <= 1e-9 * max(1.0, np.linalg.norm(J)))
 
 
-def _solve(robot, q, mu, L3, tol, max_iter, f, start, default):
+def _solve(robot, q, mu, L3, tol, max_iter, f, start, default, method):
     """Newton from q; continuation in gravity and loads (0 → 1) where it fails."""
+    kernel = minimize_ws if method == "minimize" else newton_ws
     n = robot.n_q
     r = np.empty(n)
     H = np.empty((n, n))
     ws = make_statics_workspace(n)
     A = robot.arrays
     q_try = q.copy()
-    it, ok, rn, sc = newton_ws(q_try, mu, A, 1.0, *L3, tol, max_iter, r, H, ws)
+    it, ok, rn, sc = kernel(q_try, mu, A, 1.0, *L3, tol, max_iter, r, H, ws)
     total = it
     if ok:
         return q_try, total
@@ -439,7 +551,7 @@ def _solve(robot, q, mu, L3, tol, max_iter, f, start, default):
     while s < 1.0:
         s_next = min(1.0, s + ds)
         q_try = q.copy()
-        it, ok, rn, sc = newton_ws(q_try, mu, A, s_next, *L3, tol, max_iter, r, H, ws)
+        it, ok, rn, sc = kernel(q_try, mu, A, s_next, *L3, tol, max_iter, r, H, ws)
         total += it
         if ok:
             q, s = q_try, s_next
@@ -463,6 +575,7 @@ def equilibrium(
     loads: Sequence = (),
     q0: np.ndarray | None = None,
     routing: str = "through",
+    method: str = "minimize",
     tol: float = 1e-13,
     max_iter: int = 100,
 ) -> Equilibrium:
@@ -483,6 +596,9 @@ def equilibrium(
     q0 : (2N,) array, rad, optional — start; default :func:`default_start` (the
         small-deflection estimate, exact without gravity and loads).
     routing : ``"through"`` (default) or ``"paper"``.
+    method : ``"minimize"`` (default): modified Newton descent on the total potential
+        (:func:`minimize_ws`), which finds a stable equilibrium; ``"newton"``: Newton's
+        method on r = 0 (:func:`newton_ws`), the nearest equilibrium, stable or not.
     tol : float — convergence when ‖r‖ ≤ tol × the sum of the norms of its terms.
     max_iter : int — Newton iterations per solve.
 
@@ -504,6 +620,8 @@ def equilibrium(
     >>> eq.relative_residual < 1e-10, eq.stable
     (True, True)
     """
+    if method not in ("minimize", "newton"):
+        raise ValueError(f"method = {method!r} is invalid: allowed are minimize, newton")
     f = _tensions(robot, tensions)
     L3 = _loads_arrays(robot, loads, tip_force)
     mu = _moments(robot, f, routing)
@@ -515,7 +633,7 @@ def equilibrium(
         q = q[0].copy()
     total = 0
     for _attempt in range(4):
-        q, its = _solve(robot, q, mu, L3, tol, max_iter, f, start, q0 is None)
+        q, its = _solve(robot, q, mu, L3, tol, max_iter, f, start, q0 is None, method)
         total += its
         bad = _spurious(robot, q, mu, L3, tol)
         if bad is None:
