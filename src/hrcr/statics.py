@@ -27,6 +27,7 @@ that fails it continues in gravity and loads from 0 to 1 (the start below is exa
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -96,6 +97,8 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
         chain(q, e, L, Rp, Pp, Om, Vp, u, w, ud, wd)
         for i in range(N):
             ncols = 2 * (i + 1)
+            if j >= ncols and j > 0:  # section i's points do not depend on q_j
+                continue
             for m in range(P):
                 mg = A.pts_mg[i, m] * gscale
                 if mg == 0.0:
@@ -110,6 +113,8 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
                         H[c, j] -= mg * (Jd[0, c] * g[0] + Jd[1, c] * g[1] + Jd[2, c] * g[2])
         for p in range(lsec.shape[0]):
             i = lsec[p]
+            if j >= 2 * (i + 1) and j > 0:
+                continue
             point(e, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, ls[p], x, J, Jd, scratch)
             F0 = lF[p, 0] * gscale
             F1 = lF[p, 1] * gscale
@@ -508,19 +513,30 @@ class Equilibrium:
     tensions: np.ndarray
 
 
+_LOCAL = threading.local()
+
+
+def _workspace(n: int):
+    """Work arrays of :func:`make_statics_workspace`, one set per thread and size."""
+    cache = _LOCAL.__dict__.setdefault("ws", {})
+    if n not in cache:
+        cache[n] = make_statics_workspace(n)
+    return cache[n]
+
+
 def _residual_and_hessian(robot, q, mu, gscale, L3, want_H=True):
     n = robot.n_q
     r = np.empty(n)
     H = np.empty((n, n))
-    ws = make_statics_workspace(n)
+    ws = _workspace(n)
     scale, _ = statics_residual_ws(np.ascontiguousarray(q, dtype=np.float64), mu, robot.arrays,
                                 gscale, *L3, r, H, want_H, ws)
     return r, H, scale
 
 
-def _stable(robot, q, H) -> bool:
+def _stable(robot, q, H, eig=None) -> bool:
     """H positive definite, allowing zero modes that do not move any backbone point."""
-    w, V = np.linalg.eigh(H)
+    w, V = np.linalg.eigh(H) if eig is None else eig
     tol = 1e-9 * max(1.0, float(np.max(np.abs(w))))
     if w[0] > tol:
         return True
@@ -539,7 +555,7 @@ def _solve(robot, q, mu, L3, tol, max_iter, f, start, default, method):
     n = robot.n_q
     r = np.empty(n)
     H = np.empty((n, n))
-    ws = make_statics_workspace(n)
+    ws = _workspace(n)
     A = robot.arrays
     q_try = q.copy()
     it, ok, rn, sc = kernel(q_try, mu, A, 1.0, *L3, tol, max_iter, r, H, ws)
@@ -635,7 +651,7 @@ def equilibrium(
     for _attempt in range(4):
         q, its = _solve(robot, q, mu, L3, tol, max_iter, f, start, q0 is None, method)
         total += its
-        bad = _spurious(robot, q, mu, L3, tol)
+        bad = _spurious(robot, q, mu, L3, tol) if np.any(np.abs(q[0::2]) <= 1e-7) else None
         if bad is None:
             break
         k, force = bad  # restart with section k bent along its unbalanced moment
@@ -647,9 +663,11 @@ def equilibrium(
                                "straight section whose lateral load is not balanced; try q0")
     _, Hq, _ = _residual_and_hessian(robot, q, mu, 1.0, L3)
     # the residual, independently: G of the exact-integral model
-    res = robot.gravity(q) - robot.cable_torque(q, f, routing)
-    parts = [robot.gravity(q) - robot.elastic(q), robot.elastic(q),
-             robot.cable_torque(q, f, routing)]
+    G = robot.gravity(q)
+    el = robot.elastic(q)
+    tc = robot.cable_torque(q, f, routing)
+    res = G - tc
+    parts = [G - el, el, tc]
     if L3[0].size:
         from .kinematics import point_jacobians
 
@@ -659,13 +677,14 @@ def equilibrium(
         parts.append(tl)
     resn = float(np.linalg.norm(res))
     scale = sum(float(np.linalg.norm(p)) for p in parts)
+    w = np.linalg.eigh(Hq)
     return Equilibrium(
         q=q,
         tip=robot.tip(q),
         residual=resn,
         relative_residual=resn / scale if scale > 0 else resn,
-        stable=_stable(robot, q, Hq),
-        hessian_eigenvalues=np.linalg.eigvalsh(Hq),
+        stable=_stable(robot, q, Hq, w),
+        hessian_eigenvalues=w[0],
         iterations=total,
         tensions=f,
     )
