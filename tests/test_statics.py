@@ -221,3 +221,61 @@ def test_bad_input_and_no_convergence():
         equilibrium(robot, 1.0, loads=[(0, 0.7, (0, 0, 1))])
     with pytest.raises(EquilibriumError, match="no equilibrium found"):
         equilibrium(robot, 1.0, max_iter=0)
+
+
+# --- the command and the figure --------------------------------------------------------------
+
+
+def test_cli_statics_json_matches_the_library(capsys):
+    import json
+
+    from hrcr.cli import main
+
+    args = ["statics", "--preset", "paper_consistent", "--tensions-N", "3,0.5,0.5,0.5,2,0.5",
+            "--tip-load-N", "0,0.05,0", "--json"]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    robot = hrcr.ContinuumRobot.paper_consistent(2)
+    eq = equilibrium(robot, [3, 0.5, 0.5, 0.5, 2, 0.5], tip_force=[0, 0.05, 0])
+    assert out == json.loads(json.dumps(eq.to_dict()))
+    assert out["stable"] is True and out["relative_residual"] < 1e-10
+
+
+def test_cli_statics_text_and_plot(tmp_path, capsys):
+    from hrcr.cli import main
+
+    png = tmp_path / "st.png"
+    assert main(["statics", "--sections", "1", "--preset", "paper_consistent",
+                 "--tensions-N", "2", "--plot", str(png)]) == 0
+    text = capsys.readouterr().out
+    assert "section 1: theta =" in text and "stable" in text and f"wrote {png}" in text
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["--tensions-N", "1,2"], "--tensions-N has 2 values: allowed is 1 or C = 6"),
+    (["--tensions-N", "a"], "--tensions-N = 'a' is invalid"),
+    (["--tensions-N", "1", "--tip-load-N", "1,2"], "--tip-load-N = '1,2' is invalid: allowed "
+                                                    "is 3 comma-separated numbers"),
+    (["--tensions-N", "-1"], "tensions = .* N is invalid"),
+])
+def test_cli_statics_bad_input(argv, msg, capsys):
+    import re
+
+    from hrcr.cli import main
+
+    assert main(["statics", *argv]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hrcr: error:") and re.search(msg, err)
+
+
+def test_cable_paths_have_the_cable_lengths(rng, make_q):
+    """The drawn cables are the routed cables: polyline length ≈ cable_lengths."""
+    from hrcr.viz.cables import cable_paths
+
+    robot = robot_of(3)
+    q = make_q(rng, 3)
+    for routing in ("through", "paper"):
+        paths = cable_paths(robot, q, routing, n=400)
+        got = [np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in paths]
+        np.testing.assert_allclose(got, robot.cable_lengths(q, routing), rtol=0, atol=2e-6)

@@ -238,6 +238,78 @@ def _cmd_app(args) -> int:
     return 0
 
 
+# --- hrcr statics (issue 9) ---------------------------------------------------------------
+
+
+def _floats(text: str, name: str, count: int | None = None) -> list[float]:
+    """Comma-separated numbers; ValueError naming the option otherwise."""
+    try:
+        vals = [float(v) for v in text.split(",") if v.strip() != ""]
+    except ValueError:
+        raise ValueError(f"{name} = {text!r} is invalid: allowed is comma-separated numbers"
+                         ) from None
+    if not vals or (count is not None and len(vals) != count):
+        want = f"{count} comma-separated numbers" if count else "comma-separated numbers"
+        raise ValueError(f"{name} = {text!r} is invalid: allowed is {want}")
+    return vals
+
+
+def _cmd_statics(args) -> int:
+    import json
+
+    from .statics import equilibrium
+
+    robot = _robot_from_args(args)
+    C = robot.n_cables
+    f = _floats(args.tensions_N, "--tensions-N")
+    if len(f) == 1:
+        f = f * C
+    if len(f) != C:
+        raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
+                         "cable, ordered by section then hole)")
+    F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
+    q0 = np.deg2rad(_floats(args.q0_deg, "--q0-deg", robot.n_q)) if args.q0_deg else None
+    eq = equilibrium(robot, f, tip_force=F, routing=args.routing, q0=q0)
+    out = eq.to_dict()
+    if args.plot:
+        from .viz.cables import statics_figure
+        from .viz.figures import save
+
+        save(statics_figure(robot, eq.q, eq.tensions, routing=args.routing, tip_force=F),
+             args.plot)
+        out["plot"] = str(args.plot)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"static equilibrium ({args.routing} routing, {C} cables, tensions {f} N"
+          + (f", tip load {F} N" if F else "") + ")")
+    for i in range(robot.n_sections):
+        print(f"  section {i + 1}: theta = {out['q_deg'][2 * i]:9.4f} deg, "
+              f"phi = {out['q_deg'][2 * i + 1]:9.4f} deg")
+    print("  tip [m] = [" + ", ".join(f"{v:.6f}" for v in eq.tip) + "]")
+    print(f"  residual {eq.residual:.3g} N·m (relative {eq.relative_residual:.3g}), "
+          f"{'stable' if eq.stable else 'UNSTABLE'}, {eq.iterations} Newton iterations")
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def _add_statics_parser(sub) -> None:
+    p = sub.add_parser("statics", help="static equilibrium under cable tensions and a tip load")
+    _add_robot_args(p)
+    p.add_argument("--tensions-N", required=True,
+                   help="cable tensions in N: one value for all, or C comma-separated values "
+                        "ordered by section then hole")
+    p.add_argument("--tip-load-N", help="tip force fx,fy,fz in N (frame 0)")
+    p.add_argument("--routing", choices=["through", "paper"], default="through",
+                   help="cable routing (default through: distal cables run through the "
+                        "proximal disks)")
+    p.add_argument("--q0-deg", help="Newton start, 2N comma-separated angles in degrees")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--plot", help="draw the robot with its cables to this PNG file")
+    p.set_defaults(func=_cmd_statics)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
@@ -290,6 +362,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dpi", type=int, default=100, help="resolution (default 100: 1200x640)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_animate)
+
+    _add_statics_parser(sub)
 
     p = sub.add_parser("app", help="the interactive web app (local)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")

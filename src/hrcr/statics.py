@@ -512,6 +512,20 @@ class Equilibrium:
     iterations: int
     tensions: np.ndarray
 
+    def to_dict(self) -> dict:
+        """Plain-JSON summary (angles also in degrees): what ``hrcr statics`` prints."""
+        return {
+            "q_rad": self.q.tolist(),
+            "q_deg": np.degrees(self.q).tolist(),
+            "tip_m": self.tip.tolist(),
+            "residual_N_m": self.residual,
+            "relative_residual": self.relative_residual,
+            "stable": bool(self.stable),
+            "hessian_eigenvalues_N_m_per_rad": self.hessian_eigenvalues.tolist(),
+            "iterations": int(self.iterations),
+            "tensions_N": self.tensions.tolist(),
+        }
+
 
 _LOCAL = threading.local()
 
