@@ -108,6 +108,7 @@ class CableArrays(NamedTuple):
     first : (C,) int64 — first section (0-based) the cable spans (0: ``through``,
         ``sec``: ``paper``); the cable spans sections ``first[c]…sec[c]``.
     start : (N + 1,) int64 — section i's cables are ``start[i]:start[i + 1]``.
+    cos_beta, sin_beta : (C,) — cos β, sin β (precomputed for the kernels).
     """
 
     length: np.ndarray
@@ -116,6 +117,8 @@ class CableArrays(NamedTuple):
     sec: np.ndarray
     first: np.ndarray
     start: np.ndarray
+    cos_beta: np.ndarray
+    sin_beta: np.ndarray
 
 
 def pack_cables(params, routing: str = "through") -> CableArrays:
@@ -137,6 +140,8 @@ def pack_cables(params, routing: str = "through") -> CableArrays:
         sec=np.array(sec, dtype=np.int64),
         first=np.array(first, dtype=np.int64),
         start=np.array(start, dtype=np.int64),
+        cos_beta=np.cos(np.array(beta, dtype=np.float64)),
+        sin_beta=np.sin(np.array(beta, dtype=np.float64)),
     )
 
 
@@ -183,8 +188,8 @@ def cable_moments_ws(f, cab, mu):
         mu[k, 0] = 0.0
         mu[k, 1] = 0.0
     for c in range(cab.beta.shape[0]):
-        cb = np.cos(cab.beta[c])
-        sb = np.sin(cab.beta[c])
+        cb = cab.cos_beta[c]
+        sb = cab.sin_beta[c]
         for k in range(cab.first[c], cab.sec[c] + 1):
             mu[k, 0] += cab.alpha[k] * f[c] * cb
             mu[k, 1] += cab.alpha[k] * f[c] * sb
@@ -242,10 +247,10 @@ def cable_torque_ws(q, f, cab, tau, mu):
 @njit(cache=True)
 def make_allocate_workspace(N, C):
     """Work arrays for :func:`allocate_ws` (N sections, C cables)."""
-    return np.empty((N, 2)), np.empty((N, 2)), np.empty(2 * N)
+    return np.empty((N, 2)), np.empty((N, 2)), np.empty(2 * N), np.empty((N, 2))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _psi(s, lb):
     """∫ max(lb, s) ds (the dual of the lower-bounded least-norm problem)."""
     if s <= lb:
@@ -253,19 +258,25 @@ def _psi(s, lb):
     return 0.5 * (s * s + lb * lb)
 
 
-@njit(cache=True)
-def _section_lower(nu0, nu1, beta, i0, n, lo, f):
+@njit(cache=True, inline="always")
+def _section_lower(nu0, nu1, cb, sb, i0, n, lo, f):
     """Least-norm f[i0:i0+n] ≥ lo with Σ_j f_j (cos β_j, sin β_j) = (nu0, nu1)."""
+    if n != 3:
+        _section_lower_dual(nu0, nu1, cb, sb, i0, n, lo, f)
+        return
     if n == 3:
         t = 0.0
         for j in range(3):
-            b = beta[i0 + j]
-            f[i0 + j] = (2.0 / 3.0) * (nu0 * np.cos(b) + nu1 * np.sin(b))
+            f[i0 + j] = (2.0 / 3.0) * (nu0 * cb[i0 + j] + nu1 * sb[i0 + j])
             t = max(t, lo[i0 + j] - f[i0 + j])
         for j in range(3):
             f[i0 + j] = max(f[i0 + j] + t, lo[i0 + j])  # max: rounding of f⁰ + (lo − f⁰)
-        return
-    # semismooth Newton on the dual: f = max(lo, Uᵀλ), U f = ν
+
+
+@njit(cache=True)
+def _section_lower_dual(nu0, nu1, cb, sb, i0, n, lo, f):
+    """:func:`_section_lower` for n ≠ 3 cables: semismooth Newton on the dual,
+    f = max(lo, Uᵀλ), U f = ν, for λ ∈ R² (line search on the dual function)."""
     l0 = 2.0 * nu0 / n
     l1 = 2.0 * nu1 / n
     scale = abs(nu0) + abs(nu1)
@@ -279,18 +290,18 @@ def _section_lower(nu0, nu1, beta, i0, n, lo, f):
         H11 = 0.0
         phi = -(nu0 * l0 + nu1 * l1)
         for j in range(n):
-            cb = np.cos(beta[i0 + j])
-            sb = np.sin(beta[i0 + j])
-            s = cb * l0 + sb * l1
+            c = cb[i0 + j]
+            si = sb[i0 + j]
+            s = c * l0 + si * l1
             lb = lo[i0 + j]
             v = max(lb, s)
-            F0 += v * cb
-            F1 += v * sb
+            F0 += v * c
+            F1 += v * si
             phi += _psi(s, lb)
             if s > lb:
-                H00 += cb * cb
-                H01 += cb * sb
-                H11 += sb * sb
+                H00 += c * c
+                H01 += c * si
+                H11 += si * si
         if abs(F0) + abs(F1) <= 1e-15 * scale:
             break
         reg = 1e-12 * n
@@ -306,18 +317,18 @@ def _section_lower(nu0, nu1, beta, i0, n, lo, f):
             m1 = l1 + a * d1
             p = -(nu0 * m0 + nu1 * m1)
             for j in range(n):
-                p += _psi(np.cos(beta[i0 + j]) * m0 + np.sin(beta[i0 + j]) * m1, lo[i0 + j])
+                p += _psi(cb[i0 + j] * m0 + sb[i0 + j] * m1, lo[i0 + j])
             if p <= phi + 1e-4 * a * slope + 1e-16 * abs(phi):
                 break
             a *= 0.5
         l0 += a * d0
         l1 += a * d1
     for j in range(n):
-        s = np.cos(beta[i0 + j]) * l0 + np.sin(beta[i0 + j]) * l1
+        s = cb[i0 + j] * l0 + sb[i0 + j] * l1
         f[i0 + j] = max(lo[i0 + j], s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _fits(f, hi, i0, n):
     for j in range(n):
         if f[i0 + j] > hi[i0 + j] * (1.0 + 1e-14):
@@ -326,24 +337,61 @@ def _fits(f, hi, i0, n):
 
 
 @njit(cache=True)
-def _section_solve(nu0, nu1, beta, i0, n, lo, hi, f):
-    """:func:`_section_lower`, with ν scaled into the range when f_max is exceeded.
-    Returns True when it had to scale (saturated)."""
-    _section_lower(nu0, nu1, beta, i0, n, lo, f)
-    if _fits(f, hi, i0, n):
-        return False
+def _section_scale(nu0, nu1, cb, sb, i0, n, lo, hi, f):
+    """Saturated section: the largest s ≤ 1 for which s·ν fits below f_max (bisection)."""
     a = 0.0
     b = 1.0
     for _ in range(60):
         m = 0.5 * (a + b)
-        _section_lower(m * nu0, m * nu1, beta, i0, n, lo, f)
+        _section_lower(m * nu0, m * nu1, cb, sb, i0, n, lo, f)
         if _fits(f, hi, i0, n):
             a = m
         else:
             b = m
-    _section_lower(a * nu0, a * nu1, beta, i0, n, lo, f)
+    _section_lower(a * nu0, a * nu1, cb, sb, i0, n, lo, f)
     for j in range(n):  # only when even ν = 0 does not fit (f_min > f_max somewhere)
         f[i0 + j] = min(f[i0 + j], hi[i0 + j])
+
+
+@njit(cache=True)
+def _top_down_scaled(mu, nu, cab, f_min, f_max, f_out):
+    """:func:`_top_down` with saturated sections scaled into range (the slow path)."""
+    _top_down(mu, nu, cab, f_min, f_max, f_out, True)
+
+
+@njit(cache=True, inline="always")
+def _top_down(mu, nu, cab, f_min, f_max, f_out, scale):
+    """Sections from the tip down: ν_i = μ_i/α_i − Σ (ν actually produced by the distal
+    sections whose cables span section i), then section i's least-norm tensions. Without
+    ``scale`` returns False as soon as a section exceeds f_max; with it, such a section's ν
+    is scaled into range (:func:`_section_scale`). Returns True otherwise."""
+    N = mu.shape[0]
+    alpha = cab.alpha
+    start = cab.start
+    first = cab.first
+    cb = cab.cos_beta
+    sb = cab.sin_beta
+    for i in range(N - 1, -1, -1):
+        t0 = mu[i, 0] / alpha[i]
+        t1 = mu[i, 1] / alpha[i]
+        for j in range(i + 1, N):
+            if start[j] < start[j + 1] and first[start[j]] <= i:
+                t0 -= nu[j, 0]
+                t1 -= nu[j, 1]
+        i0 = start[i]
+        n = start[i + 1] - i0
+        _section_lower(t0, t1, cb, sb, i0, n, f_min, f_out)
+        if not _fits(f_out, f_max, i0, n):
+            if not scale:
+                return False
+            _section_scale(t0, t1, cb, sb, i0, n, f_min, f_max, f_out)
+        a0 = 0.0
+        a1 = 0.0
+        for j in range(n):
+            a0 += f_out[i0 + j] * cb[i0 + j]
+            a1 += f_out[i0 + j] * sb[i0 + j]
+        nu[i, 0] = a0
+        nu[i, 1] = a1
     return True
 
 
@@ -377,7 +425,7 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
         (least squares; the residual is the part removed). Set whenever the map is
         singular at q, even if tau lies in its range.
     """
-    mu, nu, tp = work
+    mu, nu, tp, cs = work
     N = cab.length.shape[0]
     status = 0
     # at a straight section k, τ_φk = τ_φ(k+1) (τ_φ(N+1) = 0) for every tension: project
@@ -410,32 +458,31 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
         Phi += q[2 * k + 1]
         c = np.cos(Phi)
         s = np.sin(Phi)
+        cs[k, 0] = c
+        cs[k, 1] = s
         tP = tp[2 * k + 1] - (tp[2 * k + 3] if k + 1 < N else 0.0)
         th = q[2 * k]
         tt = tP / th if abs(th) > theta_tol else 0.0
         mu[k, 0] = tp[2 * k] * c - tt * s
         mu[k, 1] = tp[2 * k] * s + tt * c
-    # sections from the tip down: ν_i = μ_i/α_i − Σ (ν actually produced by the
-    # distal sections whose cables span section i)
-    for i in range(N - 1, -1, -1):
-        t0 = mu[i, 0] / cab.alpha[i]
-        t1 = mu[i, 1] / cab.alpha[i]
-        for j in range(i + 1, N):
-            if cab.start[j] < cab.start[j + 1] and cab.first[cab.start[j]] <= i:
-                t0 -= nu[j, 0]
-                t1 -= nu[j, 1]
-        i0 = cab.start[i]
-        n = cab.start[i + 1] - i0
-        if _section_solve(t0, t1, cab.beta, i0, n, f_min, f_max, f_out):
-            status |= SATURATED
-        a0 = 0.0
-        a1 = 0.0
-        for j in range(n):
-            a0 += f_out[i0 + j] * np.cos(cab.beta[i0 + j])
-            a1 += f_out[i0 + j] * np.sin(cab.beta[i0 + j])
-        nu[i, 0] = a0
-        nu[i, 1] = a1
-    cable_torque_ws(q, f_out, cab, tau_out, mu)
+    # sections from the tip down (fast path: no section reaches f_max)
+    if not _top_down(mu, nu, cab, f_min, f_max, f_out, False):
+        _top_down_scaled(mu, nu, cab, f_min, f_max, f_out)
+        status |= SATURATED
+    # the force produced: μ_k = α_k Σ (ν of the sections whose cables span k), then τ
+    for k in range(N):
+        m0 = 0.0
+        m1 = 0.0
+        for j in range(k, N):
+            if cab.start[j] < cab.start[j + 1] and cab.first[cab.start[j]] <= k:
+                m0 += nu[j, 0]
+                m1 += nu[j, 1]
+        m0 *= cab.alpha[k]
+        m1 *= cab.alpha[k]
+        tau_out[2 * k] = m0 * cs[k, 0] + m1 * cs[k, 1]
+        tau_out[2 * k + 1] = q[2 * k] * (m1 * cs[k, 0] - m0 * cs[k, 1])
+    for k in range(N - 2, -1, -1):
+        tau_out[2 * k + 1] += tau_out[2 * k + 3]
     return status
 
 
