@@ -279,3 +279,17 @@ def test_cable_paths_have_the_cable_lengths(rng, make_q):
         paths = cable_paths(robot, q, routing, n=400)
         got = [np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in paths]
         np.testing.assert_allclose(got, robot.cable_lengths(q, routing), rtol=0, atol=2e-6)
+
+
+def test_readme_cables_block_runs():
+    """The README's cables-and-statics example runs as printed."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S)
+                 if "hrcr.statics" in b)
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    assert ns["a"].status == "exact" and ns["eq"].stable
+    np.testing.assert_allclose(ns["a"].tau, ns["tau"], atol=1e-12)
