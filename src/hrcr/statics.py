@@ -734,7 +734,7 @@ def tensions_for(
     robot : ContinuumRobot
     q : (..., 2N) array, rad — the configuration; or
     tips : (..., N, 3) array, m — the section tips instead (through the IK,
-        :meth:`ContinuumRobot.inverse_kinematics`).
+        :meth:`ContinuumRobot.inverse_kinematics`); for one section also the tip (..., 3).
     tip_force, loads : as in :func:`equilibrium` (loads only for one configuration).
     f_min, f_max : float or (C,) array, N.
     routing : ``"through"`` (default) or ``"paper"``.
@@ -747,6 +747,10 @@ def tensions_for(
     if (q is None) == (tips is None):
         raise ValueError("give exactly one of q (rad) and tips (m)")
     if q is None:
+        tips = np.asarray(tips, dtype=np.float64)
+        if robot.n_sections == 1 and tips.shape[-1:] == (3,) and (tips.ndim == 1
+                                                                 or tips.shape[-2] != 1):
+            tips = tips[..., None, :]  # one section: its tip is the end tip
         q = robot.inverse_kinematics(tips)
     q = np.asarray(q, dtype=np.float64)
     tau = robot.gravity(q)

@@ -4,12 +4,12 @@
 renderer draws: the backbone of each section, the disks as rings (from
 :meth:`~hrcr.ContinuumRobot.disk_poses`) and the cables. A cable of section i runs
 parallel to the backbone at the distance α_i = ``sections[i].cable_distance`` from the
-base to the tip of section i, at its angular offset ψ_j (``sections[i].cable_offsets``)
-measured from the untwisted x axis, i.e. at the angle ψ_j − Σ_{k≤s} φ_k in the frame
-R_{s−1}·Rz(φ_s)·Ry(θ_s·u/l_s) of the backbone point it passes (section s, arc length u;
-this is the angle of eq. 18's cable lengths). Rings and cable polylines of one section
-are joined into one array with NaN rows between the pieces, so a renderer draws each
-with one line object.
+base to the tip of section i, at its hole angle ψ_j = β_i + ``sections[i].cable_offsets[j]``
+(β_i from ``params.hole_angles``) measured from the untwisted x axis, i.e. at the angle
+ψ_j − Σ_{k≤s} φ_k in the frame R_{s−1}·Rz(φ_s)·Ry(θ_s·u/l_s) of the backbone point it
+passes (section s, arc length u; this is the angle of eq. 18's cable lengths). Rings and
+cable polylines of one section are joined into one array with NaN rows between the
+pieces, so a renderer draws each with one line object.
 
 :func:`plotly_traces` turns one frame of that geometry into Plotly trace dicts (no
 Plotly import is needed); :func:`scene_layout` gives a fixed, equal-aspect 3D scene
@@ -138,7 +138,8 @@ def robot_geometry(robot, q: np.ndarray, *, n: int = 16, ring_points: int = 24,
     cables = []
     for i, s in enumerate(robot.params.sections):
         stop = (i + 1) * n + 1
-        psi = np.asarray(s.cable_offsets)[None, :, None]  # (1, C, 1)
+        beta = robot.params.hole_angles[i]  # hole angle of the section's first cable
+        psi = (beta + np.asarray(s.cable_offsets))[None, :, None]  # (1, C, 1)
         a = psi - Phi[:, None, :stop]  # (F, C, P)
         pts = X[:, None, :stop] + s.cable_distance * (
             np.cos(a)[..., None] * e1[:, None, :stop] + np.sin(a)[..., None] * e2[:, None, :stop]
