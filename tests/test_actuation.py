@@ -329,3 +329,13 @@ def test_paper_preset_unchanged():
     """The paper's own robot and model do not move: eq. 18 lengths, zero hole angles."""
     p = hrcr.params.paper()
     assert isinstance(p, RobotParams) and all(s.hole_angle == 0.0 for s in p.sections)
+
+
+def test_paper_preset_allocation_through_coincident_holes(rng, make_q):
+    """The paper presets keep every section's holes at 0°, ±120° (eq. 18): through routing
+    then threads distal cables at the same angles, and the map is still regular."""
+    robot = hrcr.ContinuumRobot.paper(2)
+    q = make_q(rng, 2, theta=(0.3, 2.0))
+    tau = robot.cable_torque(q, [5.0, 1.0, 2.0, 3.0, 1.0, 4.0])
+    a = allocate(robot, q, tau, f_min=1.0)
+    assert a.status == "exact" and a.residual <= 1e-12 * np.linalg.norm(tau)

@@ -293,3 +293,11 @@ def test_readme_cables_block_runs():
     exec(compile(block, "README.md", "exec"), ns)
     assert ns["a"].status == "exact" and ns["eq"].stable
     np.testing.assert_allclose(ns["a"].tau, ns["tau"], atol=1e-12)
+
+
+def test_tensions_for_one_section_from_its_tip():
+    robot = robot_of(1)
+    q = np.array([0.8, 0.5])
+    a = tensions_for(robot, tips=robot.tip(q), f_min=0.2)
+    np.testing.assert_allclose(a.tensions, tensions_for(robot, q, f_min=0.2).tensions,
+                               rtol=1e-9)
