@@ -353,46 +353,70 @@ def _section_scale(nu0, nu1, cb, sb, i0, n, lo, hi, f):
         f[i0 + j] = min(f[i0 + j], hi[i0 + j])
 
 
-@njit(cache=True)
-def _top_down_scaled(mu, nu, cab, f_min, f_max, f_out):
-    """:func:`_top_down` with saturated sections scaled into range (the slow path)."""
-    _top_down(mu, nu, cab, f_min, f_max, f_out, True)
+@njit(cache=True, inline="always")
+def _pull(f, cb, sb, i0, n, nu, i):
+    a0 = 0.0
+    a1 = 0.0
+    for j in range(n):
+        a0 += f[i0 + j] * cb[i0 + j]
+        a1 += f[i0 + j] * sb[i0 + j]
+    nu[i, 0] = a0
+    nu[i, 1] = a1
 
 
 @njit(cache=True, inline="always")
-def _top_down(mu, nu, cab, f_min, f_max, f_out, scale):
-    """Sections from the tip down: ν_i = μ_i/α_i − Σ (ν actually produced by the distal
-    sections whose cables span section i), then section i's least-norm tensions. Without
-    ``scale`` returns False as soon as a section exceeds f_max; with it, such a section's ν
-    is scaled into range (:func:`_section_scale`). Returns True otherwise."""
+def _target(mu, nu, alpha, start, first, i, N):
+    """ν_i = μ_i/α_i − Σ (ν produced by the distal sections whose cables span i)."""
+    t0 = mu[i, 0] / alpha[i]
+    t1 = mu[i, 1] / alpha[i]
+    for j in range(i + 1, N):
+        if start[j] < start[j + 1] and first[start[j]] <= i:
+            t0 -= nu[j, 0]
+            t1 -= nu[j, 1]
+    return t0, t1
+
+
+@njit(cache=True, inline="always")
+def _top_down3(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
+    """The fast path of the sections from the tip down: three cables per section and
+    nothing at f_max (closed form, no calls). Returns False where that does not hold."""
     N = mu.shape[0]
-    alpha = cab.alpha
-    start = cab.start
-    first = cab.first
-    cb = cab.cos_beta
-    sb = cab.sin_beta
     for i in range(N - 1, -1, -1):
-        t0 = mu[i, 0] / alpha[i]
-        t1 = mu[i, 1] / alpha[i]
-        for j in range(i + 1, N):
-            if start[j] < start[j + 1] and first[start[j]] <= i:
-                t0 -= nu[j, 0]
-                t1 -= nu[j, 1]
+        i0 = start[i]
+        if start[i + 1] - i0 != 3:
+            return False
+        t0, t1 = _target(mu, nu, alpha, start, first, i, N)
+        t = 0.0
+        for j in range(3):
+            v = (2.0 / 3.0) * (t0 * cb[i0 + j] + t1 * sb[i0 + j])
+            f_out[i0 + j] = v
+            t = max(t, f_min[i0 + j] - v)
+        for j in range(3):
+            v = max(f_out[i0 + j] + t, f_min[i0 + j])
+            if v > f_max[i0 + j] * (1.0 + 1e-14):
+                return False
+            f_out[i0 + j] = v
+        _pull(f_out, cb, sb, i0, 3, nu, i)
+    return True
+
+
+@njit(cache=True)
+def _top_down(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
+    """Sections from the tip down, any cable count: the target ν_i (:func:`_target`), the
+    section's least-norm tensions (:func:`_section_lower`) and, where they exceed f_max,
+    ν_i scaled into range (:func:`_section_scale`). Returns True if any section saturated."""
+    N = mu.shape[0]
+    sat = False
+    for i in range(N - 1, -1, -1):
+        t0, t1 = _target(mu, nu, alpha, start, first, i, N)
         i0 = start[i]
         n = start[i + 1] - i0
         _section_lower(t0, t1, cb, sb, i0, n, f_min, f_out)
         if not _fits(f_out, f_max, i0, n):
-            if not scale:
-                return False
             _section_scale(t0, t1, cb, sb, i0, n, f_min, f_max, f_out)
-        a0 = 0.0
-        a1 = 0.0
-        for j in range(n):
-            a0 += f_out[i0 + j] * cb[i0 + j]
-            a1 += f_out[i0 + j] * sb[i0 + j]
-        nu[i, 0] = a0
-        nu[i, 1] = a1
-    return True
+            sat = True
+        _pull(f_out, cb, sb, i0, n, nu, i)
+    return sat
 
 
 @njit(cache=True)
@@ -465,20 +489,25 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
         tt = tP / th if abs(th) > theta_tol else 0.0
         mu[k, 0] = tp[2 * k] * c - tt * s
         mu[k, 1] = tp[2 * k] * s + tt * c
-    # sections from the tip down (fast path: no section reaches f_max)
-    if not _top_down(mu, nu, cab, f_min, f_max, f_out, False):
-        _top_down_scaled(mu, nu, cab, f_min, f_max, f_out)
-        status |= SATURATED
+    # sections from the tip down (fast path: three cables each, none at f_max)
+    alpha = cab.alpha
+    start = cab.start
+    first = cab.first
+    cb = cab.cos_beta
+    sb = cab.sin_beta
+    if not _top_down3(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
+        if _top_down(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
+            status |= SATURATED
     # the force produced: μ_k = α_k Σ (ν of the sections whose cables span k), then τ
     for k in range(N):
         m0 = 0.0
         m1 = 0.0
         for j in range(k, N):
-            if cab.start[j] < cab.start[j + 1] and cab.first[cab.start[j]] <= k:
+            if start[j] < start[j + 1] and first[start[j]] <= k:
                 m0 += nu[j, 0]
                 m1 += nu[j, 1]
-        m0 *= cab.alpha[k]
-        m1 *= cab.alpha[k]
+        m0 *= alpha[k]
+        m1 *= alpha[k]
         tau_out[2 * k] = m0 * cs[k, 0] + m1 * cs[k, 1]
         tau_out[2 * k + 1] = q[2 * k] * (m1 * cs[k, 0] - m0 * cs[k, 1])
     for k in range(N - 2, -1, -1):
