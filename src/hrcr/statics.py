@@ -19,9 +19,19 @@ nodes of the backbone, exact to machine precision, and the disks), ∂(J_kᵀF_k
 (∂J_k/∂q_j)ᵀ F_k; elasticity adds k_i on the θ_i diagonal and the cables the closed form
 of :func:`hrcr.actuation.torque_jacobian_from_moments_ws`.
 
-:func:`equilibrium` solves r = 0 by Newton's method with a backtracking line search on
-½‖r‖² (Newton's direction is a descent direction of it), steps capped at 0.5 rad; where
-that fails it continues in gravity and loads from 0 to 1 (the start below is exact at 0).
+:func:`equilibrium` minimises V by a modified Newton method with the exact Hessian and a
+backtracking line search (:func:`minimize_ws`; it returns a stable equilibrium and
+escapes the saddles that (θ, φ) creates at θ = 0), or solves r = 0 by Newton's method
+with a line search on ½‖r‖² (:func:`newton_ws`, ``method="newton"``: the nearest
+equilibrium, stable or not). It starts from the small-deflection estimate
+(:func:`default_start`, exact without gravity and loads) and, where the direct solve
+fails, continues in gravity and loads from 0 to 1.
+
+Coordinates: in (θ, φ) a straight section (θ_k = 0) has no bending direction, so r can
+vanish there without the lateral force being balanced (∂V/∂Φ_k = θ_k·(…)); such points
+are detected (the force is evaluated along two directions) and the solve restarts from
+the section bent along the unbalanced force. At a true straight equilibrium, the φ
+directions that move nothing give zero eigenvalues of H; ``stable`` ignores those.
 """
 
 from __future__ import annotations
@@ -271,7 +281,7 @@ def minimize_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
     Each step solves (H + σI) d = −r with the exact Hessian H, σ = 0 where H is positive
     definite (then it is Newton's step, and convergence is quadratic), else σ shifts the
     spectrum positive; at a saddle (r ≈ 0, H indefinite) the step follows the direction of
-    most negative curvature. Steps are capped at 0.5 rad; the line search asks for
+    most negative curvature. Steps are capped at 1 rad; the line search asks for
     V(q + a d) ≤ V + 10⁻⁴ a (r·d + ½ a min(0, dᵀHd)), or, once V stops changing within
     rounding, for a smaller ‖r‖. Converged: ‖r‖ ≤ tol·scale and H positive semi-definite
     (up to 10⁻⁹ of its largest eigenvalue).
@@ -325,7 +335,7 @@ def minimize_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
             dmax = max(dmax, abs(d[c]))
         if dmax == 0.0:
             return it, False, rn, scale
-        cap = 1.0 if dmax <= 0.5 else 0.5 / dmax
+        cap = 1.0 if dmax <= 1.0 else 1.0 / dmax
         for c in range(n):
             d[c] *= cap
         slope *= cap
