@@ -264,13 +264,13 @@ def _section_lower(nu0, nu1, cb, sb, i0, n, lo, f):
     if n != 3:
         _section_lower_dual(nu0, nu1, cb, sb, i0, n, lo, f)
         return
-    if n == 3:
-        t = 0.0
-        for j in range(3):
-            f[i0 + j] = (2.0 / 3.0) * (nu0 * cb[i0 + j] + nu1 * sb[i0 + j])
-            t = max(t, lo[i0 + j] - f[i0 + j])
-        for j in range(3):
-            f[i0 + j] = max(f[i0 + j] + t, lo[i0 + j])  # max: rounding of f⁰ + (lo − f⁰)
+    # three cables 120° apart: f = f⁰ + t·1, f⁰ = (2/3) Uᵀν (module notes)
+    t = 0.0
+    for j in range(3):
+        f[i0 + j] = (2.0 / 3.0) * (nu0 * cb[i0 + j] + nu1 * sb[i0 + j])
+        t = max(t, lo[i0 + j] - f[i0 + j])
+    for j in range(3):
+        f[i0 + j] = max(f[i0 + j] + t, lo[i0 + j])  # max: rounding of f⁰ + (lo − f⁰)
 
 
 @njit(cache=True)
