@@ -599,10 +599,13 @@ def _solve(robot, q, mu, L3, tol, max_iter, f, start, default, method):
         else:
             ds *= 0.5
             if ds < 1e-4:
+                est = float(np.max(np.hypot(mu[:, 0], mu[:, 1]) / robot.arrays.stiffness))
                 raise EquilibriumError(
                     f"no equilibrium found: Newton's method stalled at gravity/load scale "
-                    f"{s_next:.4g} (residual {rn:.3g} N·m, tolerance {tol * sc:.3g} N·m); "
-                    "try another start q0"
+                    f"{s_next:.4g} (residual {rn:.3g} N·m, tolerance {tol * sc:.3g} N·m, "
+                    f"{max_iter} iterations per solve); the tensions alone bend a section by "
+                    f"up to {est:.3g} rad (|μ_k|/k_k); try another start q0 or a larger "
+                    "max_iter"
                 )
     return q, total
 
