@@ -339,3 +339,24 @@ def test_paper_preset_allocation_through_coincident_holes(rng, make_q):
     tau = robot.cable_torque(q, [5.0, 1.0, 2.0, 3.0, 1.0, 4.0])
     a = allocate(robot, q, tau, f_min=1.0)
     assert a.status == "exact" and a.residual <= 1e-12 * np.linalg.norm(tau)
+
+
+@pytest.mark.parametrize("routing", ROUTINGS)
+def test_allocation_always_within_bounds(n_sections, routing, rng, make_q):
+    """Whatever τ (reachable or not, straight sections included): f_min ≤ f ≤ f_max, the
+    reported τ is the one the tensions make, and the status matches the residual."""
+    robot = consistent(n_sections)
+    C = robot.n_cables
+    for _ in range(20):
+        q = make_q(rng, n_sections)
+        q[0::2] *= rng.random(n_sections) < 0.8  # some straight sections
+        tau = rng.normal(scale=0.3, size=2 * n_sections)
+        lo = rng.uniform(0.0, 2.0, C)
+        hi = lo + rng.uniform(0.5, 20.0, C)
+        a = allocate(robot, q, tau, f_min=lo, f_max=hi, routing=routing)
+        assert np.all(a.tensions >= lo) and np.all(a.tensions <= hi * (1 + 1e-14))
+        np.testing.assert_allclose(a.tau, robot.cable_torque(q, a.tensions, routing),
+                                   rtol=0, atol=1e-13)
+        if a.status == "exact":
+            assert a.residual <= 1e-9 * np.linalg.norm(tau)
+        assert (a.status == "singular") == bool(np.any(q[0::2] == 0.0))
