@@ -360,3 +360,22 @@ def test_allocation_always_within_bounds(n_sections, routing, rng, make_q):
         if a.status == "exact":
             assert a.residual <= 1e-9 * np.linalg.norm(tau)
         assert (a.status == "singular") == bool(np.any(q[0::2] == 0.0))
+
+
+def test_cable_torque_jacobian_closed_form(n_sections, rng, make_q):
+    """∂τ_c/∂q at fixed tensions (closed form, used by the statics Hessian) against central
+    differences of cable_torque; symmetric, as −∂²(Σ f l)/∂q² must be."""
+    from hrcr.actuation import cable_moments_ws, torque_jacobian_from_moments_ws
+
+    robot = consistent(n_sections)
+    cab = robot.cable_arrays()
+    f = rng.uniform(0, 5, robot.n_cables)
+    mu = np.empty((n_sections, 2))
+    cable_moments_ws(f, cab, mu)
+    for q in _configs(rng, n_sections, make_q):
+        D = torque_jacobian_from_moments_ws(q, mu, np.empty((2 * n_sections,) * 2))
+        h = 1e-6
+        fd = np.stack([(robot.cable_torque(q + h * e, f) - robot.cable_torque(q - h * e, f))
+                       / (2 * h) for e in np.eye(2 * n_sections)], axis=1)
+        np.testing.assert_allclose(D, fd, rtol=0, atol=1e-8 * (1 + np.abs(D).max()))
+        np.testing.assert_array_equal(D, D.T)
