@@ -17,7 +17,9 @@ N = 1, 2, 3, 5):
   small Tikhonov term for the least-norm solution) as the baseline, and the ratio;
 * ms per ``hrcr.statics.equilibrium`` (Python API, from the default start, gravity and a
   tip force) against ``scipy.optimize.root`` (``hybr``) on the same residual, with hrcr's
-  exact Jacobian, from the same start; the issue asks for ≤ 2 ms.
+  exact Jacobian, from the same start; the issue asks for ≤ 2 ms. ``root`` looks for any
+  zero of the residual and can land on another (possibly unstable) equilibrium; hrcr's
+  default descends the total potential to a stable one: both are printed.
 """
 
 from __future__ import annotations
@@ -144,11 +146,13 @@ def bench_equilibrium(n: int, rng, repeat: int = 50) -> None:
         sol = root(fun, q0, jac=True, method="hybr", tol=1e-13)
     t_r = (time.perf_counter() - t0) / max(1, repeat // 5)
     same = np.allclose(robot.tip(sol.x), eq.tip, atol=1e-8)
+    root_stable = bool(np.linalg.eigvalsh(fun(sol.x)[1])[0] > 0)
     rel = np.linalg.norm(fun(sol.x)[0]) / np.linalg.norm(robot.elastic(eq.q))
     print(f"N = {n}: equilibrium {t_h * 1e3:6.3f} ms ({eq.iterations} iterations, relative "
           f"residual {eq.relative_residual:.1e}, {'stable' if eq.stable else 'unstable'}) | "
           f"scipy root (hybr, exact Jacobian) {t_r * 1e3:6.3f} ms, {sol.nfev} evaluations, "
-          f"success {sol.success}, residual/‖kθ‖ {rel:.1e}, same tip {same} | ratio "
+          f"success {sol.success}, residual/‖kθ‖ {rel:.1e}, same tip {same}, "
+          f"{'stable' if root_stable else 'unstable'} | ratio "
           f"{t_r / t_h:4.1f}")
 
 
