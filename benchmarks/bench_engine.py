@@ -39,12 +39,12 @@ except ImportError:  # running from a clone without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
     import hrcr
 
-from hrcr.controllers import PID, PythonController, make  # noqa: E402
-from hrcr.dynamics.model import eval_fast_ws, make_fast_workspace  # noqa: E402
-from hrcr.scenario import load_scenario  # noqa: E402
-from hrcr.sensors import Sensor  # noqa: E402
-from hrcr.simulate import simulate, simulate_batch  # noqa: E402
-from hrcr.trajectories import StepReference  # noqa: E402
+from hrcr.controllers import PID, PythonController, make
+from hrcr.dynamics.model import eval_fast_ws, make_fast_workspace
+from hrcr.scenario import load_scenario
+from hrcr.sensors import Sensor
+from hrcr.simulate import simulate, simulate_batch
+from hrcr.trajectories import StepReference
 
 RT_TARGET = {"pid": 1000.0, "smc": 1000.0, "flc": 300.0}
 
