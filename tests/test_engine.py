@@ -544,3 +544,71 @@ def test_builtin_scenarios_still_have_no_inputs():
     for name in ("step", "circle", "sine", "helix"):
         sc = load_scenario(name)
         assert sc.loads == () and sc.sensor is None and sc.gains == {}
+
+
+# --- tension actuation -----------------------------------------------------------------
+
+
+def test_tension_mode_tracks_like_torque_mode_with_real_tensions():
+    """Away from straight the map is onto, so with f_max = ∞ the allocation is exact and the
+    closed loop is the torque-mode one; the plant receives −(∂l/∂q)ᵀ f at every row."""
+    from hrcr.actuation import Actuation
+
+    robot = hrcr.ContinuumRobot.paper()
+    ref = StepReference(QT)
+    tq = simulate(robot, SlidingMode(robot), ref, t_final=3.0, q0=Q1)
+    act = Actuation("tension", f_min=1.0)
+    tt = simulate(robot, SlidingMode(robot), ref, t_final=3.0, q0=Q1, actuation=act)
+    np.testing.assert_allclose(tt.q, tq.q, atol=1e-9)
+    assert tt.tensions.shape == (len(tt.t), 6) and np.all(tt.tensions >= 1.0 - 1e-12)
+    np.testing.assert_allclose(tt.tau, robot.cable_torque(tt.q, tt.tensions), rtol=1e-9,
+                               atol=1e-9)
+    np.testing.assert_allclose(tt.cable_lengths, robot.cable_lengths(tt.q), rtol=1e-14)
+    # cable speeds = d/dt of the lengths (central differences of the 5 ms samples)
+    dl = np.gradient(tt.cable_lengths, tt.t, axis=0)
+    np.testing.assert_allclose(tt.cable_speeds[5:-5], dl[5:-5], atol=1e-3)
+    m = tt.tension_metrics()
+    assert m["peak_N"] == pytest.approx(tt.tensions.max()) and m["time_at_max_s"] == 0.0
+    assert tt.meta["actuation"] == {"mode": "tension", "f_min_N": 1.0, "f_max_N": math.inf,
+                                    "routing": "through"}
+
+
+def test_tension_limits_saturate_and_the_plant_feels_it():
+    from hrcr.actuation import Actuation
+
+    robot = hrcr.ContinuumRobot.paper()
+    ref = StepReference(QT)
+    act = Actuation("tension", f_min=1.0, f_max=200.0)
+    r = simulate(robot, PID(robot), ref, t_final=3.0, q0=Q1, actuation=act,
+                 on_divergence="return")
+    assert np.all(r.tensions <= 200.0 + 1e-9) and np.all(r.tensions >= 1.0 - 1e-12)
+    assert r.tension_metrics()["time_at_max_s"] > 0.0
+    free = simulate(robot, PID(robot), ref, t_final=3.0, q0=Q1)
+    assert np.abs(r.q[-1] - free.q[-1]).max() > 1e-3  # saturation changes the motion
+    # sampled controller: tensions held over each control period
+    rs = simulate(robot, PID(robot), ref, t_final=0.5, q0=Q1, actuation=act,
+                  sensor=Sensor(rate_hz=100.0), on_divergence="return")
+    blocks = rs.tensions[:100].reshape(-1, 2, 6)
+    np.testing.assert_array_equal(blocks[:, 0], blocks[:, 1])
+
+
+def test_tension_batch_equals_singles_and_scenario_table():
+    from hrcr.actuation import Actuation
+
+    robot = hrcr.ContinuumRobot.paper()
+    ref = StepReference(QT)
+    act = Actuation("tension", f_min=2.0)
+    ctrls = [PID(robot, kp=k) for k in (12.0, 16.0, 20.0)]
+    out = simulate_batch(robot, ctrls, ref, t_final=1.0, q0=Q1, actuation=act)
+    for c, r in zip(ctrls, out, strict=True):
+        s = simulate(robot, c, ref, t_final=1.0, q0=Q1, actuation=act)
+        np.testing.assert_array_equal(r.tensions, s.tensions)
+        np.testing.assert_array_equal(r.q, s.q)
+    sc = scenario_from_dict(_doc(actuation={"mode": "tension", "f_min_n": 2.0,
+                                            "f_max_n": 1e4}))
+    assert sc.actuation == Actuation("tension", f_min=2.0, f_max=1e4)
+    for bad, match in [({"mode": "pneumatic"}, "mode"), ({"f_min_n": -1.0}, "f_min"),
+                       ({"f_min_n": 5.0, "f_max_n": 1.0}, "f_max"),
+                       ({"f_min": 5.0}, "without its unit")]:
+        with pytest.raises(ValueError, match=match):
+            scenario_from_dict(_doc(actuation=bad))

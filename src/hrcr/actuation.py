@@ -707,7 +707,9 @@ def tension_metrics(
         raise ValueError("t must be strictly increasing")
     C = f.shape[1]
     lo, hi = _bounds(f_min, f_max, C)
-    at_max = np.any(np.isfinite(hi) & (f >= hi - rtol * np.maximum(1.0, np.abs(hi))), axis=1)
+    fin = np.isfinite(hi)
+    edge = np.where(fin, hi - rtol * np.maximum(1.0, np.abs(np.where(fin, hi, 0.0))), np.inf)
+    at_max = np.any(fin & (f >= edge), axis=1)
     at_min = np.any(f <= lo + rtol * np.maximum(1.0, np.abs(lo)), axis=1)
     dt = np.diff(t)
     dur = float(t[-1] - t[0]) if t.shape[0] >= 2 else 0.0
@@ -721,3 +723,78 @@ def tension_metrics(
         "time_at_min_s": float(np.sum(dt * at_min[:-1])),
         "fraction_at_max": t_max / dur if dur > 0 else float(at_max[0]),
     }
+
+
+# --- actuation modes of the closed loop ------------------------------------------------
+
+#: actuation modes of :func:`hrcr.simulate.simulate`
+MODES = ("torque", "tension")
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """How the controller's τ reaches the plant.
+
+    ``mode="torque"`` (the paper): the plant receives τ (after the torque limits).
+    ``mode="tension"``: τ is allocated to cable tensions (:func:`allocate_ws`: least-norm,
+    ``f_min`` ≤ f ≤ ``f_max``), and the plant receives the generalised force of those
+    tensions, −(∂l/∂q)ᵀ f, at its true configuration — so saturation and the map's
+    singularity at θ = 0 act on the plant. With a sampled sensor the tensions are held
+    over the control period.
+
+    Parameters
+    ----------
+    mode : {"torque", "tension"}
+    f_min, f_max : float, N — tension bounds (pretension f_min > 0 keeps cables taut)
+    routing : {"through", "paper"} — see :mod:`hrcr.actuation`
+    theta_tol : float, rad — |θ_k| below this counts as straight (singular)
+    """
+
+    mode: str = "torque"
+    f_min: float = 1.0
+    f_max: float = math.inf
+    routing: str = "through"
+    theta_tol: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"Actuation.mode = {self.mode!r} is invalid: allowed are "
+                             f"{', '.join(MODES)}")
+        if self.routing not in ROUTINGS:
+            raise ValueError(f"Actuation.routing = {self.routing!r} is invalid: allowed are "
+                             f"{', '.join(ROUTINGS)}")
+        for name in ("f_min", "f_max", "theta_tol"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and v >= 0
+                    and not math.isnan(v)) or (name != "f_max" and math.isinf(v)):
+                raise ValueError(f"Actuation.{name} = {v!r} is invalid: allowed range is "
+                                 f"[0, {'inf]' if name == 'f_max' else 'inf)'}")
+        if self.f_max < self.f_min:
+            raise ValueError(f"Actuation.f_max = {self.f_max} is invalid: allowed range is "
+                             f"[f_min = {self.f_min}, inf]")
+
+    @property
+    def tension(self) -> bool:
+        return self.mode == "tension"
+
+    def pack(self, robot) -> ActuationArrays:
+        cab = robot.cable_arrays(self.routing)
+        C = cab.beta.shape[0]
+        return ActuationArrays(np.int64(1 if self.tension else 0), cab, np.full(C, self.f_min),
+                               np.full(C, self.f_max), float(self.theta_tol))
+
+    def describe(self) -> dict:
+        if not self.tension:
+            return {"mode": "torque"}
+        return {"mode": "tension", "f_min_N": self.f_min, "f_max_N": self.f_max,
+                "routing": self.routing}
+
+
+class ActuationArrays(NamedTuple):
+    """An :class:`Actuation` for the compiled loop."""
+
+    tension: np.int64  # 0: torque mode, 1: tension mode
+    cab: CableArrays
+    f_min: np.ndarray  # (C,) N
+    f_max: np.ndarray  # (C,) N
+    theta_tol: float

@@ -35,6 +35,7 @@ class Result:
         ``simulate(on_divergence="return")``) with the reason in ``message``
     q_meas, qd_meas : (T, 2N) or None — what the controller saw (a non-ideal sensor)
     tau_ext : (T, 2N) N·m or None — Σ J_kᵀF_k + τ_d of the loads (payload weight excluded)
+    tensions, cable_lengths, cable_speeds : (T, C) N, m, m/s or None — tension actuation
     """
 
     t: np.ndarray
@@ -55,9 +56,23 @@ class Result:
     q_meas: np.ndarray | None = None
     qd_meas: np.ndarray | None = None
     tau_ext: np.ndarray | None = None
+    tensions: np.ndarray | None = None
+    cable_lengths: np.ndarray | None = None
+    cable_speeds: np.ndarray | None = None
 
     #: arrays saved only when present
-    _OPTIONAL = ("tip_ref", "q_meas", "qd_meas", "tau_ext")
+    _OPTIONAL = ("tip_ref", "q_meas", "qd_meas", "tau_ext", "tensions", "cable_lengths",
+                 "cable_speeds")
+
+    def tension_metrics(self) -> dict:
+        """Peak and RMS tension, time at a limit (:func:`hrcr.actuation.tension_metrics`)."""
+        from .actuation import tension_metrics
+
+        if self.tensions is None:
+            raise ValueError("this result has no tensions (run with actuation mode tension)")
+        act = self.meta.get("actuation", {})
+        return tension_metrics(self.t, self.tensions, act.get("f_min_N", 0.0),
+                               act.get("f_max_N", float("inf")))
 
     @property
     def ok(self) -> bool:

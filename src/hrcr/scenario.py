@@ -90,7 +90,8 @@ _DISTURBANCE = {"torque": "N·m", "profile": "text", "t0": "s", "t1": "s", "freq
                 "phase": "rad", "file": "text"}
 _SENSOR = {"noise_q": "rad", "noise_qd": "rad/s", "rate": "Hz", "delay_samples": "int",
            "seed": "int"}
-_TABLES = ("robot", "step", "path", "controller", "disturbance", "sensor")
+_ACTUATION = {"mode": "text", "f_min": "N", "f_max": "N", "routing": "text"}
+_TABLES = ("robot", "step", "path", "controller", "disturbance", "sensor", "actuation")
 
 
 def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, Any]:
@@ -256,6 +257,20 @@ def _parse_sensor(raw: dict, where: str, n: int):
         raise ValueError(f"{w}: {exc}") from None
 
 
+def _parse_actuation(raw: dict, where: str):
+    from .actuation import Actuation
+
+    w = f"{where} [actuation]"
+    tab = _parse_table(raw, _ACTUATION, w)
+    for key in ("f_min", "f_max"):
+        if key in tab and np.ndim(tab[key]) != 0:
+            raise ValueError(f"{w}: {key}_n must be one number (N)")
+    try:
+        return Actuation(**tab)
+    except ValueError as exc:
+        raise ValueError(f"{w}: {exc}") from None
+
+
 def _parse_gains(raw: Any, where: str, n: int) -> dict[str, dict[str, Any]]:
     from .controllers.registry import REGISTRY, UNIT_LABELS
 
@@ -305,6 +320,8 @@ class Scenario:
     source : str — where the scenario was read from
     loads : tuple — :mod:`hrcr.loads` objects from ``[[loads]]`` and ``[disturbance]``
     sensor : Sensor or None — from ``[sensor]``
+    actuation : Actuation or None — from ``[actuation]`` (``mode = "tension"``, ``f_min_n``,
+        ``f_max_n``, ``routing``)
     gains : {controller: {gain: value}} — from ``[controller.NAME]`` tables
     """
 
@@ -322,6 +339,7 @@ class Scenario:
     source: str = ""
     loads: tuple = ()
     sensor: Any = None
+    actuation: Any = None
     gains: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def with_duration(self, t_final: float) -> Scenario:
@@ -395,6 +413,8 @@ def scenario_from_dict(
     if "disturbance" in tables:
         loads.append(_parse_disturbance(tables["disturbance"], where, nq, base_dir))
     sensor = _parse_sensor(tables["sensor"], where, nq) if "sensor" in tables else None
+    actuation = (_parse_actuation(tables["actuation"], where) if "actuation" in tables
+                 else None)
     gains = _parse_gains(tables.get("controller", {}), where, nq)
     for key in ("t_final", "dt"):
         if key in top and not top[key] > 0:
@@ -407,7 +427,7 @@ def scenario_from_dict(
         controllers=tuple(ctrls), robot=robot, title=str(top.get("title", "")),
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
-        source=source, loads=tuple(loads), sensor=sensor, gains=gains,
+        source=source, loads=tuple(loads), sensor=sensor, gains=gains, actuation=actuation,
     )
 
 

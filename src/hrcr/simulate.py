@@ -44,6 +44,12 @@ import numba
 import numpy as np
 from numba import njit, prange, typed
 
+from .actuation import (
+    Actuation,
+    allocate_ws,
+    cable_torque_ws,
+    make_allocate_workspace,
+)
 from .controllers.base import Controller
 from .controllers.law import compiled_law
 from .controllers.python import PythonController
@@ -125,16 +131,23 @@ class Work(NamedTuple):
     Jd: np.ndarray
     scratch: np.ndarray
     chain: tuple
+    f: np.ndarray  # (C,) N — the stage's (or the held) tensions
+    f_save: np.ndarray  # (C,) N — the first stage's, for the saved row
+    tau_app: np.ndarray  # (n,) N·m — generalised force of held tensions
+    tau_save: np.ndarray  # (n,) N·m — the first stage's applied τ, for the saved row
+    mu: np.ndarray  # (N, 2) section moments
+    alloc: tuple  # allocation work arrays
 
 
 @njit(cache=True)
-def _make_work(n):
+def _make_work(n, C):
     N = n // 2
     return Work(make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n),
                 np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n),
                 np.empty(max(4 * n, 8)), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                 np.empty(3), np.empty(n), np.empty(3), np.zeros((3, n)), np.zeros((3, n)),
-                np.empty(21), chain_buffers(N))
+                np.empty(21), chain_buffers(N), np.zeros(C), np.zeros(C), np.zeros(n),
+                np.zeros(n), np.zeros((N, 2)), make_allocate_workspace(N, C))
 
 
 # --- compiled stages -----------------------------------------------------------------
@@ -214,7 +227,8 @@ def _loads(t, q, qd, Ap, LA, W, M, h, G):
 
 
 @njit(cache=True)
-def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot, tau):
+def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
+           tau):
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
 
     In sampled mode ``tau`` holds the controller's last output and the controller is not
@@ -248,11 +262,22 @@ def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd,
         clipped = _actuation(tau, lim)
         if clipped:
             regime = regime * 31 + 7
+        if AA.tension:
+            st = allocate_ws(q, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app,
+                             W.alloc)
+            for j in range(n):
+                tau[j] = W.tau_app[j]
+            regime = regime * 5 + st + 1
+    applied = tau
+    if sampled and AA.tension:
+        # held tensions act through the plant's true cable map
+        cable_torque_ws(q, W.f, AA.cab, W.tau_app, W.mu)
+        applied = W.tau_app
     loaded = LA.f_sec.shape[0] > 0 or LA.d_vec.shape[0] > 0 or LA.payload[0] > 0.0
     if same and not sampled and not clipped and not loaded:
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
-            qdd[r] = tau[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
+            qdd[r] = applied[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
         return 0 if cho_solve_ws(W.Mc, qdd, W.wsc[12]) else 3, regime
     # 6 plant terms
     if same and not sampled:
@@ -272,16 +297,16 @@ def _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, ir, lim, W, qdd,
     if loaded:
         regime = regime * 1000003 + _loads(t, q, qd, Ap, LA, W, Mq, hq, Gq)
         for r in range(n):
-            qdd[r] = tau[r] + W.fext[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+            qdd[r] = applied[r] + W.fext[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
     else:
         for r in range(n):
-            qdd[r] = tau[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+            qdd[r] = applied[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
     return 0 if cho_solve_ws(Mq, qdd, W.wsp[12]) else 3, regime
 
 
 @njit(cache=True)
-def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, lim, W, K, out,
-              tau):
+def _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, di, h, lim, W, K,
+              out, tau):
     """One RK4 step of size h from (q, q̇, z) at time t, reference index i0 (midpoint
     i0 + di, end i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). ``tau`` receives
     the first stage's torque. Returns (status of the first failing stage or 0,
@@ -293,15 +318,16 @@ def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, li
     if sampled:
         for j in range(n):
             tau_s[j] = tau[j]
-    ok1, r1 = _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, lim, W, k1v,
+    ok1, r1 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, lim, W, k1v,
                      k1z, tau)
+    _keep(W, tau, AA, sampled)
     h2 = 0.5 * h
     for j in range(n):
         tq[j] = q[j] + h2 * qd[j]
         tv[j] = qd[j] + h2 * k1v[j]
     for j in range(nz):
         tz[j] = z[j] + h2 * k1z[j]
-    ok2, r2 = _stage(law, g, Ac, Ap, same, LA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
+    ok2, r2 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
                      W, k2v, k2z, tau_s)
     for j in range(n):
         k2q = tv[j]
@@ -310,7 +336,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, li
         qn[j] = qd[j] + 2.0 * k2q  # running sum of the q̇ stages
     for j in range(nz):
         tz[j] = z[j] + h2 * k2z[j]
-    ok3, r3 = _stage(law, g, Ac, Ap, same, LA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
+    ok3, r3 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
                      W, k3v, k3z, tau_s)
     for j in range(n):
         k3q = tv[j]
@@ -319,7 +345,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, li
         qn[j] += 2.0 * k3q
     for j in range(nz):
         tz[j] = z[j] + h * k3z[j]
-    ok4, r4 = _stage(law, g, Ac, Ap, same, LA, sampled, t + h, tq, tv, tz, ref, i0 + 2 * di,
+    ok4, r4 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t + h, tq, tv, tz, ref, i0 + 2 * di,
                      lim, W, k4v, k4z, tau_s)
     for j in range(n):
         qn[j] = q[j] + h / 6.0 * (qn[j] + tv[j])
@@ -328,6 +354,16 @@ def _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, di, h, li
         zn[j] = z[j] + h / 6.0 * (k1z[j] + 2.0 * k2z[j] + 2.0 * k3z[j] + k4z[j])
     st = ok1 if ok1 else (ok2 if ok2 else (ok3 if ok3 else ok4))
     return st, not (r1 == r2 and r2 == r3 and r3 == r4)
+
+
+@njit(cache=True)
+def _keep(W, tau, AA, sampled):
+    """Keep the first stage's tensions and applied τ for the saved row."""
+    for j in range(W.f.shape[0]):
+        W.f_save[j] = W.f[j]
+    src = W.tau_app if (sampled and AA.tension) else tau
+    for j in range(tau.shape[0]):
+        W.tau_save[j] = src[j]
 
 
 @njit(cache=True)
@@ -353,7 +389,7 @@ def _check(q, qd, z, tau, lim):
 
 
 @njit(cache=True)
-def _sample(law, g, Ac, SA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
+def _sample(law, g, Ac, SA, AA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
     """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
     the law (held until the next sample), the states advanced by forward Euler over
     ``hold`` s. ``ybuf`` (delay + 1, 2, n) is the ring buffer of measurements."""
@@ -380,14 +416,18 @@ def _sample(law, g, Ac, SA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, z
     law(t, g, ym, ydm, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping, W.law_work, tau,
         zdot)
     _actuation(tau, lim)
+    if AA.tension:  # the tensions are held; τ here is what they make at the measurement
+        allocate_ws(ym, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app, W.alloc)
+        for j in range(n):
+            tau[j] = W.tau_app[j]
     for j in range(z.shape[0]):
         z[j] += hold * zdot[j]
     return use
 
 
 @njit(cache=True)
-def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end, save_every,
-         m, lim, Q, QD, Z, TAU, QM, si0, ybuf, js0):
+def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
+         save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0):
     """Integrate from global step k0 for ``nsteps`` steps (the run ends at step k_end);
     (q, q̇, z, τ) are updated in place, rows are written to Q, QD, Z, TAU (and the
     measurements to QM) from row si0 on at every ``save_every``-th global step.
@@ -400,7 +440,9 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
     """
     n = q.shape[0]
     nz = z.shape[0]
-    W = _make_work(n)
+    W = _make_work(n, AA.cab.beta.shape[0])
+    for j in range(f0.shape[0]):
+        W.f[j] = f0[j]  # held tensions carried over from a previous segment
     K = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
          np.empty(nz), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(n))
     out = (np.empty(n), np.empty(n), np.empty(nz))
@@ -420,34 +462,39 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
         t = k * dt
         i0 = 2 * m * k
         if sampled and k % period == 0 and kk < nsteps:
-            use = _sample(law, g, Ac, SA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
+            use = _sample(law, g, Ac, SA, AA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
                           period * dt, zdot, tau)
             js += 1
         if kk == nsteps:
             if k == k_end:
-                st, _ = _stage(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, lim, W,
-                               K[0], K[4], tau)
+                st, _ = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, lim,
+                               W, K[0], K[4], tau)
                 if st:
                     return st & 15, k, st >> 4, refined, si, js
+                _keep(W, tau, AA, sampled)
                 if k % save_every == 0:
                     Q[si] = q
                     QD[si] = qd
                     Z[si] = z
-                    TAU[si] = tau
+                    TAU[si] = W.tau_save
+                    if FT.shape[0]:
+                        FT[si] = W.f_save
                     if QM.shape[0]:
                         QM[si, :n] = ybuf[use, 0]
                         QM[si, n:] = ybuf[use, 1]
                     si += 1
             break
-        st, changed = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t, q, qd, z, ref, i0, m, dt,
-                                lim, W, K, out, tau)
+        st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, m,
+                                dt, lim, W, K, out, tau)
         if st:
             return st & 15, k, st >> 4, refined, si, js
         if k % save_every == 0:
             Q[si] = q
             QD[si] = qd
             Z[si] = z
-            TAU[si] = tau
+            TAU[si] = W.tau_save
+            if FT.shape[0]:
+                FT[si] = W.f_save
             if QM.shape[0]:
                 QM[si, :n] = ybuf[use, 0]
                 QM[si, n:] = ybuf[use, 1]
@@ -461,8 +508,8 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
             for j in range(n):
                 tau_sub[j] = tau[j]
             for j in range(m):
-                st, _ = _rk4_step(law, g, Ac, Ap, same, LA, sampled, t + j * dt / m, qs, qds,
-                                  zs, ref, i0 + 2 * j, 1, dt / m, lim, W, K, out, tau_sub)
+                st, _ = _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t + j * dt / m, qs,
+                                  qds, zs, ref, i0 + 2 * j, 1, dt / m, lim, W, K, out, tau_sub)
                 if st:
                     return st & 15, k, st >> 4, refined, si, js
                 qs[:] = out[0]
@@ -475,15 +522,17 @@ def _run(law, g, Ac, Ap, same, LA, SA, q, qd, z, tau, ref, dt, k0, nsteps, k_end
             q[:] = out[0]
             qd[:] = out[1]
             z[:] = out[2]
-        st, j = _check(q, qd, z, tau, lim)
+        st, j = _check(q, qd, z, W.tau_save, lim)
         if st:
             return st, k + 1, j, refined, si, js
+    for j in range(f0.shape[0]):
+        f0[j] = W.f[j]
     return 0, k0 + nsteps, 0, refined, si, js
 
 
 @njit(cache=True, parallel=True)
-def _run_batch(law, G, Acs, Aps, same, LAs, SAs, Q0, QD0, Z0, ref, dt, nsteps, save_every, m,
-               lim, Q, QD, Z, TAU, QM, nbuf, info):
+def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, Q0, QD0, Z0, ref, dt, nsteps, save_every,
+               m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info):
     """:func:`_run` for B runs over numba's threads; ``info`` (B, 5) receives status,
     fail step, fail coordinate, refined steps and rows written of each run."""
     B = Q0.shape[0]
@@ -495,9 +544,11 @@ def _run_batch(law, G, Acs, Aps, same, LAs, SAs, Q0, QD0, Z0, ref, dt, nsteps, s
         z = Z0[b].copy()
         tau = np.zeros(n)
         ybuf = np.zeros((nbuf, 2, n))
-        st, kf, jf, nr, rows, _ = _run(law, G[b], Acs[b], Aps[b], same[b], LAs[b], SAs[b], q,
-                                       qd, z, tau, ref, dt, 0, nsteps, nsteps, save_every, m,
-                                       lim, Q[b], QD[b], Z[b], TAU[b], QM[b], 0, ybuf, 0)
+        f0 = np.zeros(AAs[b].cab.beta.shape[0])
+        st, kf, jf, nr, rows, _ = _run(law, G[b], Acs[b], Aps[b], same[b], LAs[b], SAs[b],
+                                       AAs[b], q, qd, z, tau, ref, dt, 0, nsteps, nsteps,
+                                       save_every, m, lim, Q[b], QD[b], Z[b], TAU[b], QM[b],
+                                       FT[b], 0, ybuf, 0, f0)
         info[b, 0] = st
         info[b, 1] = kf
         info[b, 2] = jf
@@ -514,8 +565,8 @@ def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 
 @njit(cache=True)
-def _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim):
-    W = _make_work(n)
+def _rhs(law, g, Ac, Ap, same, LA, AA, t, y, n, nz, rq, rqd, rqdd, lim):
+    W = _make_work(n, AA.cab.beta.shape[0])
     ref = np.empty((1, 3, n))
     ref[0, 0] = rq
     ref[0, 1] = rqd
@@ -524,7 +575,7 @@ def _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim):
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    st, _ = _stage(law, g, Ac, Ap, same, LA, False, t, y[:n].copy(), y[n:2 * n].copy(),
+    st, _ = _stage(law, g, Ac, Ap, same, LA, AA, False, t, y[:n].copy(), y[n:2 * n].copy(),
                    y[2 * n:].copy(), ref, 0, lim, W, qdd, zdot, tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
@@ -656,6 +707,7 @@ def simulate(
     qd0: np.ndarray | None = None,
     loads: Sequence | None = None,
     sensor: Sensor | None = None,
+    actuation: Actuation | None = None,
     method: str = "rk4",
     rtol: float = 1e-10,
     atol: float = 1e-12,
@@ -698,6 +750,9 @@ def simulate(
         :class:`~hrcr.loads.Disturbance` acting on the plant.
     sensor : Sensor, optional
         What the controller sees (default ideal: the true state at every stage).
+    actuation : Actuation, optional
+        How τ reaches the plant (default torque, as in the paper; ``Actuation("tension")``
+        allocates cable tensions, :mod:`hrcr.actuation`).
     method : {"rk4", "adaptive"}
         Compiled fixed-step RK4, or SciPy DOP853 with ``rtol``/``atol`` (ideal sensor and
         compiled controllers only), limited to ``max_evaluations`` right-hand sides and
@@ -754,6 +809,10 @@ def simulate(
     lim = _limits(torque_limit, n, robot, q_bound, qd_bound, tau_bound)
     q0, qd0, _ = _initial_state(reference, n, q0, qd0)
     LA = pack_loads(loads, robot)
+    actuation = Actuation() if actuation is None else actuation
+    if not isinstance(actuation, Actuation):
+        raise TypeError(f"actuation must be an Actuation, got {type(actuation).__name__}")
+    AA = actuation.pack(robot)
     z0 = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
     same = controller.model is robot or controller.model.params == robot.params
     names = coordinate_names(robot.n_sections)
@@ -767,9 +826,9 @@ def simulate(
                       memory_limit, t_final, dt)
         g = np.ascontiguousarray(controller.packed(), dtype=np.float64)
         Q, QD, Z, TAU, t, status, message = _adaptive(
-            robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_final,
+            robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, g, t_final,
             dt * save_every, rtol, atol, names, max_evaluations, time_budget_s)
-        QM = None
+        QM = FT = None
         q_ref, qd_ref, qdd_ref = reference.evaluate(t)
         if status and on_divergence == "raise":
             raise DivergenceError(message[0], message[1], message[2])
@@ -785,20 +844,23 @@ def simulate(
         Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, n))
         Z = np.empty((S, z0.size))
         QM = np.empty((S if SA.sampled else 0, 2 * n))
+        C = AA.cab.beta.shape[0]
+        FT = np.empty((S if actuation.tension else 0, C))
         q, qd, z, tau = q0.copy(), qd0.copy(), z0.copy(), np.zeros(n)
         if python:
             status, kfail, jfail, n_refined, rows = _run_python(
-                controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt, nsteps,
-                save_every, m, lim, Q, QD, Z, TAU, QM)
+                controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nsteps,
+                save_every, m, lim, Q, QD, Z, TAU, QM, FT)
         else:
             ybuf = np.zeros((int(SA.delay) + 1, 2, n))
             status, kfail, jfail, n_refined, rows, _ = _run(
                 controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
-                controller.model.arrays, robot.arrays, same, LA, SA, q, qd, z, tau, ref,
-                float(dt), 0, nsteps, nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, 0, ybuf,
-                0)
+                controller.model.arrays, robot.arrays, same, LA, SA, AA, q, qd, z, tau, ref,
+                float(dt), 0, nsteps, nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, 0,
+                ybuf, 0, np.zeros(C))
         Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
         QM = QM[:rows] if QM.shape[0] else None
+        FT = FT[:rows] if FT.shape[0] else None
         stat = ("ok", "")
         if status:
             msg = _divergence_message(status, kfail, jfail, dt, names, state_names,
@@ -811,13 +873,13 @@ def simulate(
         q_ref, qd_ref, qdd_ref = rq[sel], rqd[sel], rqdd[sel]
         info = {"method": "rk4", "dt_s": dt, "refine": refine,
                 "refined_steps": int(n_refined)}
-    return _result(robot, controller, reference, loads, sensor, same, torque_limit, lim,
-                   t_final, info, meta, t, Q, QD, Z, TAU, QM, q_ref, qd_ref, qdd_ref,
+    return _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit,
+                   lim, t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref,
                    state_names, names, stat)
 
 
-def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt, nsteps,
-                save_every, m, lim, Q, QD, Z, TAU, QM):
+def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nsteps,
+                save_every, m, lim, Q, QD, Z, TAU, QM, FT):
     """Sample a Python controller: measure, call it, hold its τ over one control period
     while the compiled loop integrates the plant (with the built-in hold law)."""
     n = q.shape[0]
@@ -828,6 +890,7 @@ def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt,
     ideal_sa = SensorArrays(np.int64(1), np.int64(period), np.int64(0), np.int64(0),
                             np.zeros(n), np.zeros(n))
     ybuf = np.zeros((1, 2, n))
+    f0 = np.zeros(AA.cab.beta.shape[0])
     controller.reset()
     rows = 0
     refined = 0
@@ -846,8 +909,8 @@ def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt,
         first = rows
         st, kf, jf, nr, rows, _ = _run(
             _hold_law, np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
-            robot.arrays, same, LA, ideal_sa, q, qd, z, tau, ref, float(dt), k, steps, nsteps,
-            save_every, m, lim, Q, QD, Z, TAU, QM, rows, ybuf, 0)
+            robot.arrays, same, LA, ideal_sa, AA, q, qd, z, tau, ref, float(dt), k, steps,
+            nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, rows, ybuf, 0, f0)
         refined += nr
         if QM.shape[0]:
             QM[first:rows, :n] = ym
@@ -858,9 +921,9 @@ def _run_python(controller, robot, same, LA, sensor, SA, q, qd, z, tau, ref, dt,
     return 0, nsteps, 0, refined, rows
 
 
-def _result(robot, controller, reference, loads, sensor, same, torque_limit, lim, t_final,
-            info, meta, t, Q, QD, Z, TAU, QM, q_ref, qd_ref, qdd_ref, state_names, names,
-            stat) -> Result:
+def _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit, lim,
+            t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref, state_names,
+            names, stat) -> Result:
     tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
     desc = {
         "controller": controller.describe(),
@@ -875,6 +938,8 @@ def _result(robot, controller, reference, loads, sensor, same, torque_limit, lim
         desc["loads"] = describe_loads(loads)
     if not sensor.ideal:
         desc["sensor"] = sensor.describe()
+    if actuation.tension:
+        desc["actuation"] = actuation.describe()
     desc.update(meta or {})
     desc["reference"] = reference.describe()
     path = getattr(reference, "path", None)
@@ -889,6 +954,11 @@ def _result(robot, controller, reference, loads, sensor, same, torque_limit, lim
         res.q_meas, res.qd_meas = QM[:, :n], QM[:, n:]
     if loads and len(t):
         res.tau_ext = external_torque(robot, loads, t, Q, QD)
+    if FT is not None:
+        res.tensions = FT
+        res.cable_lengths = robot.cable_lengths(Q, routing=actuation.routing)
+        J = robot.cable_jacobian(Q, routing=actuation.routing)
+        res.cable_speeds = np.einsum("tcj,tj->tc", J, QD)
     return res
 
 
@@ -904,7 +974,7 @@ def external_torque(robot: ContinuumRobot, loads: Sequence, t: np.ndarray, q: np
 def _external_torque(A, LA, t, Q, QD):
     T, n = Q.shape
     out = np.empty((T, n))
-    W = _make_work(n)
+    W = _make_work(n, 0)
     LA0 = LoadArrays(LA.f_sec, LA.f_s, LA.f_vec, LA.f_kind, LA.f_par, LA.f_lo, LA.f_hi,
                      LA.f_tab_t, LA.f_tab_v, LA.d_vec, LA.d_kind, LA.d_par, LA.d_lo, LA.d_hi,
                      LA.d_tab_t, LA.d_tab_v, np.zeros(1))
@@ -917,8 +987,8 @@ def _external_torque(A, LA, t, Q, QD):
     return out
 
 
-def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_final, dt_out,
-              rtol, atol, names, max_evaluations, time_budget_s):
+def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, g, t_final,
+              dt_out, rtol, atol, names, max_evaluations, time_budget_s):
     from scipy.integrate import solve_ivp
 
     if not (isinstance(max_evaluations, int) and max_evaluations > 0):
@@ -948,7 +1018,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_fin
             raise _Stop(8, t, "all", f"more than time_budget_s = {time_budget_s:g} s of "
                         "integration (stiff or diverging)")
         rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
-        out, _, st = _rhs(law, g, Ac, Ap, same, LA, t, y, n, nz, rq, rqd, rqdd, lim)
+        out, _, st = _rhs(law, g, Ac, Ap, same, LA, AA, t, y, n, nz, rq, rqd, rqdd, lim)
         if st:
             code, j = st & 15, st >> 4
             where = "mass matrix" if code == 3 else names[j]
@@ -982,7 +1052,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, g, t_fin
     TAU = np.empty_like(Q)
     rq, rqd, rqdd = reference.evaluate(t_out) if len(t_out) else (Q, Q, Q)
     for k in range(len(t_out)):
-        _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
+        _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, AA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
                             rqdd[k], lim)
         st, j = _check(Q[k], QD[k], Z[k], TAU[k], lim)
         if st:
@@ -1010,6 +1080,7 @@ def simulate_batch(
     qd0: np.ndarray | None = None,
     loads: Sequence | None = None,
     sensor: Sensor | Sequence[Sensor] | None = None,
+    actuation: Actuation | None = None,
     torque_limit: float | np.ndarray | None = None,
     q_bound: float = DEFAULT_Q_BOUND,
     qd_bound: float = DEFAULT_QD_BOUND,
@@ -1035,6 +1106,7 @@ def simulate_batch(
     q0, qd0 : (2N,) or (B, 2N) arrays, optional
     loads : one list of loads for every run, or B lists, optional
     sensor : Sensor or B sensors (e.g. with different seeds), optional
+    actuation : Actuation, optional — the same for every run
     memory_limit : float — bytes the whole batch may allocate
 
     Returns
@@ -1082,7 +1154,8 @@ def simulate_batch(
             results[b] = simulate(plants[b], controllers[b], reference, t_final=t_final,
                                   dt=step, q0=Q0[b] if q0 is not None else None,
                                   qd0=QD0[b] if qd0 is not None else None, loads=per_loads[b],
-                                  sensor=sensors[b], torque_limit=torque_limit, q_bound=q_bound,
+                                  sensor=sensors[b], actuation=actuation,
+                                  torque_limit=torque_limit, q_bound=q_bound,
                                   qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every,
                                   refine=refine, on_divergence="return", meta=meta)
             continue
@@ -1090,8 +1163,8 @@ def simulate_batch(
                 [plants[b] for b in idx], [controllers[b] for b in idx], reference, t_final,
                 step, nsteps, None if q0 is None else Q0[idx],
                 None if qd0 is None else QD0[idx], [per_loads[b] for b in idx],
-                [sensors[b] for b in idx], torque_limit, q_bound, qd_bound, tau_bound,
-                save_every, m, meta), strict=True):
+                [sensors[b] for b in idx], actuation or Actuation(), torque_limit, q_bound,
+                qd_bound, tau_bound, save_every, m, meta), strict=True):
             results[b] = res
     return results  # type: ignore[return-value]
 
@@ -1136,7 +1209,7 @@ def _per_run_array(value, B: int, n: int, name: str) -> np.ndarray:
 
 
 def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, loads, sensors,
-                 torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta):
+                 actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta):
     B = len(controllers)
     n = plants[0].n_q
     robot0 = plants[0]
@@ -1151,22 +1224,26 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     G = np.ascontiguousarray(np.array([c.packed() for c in controllers], dtype=np.float64))
     same = np.array([c.model is p or c.model.params == p.params
                      for c, p in zip(controllers, plants, strict=True)])
-    Acs, Aps, LAs, SAs = typed.List(), typed.List(), typed.List(), typed.List()
+    Acs, Aps, LAs, SAs, AAs = (typed.List(), typed.List(), typed.List(), typed.List(),
+                               typed.List())
     for c, p, ld, s in zip(controllers, plants, loads, sensors, strict=True):
         Acs.append(c.model.arrays)
         Aps.append(p.arrays)
         LAs.append(pack_loads(ld, p))
         SAs.append(s.pack(n, dt))
+        AAs.append(actuation.pack(p))
+    C = AAs[0].cab.beta.shape[0]
     ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
     S = nsteps // save_every + 1
     sampled = any(not s.ideal for s in sensors)
     Q, QD, TAU = np.empty((B, S, n)), np.empty((B, S, n)), np.empty((B, S, n))
     Z = np.empty((B, S, nz))
     QM = np.empty((B, S if sampled else 0, 2 * n))
+    FT = np.empty((B, S if actuation.tension else 0, C))
     info = np.zeros((B, 5), dtype=np.int64)
     nbuf = max(int(s.delay_samples) for s in sensors) + 1
-    _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, Q0, QD0, Z0, ref, float(dt),
-               nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, nbuf, info)
+    _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, AAs, Q0, QD0, Z0, ref,
+               float(dt), nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info)
     out = []
     names = coordinate_names(robot0.n_sections)
     for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
@@ -1180,10 +1257,11 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
         sel = slice(0, 2 * m * save_every * rows, 2 * m * save_every)
         qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
         info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
-        out.append(_result(p, c, reference, loads[b], sensors[b], bool(same[b]), torque_limit,
-                           lim, t_final, info_b, meta, t, Q[b, :rows], QD[b, :rows],
-                           Z[b, :rows], TAU[b, :rows], qm, rq[sel], rqd[sel], rqdd[sel],
-                           state_names, names, stat))
+        ft = FT[b, :rows] if actuation.tension else None
+        out.append(_result(p, c, reference, loads[b], sensors[b], actuation, bool(same[b]),
+                           torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
+                           QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft, rq[sel], rqd[sel],
+                           rqdd[sel], state_names, names, stat))
     return out
 
 

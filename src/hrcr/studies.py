@@ -78,7 +78,7 @@ def run_scenario(
         out[name] = simulate(
             robot, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
             q0=q0, torque_limit=scenario.torque_limit, loads=list(scenario.loads),
-            sensor=scenario.sensor,
+            sensor=scenario.sensor, actuation=scenario.actuation,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},
         )
         if progress is not None:
