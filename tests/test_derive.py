@@ -12,6 +12,7 @@ gravity terms.
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -25,41 +26,53 @@ import sympy as sp
 from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
 
 import hrcr
+from hrcr import _kernels as kernels_mod
 from hrcr.dynamics import _generated as gen
 from hrcr.dynamics import derive
 from hrcr.params import Material, paper
 
 
 @pytest.fixture(scope="module")
-def generated_text() -> str:
-    """``derive.generate()`` run as ``derive.main`` runs it, with PYTHONHASHSEED=0: SymPy's
-    common-subexpression order follows Python's hash seed, so only that seed reproduces
-    the committed file (a few seconds of SymPy, in a subprocess)."""
+def generated_texts() -> dict[str, str]:
+    """``derive.generate_all()`` run as ``derive.main`` runs it, with PYTHONHASHSEED=0:
+    SymPy's common-subexpression order follows Python's hash seed, so only that seed
+    reproduces the committed files (some seconds of SymPy, in a subprocess)."""
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     src = str(Path(derive.__file__).resolve().parents[2])
     env["PYTHONPATH"] = src + os.pathsep + env.get("PYTHONPATH", "")
-    code = "import sys; from hrcr.dynamics import derive; sys.stdout.write(derive.generate())"
+    code = ("import sys, json; from hrcr.dynamics import derive; "
+            "sys.stdout.write(json.dumps({str(p): t for p, t in derive.generate_all().items()}))")
     out = subprocess.run([sys.executable, "-c", code], env=env, check=True,
                          capture_output=True, text=True, encoding="utf-8")
-    return out.stdout
+    return json.loads(out.stdout)
 
 
-def test_generated_code_is_current(generated_text):
-    """Fails when _generated.py is stale: regenerate with ``python -m hrcr.dynamics.derive``."""
-    assert generated_text == derive.GENERATED.read_text(), (
-        "src/hrcr/dynamics/_generated.py is stale: run `python -m hrcr.dynamics.derive`"
-    )
+def test_generated_code_is_current(generated_texts):
+    """Fails when hrcr/_kernels.py or hrcr/dynamics/_generated.py is stale: regenerate
+    with ``python -m hrcr.dynamics.derive``."""
+    assert set(generated_texts) == {str(derive.KERNELS), str(derive.GENERATED)}
+    for path, text in generated_texts.items():
+        assert text == Path(path).read_text(), (
+            f"{path} is stale: run `python -m hrcr.dynamics.derive`"
+        )
 
 
-def test_derive_main_check_and_write(tmp_path, monkeypatch, generated_text):
+def test_kinematics_does_not_import_dynamics():
+    """The shared geometry lives below both: kinematics needs nothing from dynamics/."""
+    src = Path(hrcr.kinematics.__file__).read_text()
+    assert "dynamics" not in "".join(ln for ln in src.splitlines() if "import" in ln)
+
+
+def test_derive_main_check_and_write(tmp_path, monkeypatch, generated_texts):
     monkeypatch.setenv("PYTHONHASHSEED", "0")  # main() would re-run itself in a subprocess
-    target = tmp_path / "_generated.py"
-    monkeypatch.setattr(derive, "GENERATED", target)
-    monkeypatch.setattr(derive, "generate", lambda: generated_text)
-    target.write_text("# stale\n")
+    targets = {tmp_path / Path(p).name: t for p, t in generated_texts.items()}
+    monkeypatch.setattr(derive, "generate_all", lambda: targets)
+    for target in targets:
+        target.write_text("# stale\n")
     assert derive.main(["--check"]) == 1
     assert derive.main([]) == 0
-    assert target.read_text() == generated_text
+    for target, text in targets.items():
+        assert target.read_text() == text
     assert derive.main(["--check"]) == 0
 
 
@@ -109,7 +122,7 @@ def _rot_inertia(sec):
 
 
 # θ on both sides of the kernels' series/closed-form switches, near 0, past π and 2π
-_THETAS_N1 = (1e-3, 0.05, 0.3, gen.SERIES_RADIUS - 1e-9, 1.3,
+_THETAS_N1 = (1e-3, 0.05, 0.3, kernels_mod.SERIES_RADIUS - 1e-9, 1.3,
               getattr(gen, "MOMENT_RADIUS", 2.0) - 1e-3, getattr(gen, "MOMENT_RADIUS", 2.0) + 1e-3,
               -2.2, 3.0, 5.5, 6.5)
 

@@ -23,6 +23,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import hrcr
+from hrcr import _kernels as kern
 from hrcr.dynamics import _generated as gen
 from hrcr.params import paper
 
@@ -524,9 +525,7 @@ def test_series_switch_dynamics_continuity(n_sections, robot, rng, radius):
     """The kernels switch from Taylor series to closed forms at x = s·θ/l = SERIES_RADIUS
     (every section tip crosses it at θ = 0.5) and, for the backbone's arc-length integrals,
     at θ = MOMENT_RADIUS: M, h, G, q̈ are continuous across both."""
-    if not hasattr(gen, radius):
-        pytest.skip(f"no {radius} in the generated kernels")
-    x0 = getattr(gen, radius)
+    x0 = getattr(kern, radius) if hasattr(kern, radius) else getattr(gen, radius)
     q = rng.uniform(-2, 2, 2 * n_sections)
     qd = rng.normal(size=q.size)
     for sign in (1.0, -1.0):

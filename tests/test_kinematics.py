@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 import hrcr
+from hrcr import _kernels as gen
 from hrcr import kinematics as kin
-from hrcr.dynamics import _generated as gen
 
 TWO_PI = 2.0 * np.pi
 

@@ -4,8 +4,15 @@ Convention (paper eq. 3–4, see ERRATA): the transform of section i from its ba
 to its tip is ``T_i = Rz(φ_i)·[Ry(θ_i), p_i]`` with no trailing ``Rz(−φ_i)``, so the
 next section's φ is measured from the twisted x axis; q = [θ1, φ1, …, θN, φN] (rad).
 
+Curvature coordinates (``coordinates="curvature"``, ``coords = 1`` in the compiled
+functions): q = [κ1, …, κN], κ_i = θ_i(cos Φ_i, sin Φ_i) rad with Φ_i = Σ_{k≤i} φ_k, the
+section transforms of the untwisted (Webster–Jones) chain, Rz(Φ_i)Ry(θ_i)Rz(−Φ_i). Both
+chains give the same backbone points (ERRATA); their frames differ by a twist Rz(Φ_i)
+about the tangent. :func:`to_curvature` and :func:`from_curvature` convert.
+
 The per-section kernels (point, frame, cable) are derived symbolically in
-:mod:`hrcr.dynamics.derive`; this module composes them numerically along the chain.
+:mod:`hrcr.dynamics.derive` into :mod:`hrcr._kernels`; this module composes them
+numerically along the chain.
 For every point the composition gives the world position x, its Jacobian J = ∂x/∂q and
 J̇ = dJ/dt along q̇, from which the dynamics assembles M = Σ m JᵀJ and C = Σ m JᵀJ̇.
 
@@ -14,18 +21,50 @@ All public functions take one configuration ``(2N,)`` or a batch ``(..., 2N)``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
-from .dynamics._generated import section_frame, section_point
+from ._kernels import (
+    FR_DW,
+    FR_R,
+    FR_SIZE,
+    FR_W,
+    PT_DDP,
+    PT_DP,
+    PT_P,
+    PT_SIZE,
+    section_frame,
+    section_frame_k,
+    section_point,
+    section_point_k,
+)
 
 __all__ = [
+    "COORDINATES",
+    "angles_jacobian",
     "backbone_points",
+    "curvature_jacobian",
     "damped_pinv_solve",
+    "from_curvature",
     "inverse_kinematics",
     "point_jacobians",
     "section_tips",
+    "to_curvature",
 ]
+
+#: coordinate systems, by name, and their code in the compiled functions
+COORDINATES = {"angles": 0, "curvature": 1}
+TWO_PI = 2.0 * math.pi
+
+
+def coordinates_code(coordinates: str) -> int:
+    """The compiled functions' code of a coordinate system name (ValueError if unknown)."""
+    if coordinates not in COORDINATES:
+        raise ValueError(f"coordinates = {coordinates!r} is invalid: allowed are "
+                         f"{', '.join(map(repr, COORDINATES))}")
+    return COORDINATES[coordinates]
 
 
 # --- numba core ------------------------------------------------------------------------
@@ -38,19 +77,53 @@ def _cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
+@njit(cache=True, inline='always')
+def reduce_angle(x):
+    """x mod 2π by fmod: exact, x itself when |x| < 2π, finite for any finite x."""
+    return np.fmod(x, TWO_PI)
+
+
+@njit(cache=True, inline='always')
+def section_coords(q, k, coords):
+    """The two coordinates of section k as the kernels take them: (θ, φ mod 2π) for
+    angles (φ reduced exactly with fmod, so a huge φ stays finite), κ for curvature."""
+    if coords == 1:
+        return q[2 * k], q[2 * k + 1]
+    return q[2 * k], reduce_angle(q[2 * k + 1])
+
+
+@njit(cache=True, inline='always')
+def point_kernel(coords, a, b, s, l, out):
+    """:func:`section_point` (angles) or :func:`section_point_k` (curvature)."""
+    if coords == 1:
+        section_point_k(a, b, s, l, out)
+    else:
+        section_point(a, b, s, l, out)
+
+
+@njit(cache=True, inline='always')
+def frame_kernel(coords, a, b, out):
+    """:func:`section_frame` (angles) or :func:`section_frame_k` (curvature)."""
+    if coords == 1:
+        section_frame_k(a, b, out)
+    else:
+        section_frame(a, b, out)
+
+
 @njit(cache=True)
-def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
+def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, coords=0):
     """Frames along the chain and the twists of every coordinate.
 
     For section k (0-based): ``Rp[k], Pp[k]`` rotation and origin of its base frame,
     ``Om[k], Vp[k]`` angular velocity and origin velocity of that frame (index N: the
     tip frame); ``u[k, :, j] = ∂P_k/∂q_kj`` (tip-origin velocity of section k per unit
     q̇_kj), ``w[k, :, j]`` the angular velocity per unit q̇_kj, ``ud, wd`` their time
-    derivatives. All in frame 0.
+    derivatives. All in frame 0. ``coords``: 0 angles (twisted frames), 1 curvature
+    (untwisted frames).
     """
     N = L.shape[0]
-    pt = np.empty(21)
-    fr = np.empty(27)
+    pt = np.empty(PT_SIZE)
+    fr = np.empty(FR_SIZE)
     tmp = np.empty(3)
     tmp2 = np.empty(3)
     for a in range(3):
@@ -60,12 +133,11 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
         for b in range(3):
             Rp[0, a, b] = 1.0 if a == b else 0.0
     for k in range(N):
-        th = q[2 * k]
-        ph = q[2 * k + 1]
+        th, ph = section_coords(q, k, coords)
         thd = qd[2 * k]
         phd = qd[2 * k + 1]
-        section_point(th, ph, L[k], L[k], pt)
-        section_frame(th, ph, fr)
+        point_kernel(coords, th, ph, L[k], L[k], pt)
+        frame_kernel(coords, th, ph, fr)
         Rk = Rp[k]
         # u, w and their local rates
         for j in range(2):
@@ -75,10 +147,12 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
                 sud = 0.0
                 swd = 0.0
                 for b in range(3):
-                    su += Rk[a, b] * pt[3 + 2 * b + j]
-                    sw += Rk[a, b] * fr[9 + 2 * b + j]
-                    sud += Rk[a, b] * (pt[9 + 4 * b + 2 * j] * thd + pt[10 + 4 * b + 2 * j] * phd)
-                    swd += Rk[a, b] * (fr[15 + 4 * b + 2 * j] * thd + fr[16 + 4 * b + 2 * j] * phd)
+                    su += Rk[a, b] * pt[PT_DP + 2 * b + j]
+                    sw += Rk[a, b] * fr[FR_W + 2 * b + j]
+                    sud += Rk[a, b] * (pt[PT_DDP + 4 * b + 2 * j] * thd
+                                       + pt[PT_DDP + 1 + 4 * b + 2 * j] * phd)
+                    swd += Rk[a, b] * (fr[FR_DW + 4 * b + 2 * j] * thd
+                                       + fr[FR_DW + 1 + 4 * b + 2 * j] * phd)
                 u[k, a, j] = su
                 w[k, a, j] = sw
                 ud[k, a, j] = sud
@@ -96,7 +170,7 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
         for a in range(3):
             rp = 0.0
             for b in range(3):
-                rp += Rk[a, b] * pt[b]
+                rp += Rk[a, b] * pt[PT_P + b]
             tmp[a] = rp
         _cross(Om[k], tmp, tmp2)
         for a in range(3):
@@ -106,28 +180,27 @@ def chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd):
             for b in range(3):
                 acc = 0.0
                 for c in range(3):
-                    acc += Rk[a, c] * fr[3 * c + b]
+                    acc += Rk[a, c] * fr[FR_R + 3 * c + b]
                 Rp[k + 1, a, b] = acc
 
 
 @njit(cache=True)
-def point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, s, x, J, Jd, scratch):
+def point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, s, x, J, Jd, scratch, coords=0):
     """World position x (3), Jacobian J (3, 2N) and J̇ (3, 2N) of the point at arc
-    length s of section i (0-based), given the chain of :func:`chain`.
+    length s of section i (0-based), given the chain of :func:`chain` (same ``coords``).
 
-    ``scratch`` is a work array of at least 21 floats. Written without array views
+    ``scratch`` is a work array of at least PT_SIZE floats. Written without array views
     (they cost reference counting on this hot path).
     """
     n = J.shape[1]
-    th = q[2 * i]
-    ph = q[2 * i + 1]
+    th, ph = section_coords(q, i, coords)
     thd = qd[2 * i]
     phd = qd[2 * i + 1]
-    section_point(th, ph, s, L[i], scratch)
+    point_kernel(coords, th, ph, s, L[i], scratch)
     for a in range(3):
         acc = Pp[i, a]
         for b in range(3):
-            acc += Rp[i, a, b] * scratch[b]
+            acc += Rp[i, a, b] * scratch[PT_P + b]
         x[a] = acc
     ncol = 2 * (i + 1)
     for c in range(ncol, n):
@@ -146,8 +219,9 @@ def point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, s, x, J, Jd, scratch):
         d1 = 0.0
         d2 = 0.0
         for b in range(3):
-            dpb = scratch[3 + 2 * b + j]
-            ddb = scratch[9 + 4 * b + 2 * j] * thd + scratch[9 + 4 * b + 2 * j + 1] * phd
+            dpb = scratch[PT_DP + 2 * b + j]
+            ddb = (scratch[PT_DDP + 4 * b + 2 * j] * thd
+                   + scratch[PT_DDP + 4 * b + 2 * j + 1] * phd)
             c0 += Rp[i, 0, b] * dpb
             c1 += Rp[i, 1, b] * dpb
             c2 += Rp[i, 2, b] * dpb
@@ -216,7 +290,74 @@ def chain_buffers(N):
 
 
 @njit(cache=True)
-def _points_batch(Q, QD, L, sec, s, want_jac):
+def frame_point(L, Rp, Om, w, wd, q, qd, i, s, R, Jw, Jwd, scratch, coords=0):
+    """Rotation R (3, 3), angular-velocity Jacobian Jw (3, 2N) and J̇w (3, 2N) of the
+    backbone frame at arc length s of section i, given the chain of :func:`chain`.
+
+    The frame at s is the section's kernel frame at (θ s/l, φ) for angles or κ s/l for
+    curvature, so its own columns carry a factor s/l per differentiation in θ (angles)
+    or in κ (curvature). ``scratch``: at least FR_SIZE floats.
+    """
+    n = Jw.shape[1]
+    th, ph = section_coords(q, i, coords)
+    sl = s / L[i]
+    if coords == 1:
+        section_frame_k(th * sl, ph * sl, scratch)
+        f0 = sl
+        f1 = sl
+    else:
+        section_frame(th * sl, ph, scratch)
+        f0 = sl
+        f1 = 1.0
+    thd = qd[2 * i]
+    phd = qd[2 * i + 1]
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += Rp[i, a, c] * scratch[FR_R + 3 * c + b]
+            R[a, b] = acc
+    for c in range(2 * (i + 1), n):
+        for a in range(3):
+            Jw[a, c] = 0.0
+            Jwd[a, c] = 0.0
+    for k in range(i):
+        for j in range(2):
+            for a in range(3):
+                Jw[a, 2 * k + j] = w[k, a, j]
+                Jwd[a, 2 * k + j] = wd[k, a, j]
+    ox = Om[i, 0]
+    oy = Om[i, 1]
+    oz = Om[i, 2]
+    fac = (f0, f1)
+    for j in range(2):
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        d0 = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        for b in range(3):
+            wb = scratch[FR_W + 2 * b + j] * fac[j]
+            db = fac[j] * (scratch[FR_DW + 4 * b + 2 * j] * f0 * thd
+                           + scratch[FR_DW + 4 * b + 2 * j + 1] * f1 * phd)
+            c0 += Rp[i, 0, b] * wb
+            c1 += Rp[i, 1, b] * wb
+            c2 += Rp[i, 2, b] * wb
+            d0 += Rp[i, 0, b] * db
+            d1 += Rp[i, 1, b] * db
+            d2 += Rp[i, 2, b] * db
+        col = 2 * i + j
+        Jw[0, col] = c0
+        Jw[1, col] = c1
+        Jw[2, col] = c2
+        Jwd[0, col] = d0 + oy * c2 - oz * c1
+        Jwd[1, col] = d1 + oz * c0 - ox * c2
+        Jwd[2, col] = d2 + ox * c1 - oy * c0
+
+
+@njit(cache=True)
+def _points_batch(Q, QD, L, sec, s, want_jac, coords):
     """Positions (B, P, 3), Jacobians (B, P, 3, n) and J̇q̇ (B, P, 3) of P points."""
     B = Q.shape[0]
     n = Q.shape[1]
@@ -229,12 +370,13 @@ def _points_batch(Q, QD, L, sec, s, want_jac):
     J = np.empty((3, n))
     Jd = np.empty((3, n))
     x = np.empty(3)
-    scratch = np.empty(21)
+    scratch = np.empty(PT_SIZE)
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
     for b in range(B):
-        chain(Q[b], QD[b], L, Rp, Pp, Om, Vp, u, w, ud, wd)
+        chain(Q[b], QD[b], L, Rp, Pp, Om, Vp, u, w, ud, wd, coords)
         for m in range(P):
-            point(QD[b], L, Rp, Pp, Om, Vp, u, w, ud, wd, Q[b], sec[m], s[m], x, J, Jd, scratch)
+            point(QD[b], L, Rp, Pp, Om, Vp, u, w, ud, wd, Q[b], sec[m], s[m], x, J, Jd, scratch,
+                  coords)
             for a in range(3):
                 X[b, m, a] = x[a]
             if want_jac:
@@ -248,27 +390,26 @@ def _points_batch(Q, QD, L, sec, s, want_jac):
 
 
 @njit(cache=True)
-def _frames_batch(Q, L, sec, s):
+def _frames_batch(Q, L, sec, s, coords):
     """Rotations (B, P, 3, 3) of the backbone frames at arc lengths s of sections sec."""
     B = Q.shape[0]
     n = Q.shape[1]
     N = n // 2
     P = sec.shape[0]
     out = np.empty((B, P, 3, 3))
-    fr = np.empty(27)
+    fr = np.empty(FR_SIZE)
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
     zero = np.zeros(n)
+    R = np.empty((3, 3))
+    Jw = np.empty((3, n))
+    Jwd = np.empty((3, n))
     for b in range(B):
-        chain(Q[b], zero, L, Rp, Pp, Om, Vp, u, w, ud, wd)
+        chain(Q[b], zero, L, Rp, Pp, Om, Vp, u, w, ud, wd, coords)
         for m in range(P):
-            i = sec[m]
-            section_frame(Q[b, 2 * i] * s[m] / L[i], Q[b, 2 * i + 1], fr)
+            frame_point(L, Rp, Om, w, wd, Q[b], zero, sec[m], s[m], R, Jw, Jwd, fr, coords)
             for a in range(3):
                 for c in range(3):
-                    acc = 0.0
-                    for d in range(3):
-                        acc += Rp[i, a, d] * fr[3 * d + c]
-                    out[b, m, a, c] = acc
+                    out[b, m, a, c] = R[a, c]
     return out
 
 
@@ -296,6 +437,7 @@ def point_jacobians(
     qd: np.ndarray | None = None,
     *,
     jacobian: bool = True,
+    coordinates: str = "angles",
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions, Jacobians and J̇q̇ of backbone points.
 
@@ -307,6 +449,7 @@ def point_jacobians(
     arc : (P,) array, m — arc length of each point within its section.
     qd : (..., 2N) array, rad/s, optional (zero if omitted).
     jacobian : bool — also return J and J̇q̇ (otherwise empty arrays).
+    coordinates : "angles" (q = [θ1, φ1, …]) or "curvature" (q = [κ1, …], rad).
 
     Returns
     -------
@@ -320,7 +463,7 @@ def point_jacobians(
     QD = np.zeros_like(Q) if qd is None else as_batch(np.broadcast_to(qd, shape + (n,)), n, "qd")[0]
     sec = np.ascontiguousarray(sections, dtype=np.int64)
     s = np.ascontiguousarray(arc, dtype=np.float64)
-    X, JJ, JDQ = _points_batch(Q, QD, L, sec, s, jacobian)
+    X, JJ, JDQ = _points_batch(Q, QD, L, sec, s, jacobian, coordinates_code(coordinates))
     P = sec.shape[0]
     X = X.reshape(shape + (P, 3))
     if jacobian:
@@ -329,15 +472,16 @@ def point_jacobians(
     return X, JJ, JDQ
 
 
-def section_tips(q: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+def section_tips(q: np.ndarray, lengths: np.ndarray, coordinates: str = "angles") -> np.ndarray:
     """Tip positions O_i of every section in frame 0, (..., N, 3) m (eq. 5–6)."""
     L = np.asarray(lengths, dtype=np.float64)
     N = L.shape[0]
-    x, _, _ = point_jacobians(q, L, np.arange(N), L, jacobian=False)
+    x, _, _ = point_jacobians(q, L, np.arange(N), L, jacobian=False, coordinates=coordinates)
     return x
 
 
-def backbone_points(q: np.ndarray, lengths: np.ndarray, n: int = 50) -> np.ndarray:
+def backbone_points(q: np.ndarray, lengths: np.ndarray, n: int = 50,
+                    coordinates: str = "angles") -> np.ndarray:
     """Points along the backbone, base to tip, (..., N·n + 1, 3) m; joints appear once."""
     if not isinstance(n, int) or n < 1:
         raise ValueError(f"n = {n!r} is invalid: allowed range is integers >= 1")
@@ -346,16 +490,20 @@ def backbone_points(q: np.ndarray, lengths: np.ndarray, n: int = 50) -> np.ndarr
     sec = np.concatenate([[0], np.repeat(np.arange(N), n)])
     frac = np.tile(np.arange(1, n + 1) / n, N)
     arc = np.concatenate([[0.0], frac * L[sec[1:]]])
-    x, _, _ = point_jacobians(q, L, sec, arc, jacobian=False)
+    x, _, _ = point_jacobians(q, L, sec, arc, jacobian=False, coordinates=coordinates)
     return x
 
 
-def backbone_frames(q: np.ndarray, lengths: np.ndarray, sections: np.ndarray, arc: np.ndarray):
-    """Rotation matrices of the backbone frames at given points, (..., P, 3, 3)."""
+def backbone_frames(q: np.ndarray, lengths: np.ndarray, sections: np.ndarray, arc: np.ndarray,
+                    coordinates: str = "angles"):
+    """Rotation matrices of the backbone frames at given points, (..., P, 3, 3): the
+    paper's twisted frames for angles, the untwisted ones for curvature (they differ by
+    Rz(Φ_i) about the tangent)."""
     L = np.ascontiguousarray(lengths, dtype=np.float64)
     Q, shape = as_batch(q, 2 * L.shape[0])
     out = _frames_batch(
-        Q, L, np.ascontiguousarray(sections, np.int64), np.ascontiguousarray(arc, np.float64)
+        Q, L, np.ascontiguousarray(sections, np.int64), np.ascontiguousarray(arc, np.float64),
+        coordinates_code(coordinates),
     )
     return out.reshape(shape + out.shape[1:])
 
@@ -440,3 +588,97 @@ def damped_pinv_solve(J: np.ndarray, v: np.ndarray, damping: float = 1e-6) -> np
     A = J @ np.swapaxes(J, -1, -2) + damping**2 * np.eye(m)
     y = np.linalg.solve(A, v[..., None])[..., 0]
     return np.einsum("...mn,...m->...n", J, y)
+
+
+# --- the two coordinate systems --------------------------------------------------------
+
+
+def to_curvature(q: np.ndarray) -> np.ndarray:
+    """Angles → curvature coordinates, exact: κ_i = θ_i(cos Φ_i, sin Φ_i), Φ_i = Σ_{k≤i} φ_k.
+
+    Parameters
+    ----------
+    q : (..., 2N) array, rad — [θ1, φ1, …, θN, φN].
+
+    Returns
+    -------
+    (..., 2N) array, rad — [κ1x, κ1y, …, κNx, κNy].
+    """
+    Q = np.asarray(q, dtype=np.float64)
+    th = Q[..., 0::2]
+    Phi = np.cumsum(np.fmod(Q[..., 1::2], TWO_PI), axis=-1)
+    out = np.empty_like(Q)
+    out[..., 0::2] = th * np.cos(Phi)
+    out[..., 1::2] = th * np.sin(Phi)
+    return out
+
+
+def from_curvature(kappa: np.ndarray) -> np.ndarray:
+    """Curvature → angle coordinates: θ_i = |κ_i| ≥ 0, φ_i = Φ_i − Φ_{i−1} ∈ (−π, π].
+
+    Where θ_i = 0 the direction is undefined; this returns φ_i = 0 there (Φ_i = Φ_{i−1},
+    Φ_0 = 0), so the next section's φ is measured from the same direction.
+
+    Parameters
+    ----------
+    kappa : (..., 2N) array, rad.
+
+    Returns
+    -------
+    (..., 2N) array, rad — [θ1, φ1, …, θN, φN].
+    """
+    K = np.asarray(kappa, dtype=np.float64)
+    kx, ky = K[..., 0::2], K[..., 1::2]
+    th = np.hypot(kx, ky)
+    out = np.empty_like(K)
+    prev = np.zeros(K.shape[:-1])
+    for i in range(th.shape[-1]):
+        Phi = np.where(th[..., i] > 0, np.arctan2(ky[..., i], kx[..., i]), prev)
+        phi = np.mod(Phi - prev + np.pi, TWO_PI) - np.pi
+        phi = np.where(phi <= -np.pi, phi + TWO_PI, phi)
+        out[..., 2 * i] = th[..., i]
+        out[..., 2 * i + 1] = phi
+        prev = Phi
+    return out
+
+
+def curvature_jacobian(q: np.ndarray) -> np.ndarray:
+    """∂κ/∂q at angles q, (..., 2N, 2N): κ̇ = J q̇, and M_angles = Jᵀ M_curvature J for the
+    same physics (``rotational_ke="exact"``). Singular where some θ_i = 0."""
+    Q = np.asarray(q, dtype=np.float64)
+    n = Q.shape[-1]
+    th = Q[..., 0::2]
+    Phi = np.cumsum(np.fmod(Q[..., 1::2], TWO_PI), axis=-1)
+    J = np.zeros(Q.shape + (n,))
+    for i in range(n // 2):
+        c, s = np.cos(Phi[..., i]), np.sin(Phi[..., i])
+        J[..., 2 * i, 2 * i] = c
+        J[..., 2 * i + 1, 2 * i] = s
+        for k in range(i + 1):
+            J[..., 2 * i, 2 * k + 1] = -th[..., i] * s
+            J[..., 2 * i + 1, 2 * k + 1] = th[..., i] * c
+    return J
+
+
+def angles_jacobian(kappa: np.ndarray) -> np.ndarray:
+    """∂q/∂κ at curvature coordinates κ, (..., 2N, 2N), the inverse of
+    :func:`curvature_jacobian` at ``from_curvature(κ)``. Raises ValueError where some
+    θ_i = |κ_i| = 0 (the direction φ is not differentiable there)."""
+    K = np.asarray(kappa, dtype=np.float64)
+    n = K.shape[-1]
+    kx, ky = K[..., 0::2], K[..., 1::2]
+    t2 = kx * kx + ky * ky
+    if np.any(t2 == 0):
+        raise ValueError("angles_jacobian: some |κ_i| = 0, where φ is not differentiable")
+    th = np.sqrt(t2)
+    J = np.zeros(K.shape + (n,))
+    for i in range(n // 2):
+        J[..., 2 * i, 2 * i] = kx[..., i] / th[..., i]
+        J[..., 2 * i, 2 * i + 1] = ky[..., i] / th[..., i]
+        # φ_i = Φ_i − Φ_{i−1}, ∂Φ_i/∂κ_i = (−ky, kx)/θ²
+        J[..., 2 * i + 1, 2 * i] = -ky[..., i] / t2[..., i]
+        J[..., 2 * i + 1, 2 * i + 1] = kx[..., i] / t2[..., i]
+        if i > 0:
+            J[..., 2 * i + 1, 2 * i - 2] = ky[..., i - 1] / t2[..., i - 1]
+            J[..., 2 * i + 1, 2 * i - 1] = -kx[..., i - 1] / t2[..., i - 1]
+    return J

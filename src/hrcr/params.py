@@ -197,6 +197,12 @@ class RobotParams:
         Gauss–Legendre nodes per section for the arc-length integrals of the per-point
         evaluation used by the Coriolis matrix (16–64; 16 is exact to machine precision
         for |θ| ≤ 2π). M, V q̇ and G use the exact (closed-form) integrals.
+    rotational_ke : "paper" or "exact"
+        Rotational kinetic energy. "paper": eq. 14/20's terms as printed,
+        ½ρI[(sθ̇/l)² + φ̇²] and ½I_D[(khθ̇/l)² + φ̇²] (the reproduction default; not the
+        true angular velocity, see ERRATA, and singular in curvature coordinates).
+        "exact": ½ωᵀIω of every cross-section and disk with ω from RᵀṘ of the
+        torsion-free frames (see :func:`hrcr.dynamics.model.pack` for the tensors).
     """
 
     sections: tuple[Section, ...]
@@ -204,6 +210,7 @@ class RobotParams:
     damping: float | tuple[float, ...] = 0.0
     cables_in_gravity: bool = False
     quadrature_nodes: int = 16
+    rotational_ke: str = "paper"
 
     def __post_init__(self) -> None:
         secs = tuple(self.sections)
@@ -253,6 +260,11 @@ class RobotParams:
         if not isinstance(q, int) or isinstance(q, bool) or not 16 <= q <= 64:
             raise ValueError(
                 f"RobotParams.quadrature_nodes = {q!r} is invalid: allowed range is 16..64"
+            )
+        if self.rotational_ke not in ("paper", "exact"):
+            raise ValueError(
+                f"RobotParams.rotational_ke = {self.rotational_ke!r} is invalid: allowed are "
+                "'paper', 'exact'"
             )
 
     @property
@@ -351,6 +363,7 @@ _ROBOT_KEYS = {
     "damping": "damping_n_m_s_per_rad",
     "cables_in_gravity": "cables_in_gravity",
     "quadrature_nodes": "quadrature_nodes",
+    "rotational_ke": "rotational_ke",
 }
 
 

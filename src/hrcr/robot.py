@@ -13,6 +13,8 @@ array([[0. , 0. , 0.5],
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numba
 import numpy as np
 
@@ -39,18 +41,36 @@ class ContinuumRobot:
     ----------
     params : RobotParams
         The robot description (see :mod:`hrcr.params`).
+    coordinates : "angles" or "curvature"
+        "angles" (default, the paper's): q = [θ1, φ1, …, θN, φN] (rad), φ_i measured from
+        the previous section's twisted frame. "curvature": q = [κ1x, κ1y, …] (rad), the
+        bending vectors κ_i = θ_i(cos Φ_i, sin Φ_i), Φ_i = Σ_{k≤i} φ_k, in which the model
+        is smooth through the straight configuration; needs
+        ``params.rotational_ke == "exact"``. Convert with :meth:`to_curvature`,
+        :meth:`from_curvature` (and :func:`hrcr.kinematics.curvature_jacobian`).
 
     Notes
     -----
-    q = [θ1, φ1, …, θN, φN] (rad). Every method accepts one configuration ``(2N,)`` or a
-    batch ``(..., 2N)`` and returns arrays with the same leading axes.
+    Every method accepts one configuration ``(2N,)`` or a batch ``(..., 2N)`` in the
+    robot's coordinates and returns arrays with the same leading axes. The evaluations
+    that integrate along the arc at Gauss–Legendre nodes (``coriolis_matrix``, and every
+    term in curvature coordinates or with the exact rotational energy) are exact to
+    rounding for bending angles |θ_i| ≤ 2π·n/16 with n nodes (``quadrature_nodes``,
+    default 16). Beyond, these methods take more nodes for that call, up to 64 (|θ| ≤ 8π),
+    and raise ValueError past that. (:func:`hrcr.simulate.simulate` uses the robot's own
+    ``arrays``.)
     """
 
-    def __init__(self, params: RobotParams) -> None:
+    #: |θ_i| (rad) per Gauss–Legendre node up to which the quadrature is exact to rounding
+    RANGE_PER_NODE = 2.0 * np.pi / 16
+    MAX_NODES = 64
+
+    def __init__(self, params: RobotParams, coordinates: str = "angles") -> None:
         if not isinstance(params, RobotParams):
             raise TypeError(f"params must be a RobotParams, got {type(params).__name__}")
         self.params = params
-        self.arrays: ModelArrays = pack(params)
+        self.arrays: ModelArrays = pack(params, coordinates)
+        self.coordinates = coordinates
         self._L = self.arrays.length
 
     # --- construction ---------------------------------------------------------------
@@ -65,7 +85,49 @@ class ContinuumRobot:
         return cls(paper_consistent(n_sections))
 
     def __repr__(self) -> str:
-        return f"ContinuumRobot(n_sections={self.n_sections}, mass={self.mass:.4g} kg)"
+        extra = "" if self.coordinates == "angles" else f", coordinates={self.coordinates!r}"
+        return f"ContinuumRobot(n_sections={self.n_sections}, mass={self.mass:.4g} kg{extra})"
+
+    @property
+    def _quadrature(self) -> bool:
+        """Whether M, h and G are evaluated point by point (see the class notes)."""
+        return self.arrays.coords != 0 or self.arrays.rot_exact != 0
+
+    def _arrays_for(self, Q: np.ndarray) -> ModelArrays:
+        """The arrays whose quadrature is exact for every |θ_i| in the (B, 2N) batch Q:
+        the robot's own, or a copy with more nodes; ValueError beyond 64 nodes."""
+        if self.arrays.coords == 1:
+            th = np.hypot(Q[:, 0::2], Q[:, 1::2])
+        else:
+            th = np.abs(Q[:, 0::2])
+        top = float(th.max()) if th.size else 0.0
+        nodes = self.params.quadrature_nodes
+        if top <= self.RANGE_PER_NODE * nodes:
+            return self.arrays
+        need = int(np.ceil(top / self.RANGE_PER_NODE))
+        if need > self.MAX_NODES:
+            b, i = np.unravel_index(int(np.argmax(th)), th.shape)
+            raise ValueError(
+                f"|theta{i + 1}| = {th[b, i]:.6g} rad (batch index {b}) is invalid: the "
+                f"arc-length quadrature is exact for |θ| <= 8π (64 nodes)"
+            )
+        cache = self.__dict__.setdefault("_more_nodes", {})
+        if need not in cache:
+            cache[need] = pack(replace(self.params, quadrature_nodes=need), self.coordinates)
+        return cache[need]
+
+    # --- coordinates ----------------------------------------------------------------
+    @staticmethod
+    def to_curvature(q: np.ndarray) -> np.ndarray:
+        """Angles [θ1, φ1, …] → curvature coordinates [κ1x, κ1y, …], (..., 2N) rad
+        (:func:`hrcr.kinematics.to_curvature`)."""
+        return kin.to_curvature(q)
+
+    @staticmethod
+    def from_curvature(kappa: np.ndarray) -> np.ndarray:
+        """Curvature coordinates → angles, θ_i ≥ 0, φ_i ∈ (−π, π], φ_i = 0 where θ_i = 0,
+        (..., 2N) rad (:func:`hrcr.kinematics.from_curvature`)."""
+        return kin.from_curvature(kappa)
 
     @property
     def n_sections(self) -> int:
@@ -90,7 +152,7 @@ class ContinuumRobot:
     # --- kinematics -----------------------------------------------------------------
     def section_tips(self, q: np.ndarray) -> np.ndarray:
         """Tip positions O_i of all sections in frame 0, (..., N, 3) m."""
-        return kin.section_tips(q, self._L)
+        return kin.section_tips(q, self._L, self.coordinates)
 
     def tip(self, q: np.ndarray) -> np.ndarray:
         """End-effector (last section tip) position, (..., 3) m."""
@@ -98,7 +160,7 @@ class ContinuumRobot:
 
     def backbone(self, q: np.ndarray, n: int = 50) -> np.ndarray:
         """Backbone points from base to tip, (..., N·n + 1, 3) m; joints appear once."""
-        return kin.backbone_points(q, self._L, n)
+        return kin.backbone_points(q, self._L, n, self.coordinates)
 
     def points(self, q: np.ndarray, section, s) -> np.ndarray:
         """Backbone points at arc lengths ``s`` (m) of sections ``section`` (0-based),
@@ -112,7 +174,8 @@ class ContinuumRobot:
         L = self._L[sec]
         if np.any(~np.isfinite(arc) | (arc < 0) | (arc > L * (1 + 1e-12))):
             raise ValueError(f"s = {arc.tolist()} m is invalid: allowed range is [0, l_i]")
-        x, _, _ = kin.point_jacobians(q, self._L, sec.copy(), arc.copy(), jacobian=False)
+        x, _, _ = kin.point_jacobians(q, self._L, sec.copy(), arc.copy(), jacobian=False,
+                                       coordinates=self.coordinates)
         return x
 
     def disk_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -122,21 +185,29 @@ class ContinuumRobot:
             sec += [i] * s.n_disks
             arc += list(s.disk_positions)
         sec_a, arc_a = np.asarray(sec, np.int64), np.asarray(arc, np.float64)
-        x, _, _ = kin.point_jacobians(q, self._L, sec_a, arc_a, jacobian=False)
-        return x, kin.backbone_frames(q, self._L, sec_a, arc_a)
+        x, _, _ = kin.point_jacobians(q, self._L, sec_a, arc_a, jacobian=False,
+                                       coordinates=self.coordinates)
+        return x, kin.backbone_frames(q, self._L, sec_a, arc_a, self.coordinates)
 
     def cable_lengths(self, q: np.ndarray) -> np.ndarray:
         """Cable lengths of eq. 18, (..., N, C) m (C = 3 for the paper).
 
-        ``l_ij = l_i − α_i θ_i cos(offset_j − Σ_{k≤i} φ_k)`` with offsets (0, 120°, −120°).
+        ``l_ij = l_i − α_i θ_i cos(offset_j − Σ_{k≤i} φ_k)`` with offsets (0, 120°, −120°);
+        in curvature coordinates the same length is linear,
+        ``l_ij = l_i − α_i (κx cos offset_j + κy sin offset_j)``.
         """
         Q, shape = kin.as_batch(q, self.n_q)
-        th = Q[:, 0::2]
-        Phi = np.cumsum(Q[:, 1::2], axis=1)
         A = self.arrays
-        out = A.length[None, :, None] - A.cab_alpha[None, :, None] * th[..., None] * np.cos(
-            A.cab_off[None] - Phi[..., None]
-        )
+        if A.coords == 1:
+            proj = (Q[:, 0::2, None] * np.cos(A.cab_off)[None]
+                    + Q[:, 1::2, None] * np.sin(A.cab_off)[None])
+            out = A.length[None, :, None] - A.cab_alpha[None, :, None] * proj
+        else:
+            th = Q[:, 0::2]
+            Phi = np.cumsum(np.fmod(Q[:, 1::2], kin.TWO_PI), axis=1)
+            out = A.length[None, :, None] - A.cab_alpha[None, :, None] * th[..., None] * np.cos(
+                A.cab_off[None] - Phi[..., None]
+            )
         if np.any(A.cab_m == 0):
             out = np.where(A.cab_m[None] == 0, np.nan, out)
         return out.reshape(shape + out.shape[1:])
@@ -144,13 +215,16 @@ class ContinuumRobot:
     def inverse_kinematics(self, tips: np.ndarray, *, tol: float = 1e-9) -> np.ndarray:
         """Geometric IK from the section tips (eq. 7–9): (..., N, 3) m → (..., 2N) rad.
 
-        Returns θ_i ∈ [0, 2π), φ_i ∈ (−π, π]. Raises ValueError when a tip does not lie
-        on a PCC arc of its section's length (reconstruction error above ``tol`` m).
+        Returns θ_i ∈ [0, 2π), φ_i ∈ (−π, π] (in curvature coordinates, the κ of those
+        angles). Raises ValueError when a tip does not lie on a PCC arc of its section's
+        length (reconstruction error above ``tol`` m).
         """
         O = np.asarray(tips, dtype=np.float64)
         if O.ndim < 2 or O.shape[-2:] != (self.n_sections, 3):
             raise ValueError(f"tips has shape {O.shape}: expected (..., {self.n_sections}, 3)")
         q = kin.inverse_kinematics(O)
+        if self.arrays.coords == 1:
+            q = kin.to_curvature(q)
         err = np.linalg.norm(self.section_tips(q) - O, axis=-1)
         if np.any(err > tol):
             idx = np.unravel_index(int(np.argmax(err)), err.shape)
@@ -164,32 +238,37 @@ class ContinuumRobot:
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian of the stacked section tips, (..., 3N, 2N) m/rad (eq. 11)."""
         N = self.n_sections
-        _, J, _ = kin.point_jacobians(q, self._L, np.arange(N), self._L)
+        _, J, _ = kin.point_jacobians(q, self._L, np.arange(N), self._L,
+                                      coordinates=self.coordinates)
         return J.reshape(J.shape[:-3] + (3 * N, self.n_q))
 
     def tip_jacobian(self, q: np.ndarray) -> np.ndarray:
         """Jacobian of the end tip, (..., 3, 2N) m/rad."""
         N = self.n_sections
-        _, J, _ = kin.point_jacobians(q, self._L, np.array([N - 1]), self._L[-1:])
+        _, J, _ = kin.point_jacobians(q, self._L, np.array([N - 1]), self._L[-1:],
+                                      coordinates=self.coordinates)
         return J[..., 0, :, :]
 
     def jacobian_dot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """J̇q̇ of the stacked section tips, (..., 3N) m/s² (eq. 13)."""
         N = self.n_sections
-        _, _, a = kin.point_jacobians(q, self._L, np.arange(N), self._L, qd)
+        _, _, a = kin.point_jacobians(q, self._L, np.arange(N), self._L, qd,
+                                      coordinates=self.coordinates)
         return a.reshape(a.shape[:-2] + (3 * N,))
 
     def tip_jacobian_dot_qd(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """J̇q̇ of the end tip, (..., 3) m/s²."""
         N = self.n_sections
-        _, _, a = kin.point_jacobians(q, self._L, np.array([N - 1]), self._L[-1:], qd)
+        _, _, a = kin.point_jacobians(q, self._L, np.array([N - 1]), self._L[-1:], qd,
+                                      coordinates=self.coordinates)
         return a[..., 0, :]
 
     # --- dynamics -------------------------------------------------------------------
     def _terms(self, q, qd=None, want_C=False):
         Q, shape = kin.as_batch(q, self.n_q)
+        A = self._arrays_for(Q) if (want_C or self._quadrature) else self.arrays
         QD = np.zeros_like(Q) if qd is None else self._like(qd, shape + (self.n_q,), "qd")
-        M, h, G, C, pe = batch_terms(Q, QD, self.arrays, want_C)
+        M, h, G, C, pe = batch_terms(Q, QD, A, want_C)
         return shape, M, h, G, C, pe
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
@@ -198,7 +277,10 @@ class ContinuumRobot:
         return M.reshape(shape + M.shape[1:])
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Christoffel-form Coriolis matrix V(q, q̇), (..., 2N, 2N); Ṁ − 2V is skew."""
+        """Christoffel-form Coriolis matrix V(q, q̇), (..., 2N, 2N); Ṁ − 2V is skew.
+
+        Evaluated at Gauss–Legendre nodes, as many as |θ_i| needs (see the class notes);
+        ValueError for |θ_i| > 8π."""
         shape, _, _, _, C, _ = self._terms(q, qd, want_C=True)
         return C.reshape(shape + C.shape[1:])
 
@@ -213,10 +295,13 @@ class ContinuumRobot:
         return G.reshape(shape + G.shape[1:])
 
     def elastic(self, q: np.ndarray) -> np.ndarray:
-        """Elastic part of G (eq. 24), (..., 2N) N·m."""
+        """Elastic part of G (eq. 24), (..., 2N) N·m (k_i θ_i, or k_i κ_i in curvature
+        coordinates)."""
         Q, shape = kin.as_batch(q, self.n_q)
         out = np.zeros_like(Q)
         out[:, 0::2] = self.arrays.stiffness * Q[:, 0::2]
+        if self.arrays.coords == 1:
+            out[:, 1::2] = self.arrays.stiffness * Q[:, 1::2]
         return out.reshape(shape + (self.n_q,))
 
     def damping_torque(self, qd: np.ndarray) -> np.ndarray:
@@ -233,15 +318,16 @@ class ContinuumRobot:
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
         Q, shape = kin.as_batch(q, self.n_q)
+        A = self._arrays_for(Q) if self._quadrature else self.arrays
         full = shape + (self.n_q,)
         QD = self._like(qd, full, "qd")
         TAU = self._like(tau, full, "tau")
         if Q.shape[0] >= PARALLEL_MIN_BATCH and numba.get_num_threads() > 1:
-            out, bad = batch_forward_parallel(Q, QD, TAU, self.arrays, numba.get_num_threads())
+            out, bad = batch_forward_parallel(Q, QD, TAU, A, numba.get_num_threads())
             if bad >= 0:
                 raise ValueError(f"mass matrix is not positive definite at batch index {bad}")
             return out.reshape(full)
-        return batch_forward(Q, QD, TAU, self.arrays).reshape(full)
+        return batch_forward(Q, QD, TAU, A).reshape(full)
 
     def inverse_dynamics(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
         """τ = M q̈ + V q̇ + G + D q̇, (..., 2N) N·m."""

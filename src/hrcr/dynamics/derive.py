@@ -2,7 +2,9 @@
 
 Everything the model needs from one section is derived here, once, with SymPy
 (as the paper derived its model with MATLAB's symbolic toolbox), and printed as plain
-Python into :mod:`hrcr.dynamics._generated`:
+Python into two modules: the geometry that kinematics and dynamics share,
+:mod:`hrcr._kernels` (points, frames, cables, in both coordinate systems), and the
+dynamics' section moments, :mod:`hrcr.dynamics._generated`:
 
 * ``point``: position of the backbone point at arc length ``s`` in the section's base
   frame (eq. 5), ``p = s·[cosφ·F(x), sinφ·F(x), G(x)]`` with ``x = s·θ/l``,
@@ -13,11 +15,17 @@ Python into :mod:`hrcr.dynamics._generated`:
 * ``cable``: cable (secondary backbone) length of eq. 18,
   ``l_c = l − α·θ·cos(offset − Φ)`` with ``Φ = Σ_k≤i φ_k``, and its partials in (θ, Φ);
 * the Taylor series of F, G and their first two derivatives, used near ``x = 0`` where
-  the closed forms cancel (the straight configuration θ = 0 is exact, see ERRATA).
+  the closed forms cancel (the straight configuration θ = 0 is exact, see ERRATA);
+* the same point and frame in curvature coordinates κ = θ(cos Φ, sin Φ) of the untwisted
+  (Webster–Jones) chain (:func:`point_kernel_k`, :func:`frame_kernel_k`), smooth at κ = 0;
+* ``section_moments``: per-section sums over mass points from their moments (fast model).
+
+Every output array's layout is emitted as named offsets (``PT_DP``, ``FR_W``,
+``MO_DD``, …) so that hand-written code never indexes a kernel's output by a bare number.
 
 The sections are composed numerically (:mod:`hrcr.dynamics.model`): positions are never
-differentiated by hand. Regenerate with ``python -m hrcr.dynamics.derive``; the test
-suite fails when ``_generated.py`` is stale.
+differentiated by hand. Regenerate both with ``python -m hrcr.dynamics.derive``; the
+test suite fails when either is stale.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
 GENERATED = Path(__file__).with_name("_generated.py")
+KERNELS = Path(__file__).resolve().parents[1] / "_kernels.py"
 SERIES_ORDER = 18  # terms up to x**17; |x| < SERIES_RADIUS keeps truncation < 1e-19
 SERIES_RADIUS = 0.5
 
@@ -105,6 +114,84 @@ def cable_kernel() -> tuple[sp.Expr, list[sp.Expr], list[sp.Expr]]:
     grad = [sp.diff(lc, a) for a in v]
     hess = [sp.diff(lc, a, b) for a in v for b in v]
     return lc, grad, hess
+
+
+# --- curvature coordinates: the untwisted chain in κ = θ(cos Φ, sin Φ) ------------------
+
+_kx, _ky = sp.symbols("kx ky", real=True)
+_w = sp.Symbol("w", real=True)
+#: helpers of w = x², x = sθ/l: F̃ = (1 − cos x)/x², G = sin x/x, H̃ = (x − sin x)/x³ and
+#: their derivatives with respect to w (all even in x, so smooth in κ)
+W_HELPERS = ("FW0", "FW1", "FW2", "GW0", "GW1", "GW2", "HW0", "HW1")
+W_SERIES_RADIUS = 4.0  # w below which the helpers use their Taylor series (|x| < 2)
+W_SERIES_ORDER = 16  # terms in w: truncation < 1e-20 at w = 4
+_WSYM = {name: sp.Symbol(name, real=True) for name in W_HELPERS}
+
+
+def w_helper_forms() -> dict[str, tuple[sp.Expr, list[sp.Rational]]]:
+    """Closed form (in x = √w) and Taylor coefficients (ascending powers of w) of each
+    helper of :data:`W_HELPERS`."""
+    x = sp.Symbol("x", positive=True)
+    base = {"FW": (1 - sp.cos(x)) / x**2, "GW": sp.sin(x) / x, "HW": (x - sp.sin(x)) / x**3}
+    out = {}
+    for name in W_HELPERS:
+        expr = base[name[:2]]
+        ser = sp.series(expr, x, 0, 2 * W_SERIES_ORDER + 6).removeO()
+        poly = sp.Poly(sp.expand(ser), x)
+        coeffs = [poly.coeff_monomial(x ** (2 * k)) for k in range(W_SERIES_ORDER + 2)]
+        for _ in range(int(name[2])):
+            expr = sp.simplify(sp.diff(expr, x) / (2 * x))
+            coeffs = [k * coeffs[k] for k in range(1, len(coeffs))]
+        out[name] = (expr.subs(x, sp.Symbol("x")), coeffs[:W_SERIES_ORDER])
+    return out
+
+
+def _d_kappa(expr: sp.Expr, k: sp.Symbol, dw: sp.Expr) -> sp.Expr:
+    """∂/∂k of an expression in (kx, ky) and the w-helpers, where ∂w/∂k = ``dw``."""
+    out = sp.diff(expr, k)
+    for name in W_HELPERS:
+        nxt = name[:2] + str(int(name[2]) + 1)
+        d = sp.diff(expr, _WSYM[name])
+        if d != 0:
+            if nxt not in _WSYM:
+                raise ValueError(f"derivative of {name} is not a helper")
+            out += d * _WSYM[nxt] * dw
+    return sp.expand(out)
+
+
+def point_kernel_k() -> tuple[list[sp.Expr], list[sp.Expr], list[sp.Expr]]:
+    """Backbone point in curvature coordinates, in the section's untwisted base frame:
+    ``p = [kx·(s²/l)F̃(w), ky·(s²/l)F̃(w), s·G(w)]``, w = (s/l)²(kx² + ky²) — eq. 5 with
+    κ = θ(cos Φ, sin Φ) — with first (3×2) and second (3×2×2) partials in (kx, ky)."""
+    c = _s**2 / _l
+    p = [_kx * c * _WSYM["FW0"], _ky * c * _WSYM["FW0"], _s * _WSYM["GW0"]]
+    ks = (_kx, _ky)
+    dws = [2 * (_s / _l) ** 2 * k for k in ks]
+    dp = [[_d_kappa(p[a], ks[j], dws[j]) for j in range(2)] for a in range(3)]
+    ddp = [[[_d_kappa(dp[a][j], ks[m], dws[m]) for m in range(2)] for j in range(2)]
+           for a in range(3)]
+    return p, sp.flatten(dp), sp.flatten(ddp)
+
+
+def _hat(v) -> sp.Matrix:
+    return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def frame_kernel_k() -> tuple[list[sp.Expr], list[sp.Expr], list[sp.Expr]]:
+    """Tip rotation of the untwisted section, Rz(Φ)Ry(θ)Rz(−Φ) = exp([r×]) with rotation
+    vector r = (−ky, kx, 0) (Rodrigues: I + G[r×] + F̃[r×]², w = θ²); its angular-velocity
+    Jacobian ω = J_l(r)ṙ, J_l = I + F̃[r×] + H̃[r×]² (3×2), and the partials (3×2×2)."""
+    r = sp.Matrix([-_ky, _kx, 0])
+    K = _hat(r)
+    R = sp.eye(3) + _WSYM["GW0"] * K + _WSYM["FW0"] * K * K
+    Jl = sp.eye(3) + _WSYM["FW0"] * K + _WSYM["HW0"] * K * K
+    cols = [Jl * sp.Matrix([0, 1, 0]), Jl * sp.Matrix([-1, 0, 0])]
+    ks = (_kx, _ky)
+    dws = [2 * k for k in ks]
+    om = [[sp.expand(cols[j][a]) for j in range(2)] for a in range(3)]
+    dom = [[[_d_kappa(om[a][j], ks[m], dws[m]) for m in range(2)] for j in range(2)]
+           for a in range(3)]
+    return [sp.expand(e) for e in R], sp.flatten(om), sp.flatten(dom)
 
 
 # --- section moments: the per-section kernel in the bending-plane frame -------------------
@@ -290,11 +377,70 @@ def _horner(coeffs: list, var: str, var2: str) -> str:
     return text + ("" if k0 == 0 else (f" * {var}" if k0 == 1 else f" * {var}**{k0}"))
 
 
-def generate() -> str:
-    """Return the text of ``_generated.py``."""
+#: output layouts: (constant, length, meaning) in order; generate() emits the offsets
+POINT_LAYOUT = (("PT_P", 3, "p (m)"), ("PT_DP", 6, "∂p/∂q_j, (axis, j)"),
+                ("PT_DDP", 12, "∂²p/∂q_j∂q_k, (axis, j, k)"))
+FRAME_LAYOUT = (("FR_R", 9, "R, row-major"), ("FR_W", 6, "ω_j = vee(∂_jR Rᵀ), (axis, j)"),
+                ("FR_DW", 12, "∂ω_j/∂q_k, (axis, j, k)"))
+CABLE_LAYOUT = (("CB_L", 1, "l_c (m)"), ("CB_GRAD", 2, "∂l_c/∂(θ, Φ)"),
+                ("CB_HESS", 4, "∂²l_c, (θ, Φ)×(θ, Φ)"))
+MOMENT_LAYOUT = (("MO_P", 3, "Σ p"), ("MO_PP", 6, "Σ ppᵀ, upper triangle row by row"),
+                 ("MO_D", 6, "Σ d_j, (j, axis)"), ("MO_PXD", 6, "Σ p × d_j, (j, axis)"),
+                 ("MO_DD", 3, "Σ d_j·d_k: θθ, θφ, φφ"), ("MO_B", 3, "Σ b"),
+                 ("MO_PXB", 3, "Σ p × b"), ("MO_DB", 2, "Σ d_j·b"),
+                 ("MO_GP", 3, "Σ m_g p"), ("MO_GD", 2, "Σ m_g d_j·g"),
+                 ("MO_GPG", 1, "Σ m_g p·g"))
+INTEGRAL_LAYOUT = (("BI_FIRST", 6, "∫ φ_i dσ"), ("BI_SECOND", 21, "∫ φ_i φ_j dσ, i ≤ j"))
+K_LAYOUT = (("K_MASS", 1, "mass (kg)"), ("K_FIRST", 6, "Σ m f_i"),
+            ("K_SECOND", 21, "Σ m f_i f_j, i ≤ j"))
+
+
+def _layout_lines(prefix: str, layout) -> list[str]:
+    lines = [f"# layout of {prefix}"]
+    k = 0
+    for name, size, what in layout:
+        lines.append(f"{name} = {k}  # {size}: {what}")
+        k += size
+    size_name = layout[0][0].split("_")[0] + "_SIZE"
+    lines += [f"{size_name} = {k}", ""]
+    return lines
+
+
+def _w_helper_function(printer) -> list[str]:
+    forms = w_helper_forms()
+    series, closed = [], []
+    sx, cx, xs = sp.symbols("sx cx x")
+    for name in W_HELPERS:
+        expr, coeffs = forms[name]
+        padded = [c for k in range(len(coeffs)) for c in (coeffs[k], 0)]
+        series.append(f"        {name} = {_horner(padded, 'w', 'w')}")
+        cf = expr.subs({sp.sin(xs): sx, sp.cos(xs): cx})
+        closed.append(f"        {name} = {printer.doprint(cf)}")
+    return [
+        "@njit(cache=True, inline='always')",
+        "def fgh_w(w):",
+        '    """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): F̃ = (1 − cos x)/x²,',
+        "    G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < W_SERIES_RADIUS.\"\"\"",
+        "    if w < W_SERIES_RADIUS:",
+        *series,
+        "    else:",
+        "        x = sqrt(w)",
+        "        sx = sin(x)",
+        "        cx = cos(x)",
+        *closed,
+        f"    return {', '.join(W_HELPERS)}",
+        "",
+        "",
+    ]
+
+
+def generate_kernels() -> str:
+    """Return the text of ``hrcr/_kernels.py`` (the shared PCC geometry)."""
     p, dp, ddp = point_kernel()
     R, om, dom = frame_kernel()
     lc, lgrad, lhess = cable_kernel()
+    pk, dpk, ddpk = point_kernel_k()
+    Rk, omk, domk = frame_kernel_k()
     coeffs = series_coefficients()
     closed = closed_forms()
     printer = PythonCodePrinter({"standard": "python3"})
@@ -302,8 +448,10 @@ def generate() -> str:
     head = [
         '"""Per-section PCC kernels generated by ``python -m hrcr.dynamics.derive``.',
         "",
-        "Do not edit: regenerate. Shapes are flattened row-major: dp[3*2] is (axis, q_j),",
-        "ddp[3*2*2] is (axis, q_j, q_k) with q = (θ, φ) of one section.",
+        "The geometry that kinematics and dynamics share, in the paper's angles q = (θ, φ)",
+        "of one section (twisted frames, eq. 3–5) and in curvature coordinates",
+        "κ = (kx, ky) = θ(cos Φ, sin Φ) of the untwisted chain. Do not edit: regenerate.",
+        "Outputs are flattened row-major; their layouts are the named offsets below.",
         '"""',
         "",
         "# ruff: noqa",
@@ -312,7 +460,11 @@ def generate() -> str:
         "from numba import njit",
         "",
         f"SERIES_RADIUS = {SERIES_RADIUS!r}",
-        f"MOMENT_RADIUS = {MOMENT_RADIUS!r}",
+        f"W_SERIES_RADIUS = {W_SERIES_RADIUS!r}",
+        "",
+        *_layout_lines("section_point / section_point_k", POINT_LAYOUT),
+        *_layout_lines("section_frame / section_frame_k", FRAME_LAYOUT),
+        *_layout_lines("cable_length", CABLE_LAYOUT),
         "",
     ]
     body = []
@@ -353,6 +505,7 @@ def generate() -> str:
         "",
         "",
     ]
+    body += _w_helper_function(printer)
     pre_point = ["x = s * theta / l", "F0, F1, F2, G0, G1, G2 = fg_all(x)"]
     ren = {sp.Symbol(f"{n}{o}"): sp.Symbol(f"{n.upper()}{o}") for n in "fg" for o in range(3)}
     body.append(
@@ -386,9 +539,57 @@ def generate() -> str:
         )
     )
     body.append("")
-    body.append(_emit_backbone_integrals(printer))
+    helpers = ", ".join(W_HELPERS)
+    body.append(
+        _emit_function(
+            "section_point_k",
+            ["kx", "ky", "s", "l", "out"],
+            [("out", [*pk, *dpk, *ddpk])],
+            ["w = (s / l) ** 2 * (kx * kx + ky * ky)", f"{helpers} = fgh_w(w)"],
+            "Point at arc length s (m) of a section of length l (m) with bending vector "
+            "κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ.",
+        )
+    )
     body.append("")
+    body.append(
+        _emit_function(
+            "section_frame_k",
+            ["kx", "ky", "out"],
+            [("out", [*Rk, *omk, *domk])],
+            ["w = kx * kx + ky * ky", f"{helpers} = fgh_w(w)"],
+            "Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector "
+            "κ (rad); layout of section_frame with q = κ.",
+        )
+    )
+    return "\n".join(head + body).rstrip() + "\n"
+
+
+def generate() -> str:
+    """Return the text of ``dynamics/_generated.py`` (the fast model's section moments)."""
+    printer = PythonCodePrinter({"standard": "python3"})
+    head = [
+        '"""Section-moment kernels of the fast model, generated by',
+        "``python -m hrcr.dynamics.derive``. Do not edit: regenerate. The geometry kernels",
+        "(points, frames, cables) are in :mod:`hrcr._kernels`.",
+        '"""',
+        "",
+        "# ruff: noqa",
+        "from math import cos, sin, sqrt",
+        "",
+        "from numba import njit",
+        "",
+        f"MOMENT_RADIUS = {MOMENT_RADIUS!r}",
+        "",
+        *_layout_lines("backbone_integrals", INTEGRAL_LAYOUT),
+        *_layout_lines("the moments K of section_moments (Kg: mass and first moments)",
+                       K_LAYOUT),
+        *_layout_lines("section_moments", MOMENT_LAYOUT),
+        "",
+    ]
+    body = [_emit_backbone_integrals(printer), ""]
     margs, mexprs = moment_kernel()
+    if len(mexprs) != sum(n for _, n, _ in MOMENT_LAYOUT):
+        raise ValueError("MOMENT_LAYOUT does not match moment_kernel()")
     K = sp.symbols("K0:28")
     Kg = sp.symbols("Kg0:7")
     ren = {**{k: sp.Symbol(f"K[{i}]") for i, k in enumerate(K)},
@@ -400,10 +601,15 @@ def generate() -> str:
             [("out", [e.xreplace(ren) for e in mexprs])],
             [],
             "Sums over a section's mass points from its moments K (bending-plane frame); "
-            "see hrcr.dynamics.derive.moment_kernel for the layout of out.",
+            "layout MO_* above, see hrcr.dynamics.derive.moment_kernel.",
         )
     )
     return "\n".join(head + body).rstrip() + "\n"
+
+
+def generate_all() -> dict[Path, str]:
+    """Every generated file and its text."""
+    return {KERNELS: generate_kernels(), GENERATED: generate()}
 
 
 def _emit_backbone_integrals(printer) -> str:
@@ -433,7 +639,8 @@ def _emit_backbone_integrals(printer) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Regenerate ``_generated.py`` (or check it with ``--check``).
+    """Regenerate ``hrcr/_kernels.py`` and ``hrcr/dynamics/_generated.py`` (or check them
+    with ``--check``).
 
     SymPy's output order depends on Python's hash seed, so the generator always runs
     with ``PYTHONHASHSEED=0`` (re-executing itself if needed): the text is reproducible.
@@ -447,14 +654,16 @@ def main(argv: list[str] | None = None) -> int:
         cmd = [sys.executable, "-m", "hrcr.dynamics.derive", *argv]
         return subprocess.run(cmd, env=env, check=False).returncode
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--check", action="store_true", help="exit 1 if the file is stale")
+    ap.add_argument("--check", action="store_true", help="exit 1 if a file is stale")
     args = ap.parse_args(argv)
-    text = generate()
+    texts = generate_all()
     if args.check:
-        return 0 if GENERATED.read_text() == text else 1
-    tmp = GENERATED.with_suffix(".tmp")
-    tmp.write_text(text)
-    tmp.replace(GENERATED)
+        stale = [p for p, t in texts.items() if not p.exists() or p.read_text() != t]
+        return 1 if stale else 0
+    for path, text in texts.items():
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)
     return 0
 
 

@@ -7,7 +7,15 @@ whose position depends on q:
   ρ_P A_P + n_c ρ_S A_S at Gauss–Legendre nodes of each section;
 * disks (eq. 20): point masses m_D at s = k·h;
 * cables part 2 (eq. 19): each cable length l_ij(q) of eq. 18 with mass m_S = ρ_S A_S l_i;
-* the rotational terms of eq. 14 and 20 as printed, a constant diagonal.
+* the rotational terms of eq. 14 and 20 as printed, a constant diagonal
+  (``rotational_ke="paper"``), or the exact rotational kinetic energy of every
+  cross-section and disk (``rotational_ke="exact"``, see :func:`_rotation_exact`).
+
+Coordinates: the paper's angles q = [θ1, φ1, …] or curvature coordinates
+q = [κ1, …] (``ModelArrays.coords``; :mod:`hrcr.kinematics`). The fast evaluator serves
+angles with the paper's rotational terms; every other combination is evaluated point by
+point (:func:`eval_model_ws`), which :func:`eval_fast_ws` calls itself, so the compiled
+closed loop runs any robot unchanged.
 
 For a mass point with position x(q) the Lagrangian gives M = m JᵀJ and the Christoffel
 Coriolis matrix C = m JᵀJ̇ (so Ṁ − 2C = m(J̇ᵀJ − JᵀJ̇) is skew), with J = ∂x/∂q and J̇
@@ -32,18 +40,63 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from ..kinematics import chain, chain_buffers, point
-from ..params import RobotParams
-from ._generated import (
-    backbone_integrals,
+from .._kernels import (
+    CB_GRAD,
+    CB_HESS,
+    CB_SIZE,
+    FR_DW,
+    FR_R,
+    FR_SIZE,
+    FR_W,
+    PT_DDP,
+    PT_DP,
+    PT_P,
+    PT_SIZE,
     cable_length,
     fg_all,
     section_frame,
-    section_moments,
     section_point,
 )
+from ..kinematics import (
+    chain,
+    chain_buffers,
+    coordinates_code,
+    frame_point,
+    point,
+    reduce_angle,
+)
+from ..params import RobotParams
+from ._generated import (
+    BI_FIRST,
+    BI_SECOND,
+    BI_SIZE,
+    K_FIRST,
+    K_MASS,
+    K_SECOND,
+    K_SIZE,
+    MO_B,
+    MO_D,
+    MO_DB,
+    MO_DD,
+    MO_GD,
+    MO_GP,
+    MO_GPG,
+    MO_P,
+    MO_PP,
+    MO_PXB,
+    MO_PXD,
+    MO_SIZE,
+    backbone_integrals,
+    section_moments,
+)
 
-__all__ = ["ModelArrays", "pack"]
+__all__ = ["WS_CHOLESKY", "ModelArrays", "pack"]
+
+#: index of the (n, n) Cholesky work array in :func:`make_fast_workspace`'s tuple
+WS_CHOLESKY = 12
+#: axial / diametral moment of inertia of a disk and of a cross-section (thin disk,
+#: solid round section: polar moment 2I)
+AXIAL_RATIO = 2.0
 
 
 class ModelArrays(NamedTuple):
@@ -65,6 +118,11 @@ class ModelArrays(NamedTuple):
     line_m, line_mg : (N,) kg/m — inertial and gravitational line density of the backbone
         with its cables (integrated exactly by the fast evaluator)
     disk_s, disk_m : (N, D) m, kg — disk positions and masses (0 for padding)
+    coords : int — 0: q = [θ1, φ1, …] (angles), 1: q = [κ1, …] (curvature), rad.
+    rot_exact : int — 1: exact rotational kinetic energy (``pts_ib``, ``pts_ia``),
+        0: the paper's constant terms (``rot_diag``).
+    pts_ib, pts_ia : (N, P) kg·m² — diametral and axial moments of inertia of each mass
+        point's cross-section slice or disk (0 unless ``rot_exact``).
     """
 
     length: np.ndarray
@@ -82,10 +140,34 @@ class ModelArrays(NamedTuple):
     line_mg: np.ndarray
     disk_s: np.ndarray
     disk_m: np.ndarray
+    coords: int = 0
+    rot_exact: int = 0
+    pts_ib: np.ndarray = np.zeros((1, 1))
+    pts_ia: np.ndarray = np.zeros((1, 1))
 
 
-def pack(params: RobotParams) -> ModelArrays:
-    """Turn :class:`~hrcr.params.RobotParams` into :class:`ModelArrays`."""
+def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
+    """Turn :class:`~hrcr.params.RobotParams` into :class:`ModelArrays`.
+
+    ``coordinates``: "angles" or "curvature". The paper's rotational terms
+    (``params.rotational_ke == "paper"``) are constants on the diagonal in the angles
+    θ, φ; in curvature coordinates they would be singular at κ = 0, so that combination
+    raises ValueError.
+
+    The exact rotational energy (``rotational_ke="exact"``) is ½ ωᵀ I ω of every
+    cross-section (line density ρI = ρ_P I_P + n_c ρ_S I_S about a diameter, twice that
+    about the tangent: a solid round section, the cables lying on the backbone as in
+    eq. 14's "½ → 3/2") and of every disk, with Table 3's single I_D taken as the disk's
+    diametral moment (as in eq. 20's bending term) and 2·I_D about its axis (a thin
+    disk), with ω from RᵀṘ of the untwisted (torsion-free) frames.
+    """
+    code = coordinates_code(coordinates)
+    exact = getattr(params, "rotational_ke", "paper") == "exact"
+    if code == 1 and not exact:
+        raise ValueError(
+            'coordinates="curvature" needs rotational_ke="exact": the paper\'s rotational '
+            "terms ½I(φ̇²) are singular at κ = 0 (set RobotParams.rotational_ke)"
+        )
     N = params.n_sections
     nq = params.quadrature_nodes
     xi, wi = np.polynomial.legendre.leggauss(nq)
@@ -102,6 +184,8 @@ def pack(params: RobotParams) -> ModelArrays:
     line_mg = np.zeros(N)
     disk_s = np.zeros((N, max(nd, 1)))
     disk_m = np.zeros((N, max(nd, 1)))
+    pts_ib = np.zeros((N, P))
+    pts_ia = np.zeros((N, P))
     for i, sec in enumerate(params.sections):
         L = sec.length
         line = sec.backbone.line_density + sec.n_cables * sec.cable.line_density
@@ -123,8 +207,13 @@ def pack(params: RobotParams) -> ModelArrays:
         rho_i = sec.backbone.density * sec.backbone.second_moment + (
             sec.n_cables * sec.cable.density * sec.cable.second_moment
         )
-        rot[2 * i] = rho_i * L / 3.0 + sec.disk_inertia * float(np.sum((disks / L) ** 2))
-        rot[2 * i + 1] = rho_i * L + sec.disk_inertia * sec.n_disks
+        if exact:
+            pts_ib[i, :nq] = 0.5 * L * wi * rho_i
+            pts_ib[i, nq : nq + sec.n_disks] = sec.disk_inertia
+            pts_ia[i] = AXIAL_RATIO * pts_ib[i]
+        else:
+            rot[2 * i] = rho_i * L / 3.0 + sec.disk_inertia * float(np.sum((disks / L) ** 2))
+            rot[2 * i + 1] = rho_i * L + sec.disk_inertia * sec.n_disks
         cab_off[i, : sec.n_cables] = sec.cable_offsets
         cab_m[i, : sec.n_cables] = sec.cable.line_density * L
     return ModelArrays(
@@ -143,6 +232,10 @@ def pack(params: RobotParams) -> ModelArrays:
         line_mg=line_mg,
         disk_s=disk_s,
         disk_m=disk_m,
+        coords=code,
+        rot_exact=int(exact),
+        pts_ib=pts_ib,
+        pts_ia=pts_ia,
     )
 
 
@@ -172,9 +265,78 @@ def make_workspace(n):
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
     return (
         Rp, Pp, Om, Vp, u, w, ud, wd,
-        np.zeros((3, n)), np.zeros((3, n)), np.empty(3), np.empty(21),
-        np.zeros((1, n)), np.zeros((1, n)), np.empty(7), np.empty((n, n)),
+        np.zeros((3, n)), np.zeros((3, n)), np.empty(3), np.empty(max(PT_SIZE, FR_SIZE)),
+        np.zeros((3, n)), np.zeros((3, n)), np.empty(CB_SIZE), np.empty((n, n)),
+        np.empty((3, 3)),
     )
+
+
+@njit(cache=True)
+def _rotation_exact(q, qd, i, ib, ia, R, Jw, Jwd, M, h, C, want_C, coords):
+    """Exact rotational kinetic energy ½ ωᵀ I_w ω of one cross-section slice or disk of
+    section i, I_w = ib·𝟙 + (ia − ib) t tᵀ (t the tangent, R's third column).
+
+    ``Jw``, ``Jwd`` (3, n) are the angular-velocity Jacobian of the frame at the point and
+    its rate (:func:`hrcr.kinematics.frame_point`). In angles that frame is the paper's
+    twisted one, ω_twisted = ω + t Φ̇_i, so the columns of φ_1…φ_i lose t (and J̇ loses
+    ṫ = ω_twisted × t): ω is the untwisted, torsion-free angular velocity in both
+    coordinate systems. Adds M += Jᵀ I_w J, h = C q̇ and, if ``want_C``, the Christoffel
+    form C += Jᵀ I_w J̇ + Jᵀ [ω×] I_w J (whose Ṁ − 2C is skew).
+    """
+    ncols = 2 * (i + 1)
+    t0 = R[0, 2]
+    t1 = R[1, 2]
+    t2 = R[2, 2]
+    if coords == 0:
+        w0 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        for c in range(ncols):
+            w0 += Jw[0, c] * qd[c]
+            w1 += Jw[1, c] * qd[c]
+            w2 += Jw[2, c] * qd[c]
+        td0 = w1 * t2 - w2 * t1
+        td1 = w2 * t0 - w0 * t2
+        td2 = w0 * t1 - w1 * t0
+        for k in range(i + 1):
+            c = 2 * k + 1
+            Jw[0, c] -= t0
+            Jw[1, c] -= t1
+            Jw[2, c] -= t2
+            Jwd[0, c] -= td0
+            Jwd[1, c] -= td1
+            Jwd[2, c] -= td2
+    # isotropic part ib·𝟙: M += ib JᵀJ, h += ib Jᵀ J̇ q̇, C += ib Jᵀ J̇
+    _accumulate(ib, Jw, Jwd, qd, M, h, C, want_C, 3, ncols)
+    dI = ia - ib
+    if dI == 0.0:
+        return
+    # axial part dI t tᵀ with rows a = tᵀJ, c = tᵀJ̇, b = (ω×t)ᵀJ
+    w0 = 0.0
+    w1 = 0.0
+    w2 = 0.0
+    for c in range(ncols):
+        w0 += Jw[0, c] * qd[c]
+        w1 += Jw[1, c] * qd[c]
+        w2 += Jw[2, c] * qd[c]
+    x0 = w1 * t2 - w2 * t1
+    x1 = w2 * t0 - w0 * t2
+    x2 = w0 * t1 - w1 * t0
+    tw = t0 * w0 + t1 * w1 + t2 * w2
+    cq = 0.0
+    for c in range(ncols):
+        cq += (t0 * Jwd[0, c] + t1 * Jwd[1, c] + t2 * Jwd[2, c]) * qd[c]
+    for r in range(ncols):
+        ar = t0 * Jw[0, r] + t1 * Jw[1, r] + t2 * Jw[2, r]
+        br = x0 * Jw[0, r] + x1 * Jw[1, r] + x2 * Jw[2, r]
+        h[r] += dI * (ar * cq + tw * br)
+        for c in range(r, ncols):
+            M[r, c] += dI * ar * (t0 * Jw[0, c] + t1 * Jw[1, c] + t2 * Jw[2, c])
+        if want_C:
+            for c in range(ncols):
+                ac = t0 * Jw[0, c] + t1 * Jw[1, c] + t2 * Jw[2, c]
+                cc = t0 * Jwd[0, c] + t1 * Jwd[1, c] + t2 * Jwd[2, c]
+                C[r, c] += dI * (ar * cc + br * ac)
 
 
 @njit(cache=True)
@@ -192,19 +354,25 @@ def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
             M[r, c] = 0.0
             if want_C:
                 C[r, c] = 0.0
-    Rp, Pp, Om, Vp, u, w, ud, wd, J, Jd, x, scratch, _, _, out, _ = ws
-    chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd)
+    Rp, Pp, Om, Vp, u, w, ud, wd, J, Jd, x, scratch, Jw, Jwd, out, _, R = ws
+    co = A.coords
+    chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, co)
     g = A.gravity
     pe = 0.0
     P = A.pts_s.shape[1]
+    exact = A.rot_exact != 0
     for i in range(N):
         ncols = 2 * (i + 1)
         for m in range(P):
             mi = A.pts_m[i, m]
             mg = A.pts_mg[i, m]
+            if exact and (A.pts_ib[i, m] != 0.0 or A.pts_ia[i, m] != 0.0):
+                frame_point(L, Rp, Om, w, wd, q, qd, i, A.pts_s[i, m], R, Jw, Jwd, scratch, co)
+                _rotation_exact(q, qd, i, A.pts_ib[i, m], A.pts_ia[i, m], R, Jw, Jwd, M, h, C,
+                                want_C, co)
             if mi == 0.0 and mg == 0.0:
                 continue
-            point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, A.pts_s[i, m], x, J, Jd, scratch)
+            point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, A.pts_s[i, m], x, J, Jd, scratch, co)
             _accumulate(mi, J, Jd, qd, M, h, C, want_C, 3, ncols)
             if mg != 0.0:
                 pe -= mg * (g[0] * x[0] + g[1] * x[1] + g[2] * x[2])
@@ -220,17 +388,21 @@ def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out):
 
     Each cable length l_ij(θ_i, Φ_i), Φ_i = Σ_{k≤i} φ_k, is a mass coordinate with
     Jacobian row J (∂l/∂θ_i at θ_i, ∂l/∂Φ at every φ_k, k ≤ i): M += m JᵀJ,
-    h += m Jᵀ(J̇q̇), C += m JᵀJ̇. Written with scalars (no array temporaries).
+    h += m Jᵀ(J̇q̇), C += m JᵀJ̇. Written with scalars (no array temporaries). In
+    curvature coordinates l_ij = l_i − α_i(κx cos β_j + κy sin β_j) is linear: J is
+    constant and only M changes; elasticity is k_i κ_i (PE ½k_i|κ_i|²).
     """
     n = q.shape[0]
     N = n // 2
     L = A.length
+    if A.coords == 1:
+        return _cables_elastic_curvature(q, A, M, G)
     Phi = 0.0
     Phid = 0.0
     for i in range(N):
         th = q[2 * i]
         thd = qd[2 * i]
-        Phi += q[2 * i + 1]
+        Phi += reduce_angle(q[2 * i + 1])
         Phid += qd[2 * i + 1]
         t = 2 * i
         for c in range(A.cab_m.shape[1]):
@@ -238,10 +410,10 @@ def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out):
             if mc == 0.0:
                 continue
             cable_length(th, Phi, L[i], A.cab_alpha[i], A.cab_off[i, c], out)
-            jt = out[1]
-            jp = out[2]
-            jtd = out[3] * thd + out[4] * Phid
-            jpd = out[5] * thd + out[6] * Phid
+            jt = out[CB_GRAD]
+            jp = out[CB_GRAD + 1]
+            jtd = out[CB_HESS] * thd + out[CB_HESS + 1] * Phid
+            jpd = out[CB_HESS + 2] * thd + out[CB_HESS + 3] * Phid
             bias = jtd * thd + jpd * Phid  # J̇ q̇ (Φ̇ = Σ φ̇_k)
             # rows/cols: θ_i (index t) and φ_k = 2k+1 for k ≤ i (all with value jp)
             M[t, t] += mc * jt * jt
@@ -276,12 +448,44 @@ def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out):
 
 
 @njit(cache=True)
+def _cables_elastic_curvature(q, A, M, G):
+    """Curvature coordinates: cables (constant Jacobian rows −α(cos β, sin β)), the
+    elastic term k κ, symmetry of M. Returns the elastic potential energy."""
+    n = q.shape[0]
+    N = n // 2
+    pe = 0.0
+    for i in range(N):
+        t = 2 * i
+        for c in range(A.cab_m.shape[1]):
+            mc = A.cab_m[i, c]
+            if mc == 0.0:
+                continue
+            jx = -A.cab_alpha[i] * np.cos(A.cab_off[i, c])
+            jy = -A.cab_alpha[i] * np.sin(A.cab_off[i, c])
+            M[t, t] += mc * jx * jx
+            M[t, t + 1] += mc * jx * jy
+            M[t + 1, t + 1] += mc * jy * jy
+        kx = q[t]
+        ky = q[t + 1]
+        k = A.stiffness[i]
+        G[t] += k * kx
+        G[t + 1] += k * ky
+        pe += 0.5 * k * (kx * kx + ky * ky)
+    for r in range(n):
+        for c in range(r):
+            M[r, c] = M[c, r]
+    return pe
+
+
+@njit(cache=True)
 def make_fast_workspace(n):
-    """Work arrays for :func:`eval_fast_ws`."""
+    """Work arrays for :func:`eval_fast_ws` (item :data:`WS_CHOLESKY` is an (n, n) array for
+    :func:`cho_solve_ws`; the last item is :func:`make_workspace`'s tuple)."""
     return (np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)),
-            np.empty((3, 3)), np.empty((3, 3)), np.empty(21), np.empty(27), np.empty(38),
-            np.zeros((1, n)), np.zeros((1, n)), np.empty(7), np.empty((n, n)),
-            np.empty(28), np.empty(7), np.empty(27))
+            np.empty((3, 3)), np.empty((3, 3)), np.empty(PT_SIZE), np.empty(FR_SIZE),
+            np.empty(MO_SIZE), np.zeros((1, n)), np.zeros((1, n)), np.empty(CB_SIZE),
+            np.empty((n, n)), np.empty(K_SIZE), np.empty(K_FIRST + 6), np.empty(BI_SIZE),
+            make_workspace(n))
 
 
 @njit(cache=True)
@@ -296,11 +500,16 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     of the section's base frame (propagated along the chain: Jacobians of its origin
     velocity and angular velocity, bias accelerations), into the section's
     contributions to M, h and G, in the section's bending-plane frame.
+
+    Curvature coordinates and the exact rotational energy are evaluated point by point
+    by :func:`eval_model_ws` (``ws``'s last item), so that callers need not know.
     """
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I, mws = ws
+    if A.coords != 0 or A.rot_exact != 0:
+        return eval_model_ws(q, qd, A, M, h, G, Cdummy, False, mws)
     n = q.shape[0]
     N = n // 2
     L = A.length
-    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I = ws
     for r in range(n):
         h[r] = 0.0
         G[r] = 0.0
@@ -329,7 +538,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     ND = A.disk_s.shape[1]
     for i in range(N):
         th = q[2 * i]
-        ph = q[2 * i + 1]
+        ph = reduce_angle(q[2 * i + 1])
         thd = qd[2 * i]
         phd = qd[2 * i + 1]
         nu = 2 * i
@@ -338,13 +547,13 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
         backbone_integrals(th, I)
         mu = A.line_m[i]
         mug = A.line_mg[i]
-        K[0] = mu * li
-        Kg[0] = mug * li
+        K[K_MASS] = mu * li
+        Kg[K_MASS] = mug * li
         for k in range(6):
-            K[1 + k] = mu * li * li * I[k]
-            Kg[1 + k] = mug * li * li * I[k]
+            K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
+            Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
         for k in range(21):
-            K[7 + k] = mu * li * li * li * I[6 + k]
+            K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
         for d in range(ND):
             md = A.disk_m[i, d]
             if md == 0.0:
@@ -357,12 +566,12 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
             pt[3] = sd * sd / li * G1
             pt[4] = sd * sd * sd / (li * li) * F2
             pt[5] = sd * sd * sd / (li * li) * G2
-            K[0] += md
-            Kg[0] += md
-            k = 7
+            K[K_MASS] += md
+            Kg[K_MASS] += md
+            k = K_SECOND
             for u in range(6):
-                K[1 + u] += md * pt[u]
-                Kg[1 + u] += md * pt[u]
+                K[K_FIRST + u] += md * pt[u]
+                Kg[K_FIRST + u] += md * pt[u]
                 for v in range(u, 6):
                     K[k] += md * pt[u] * pt[v]
                     k += 1
@@ -391,31 +600,38 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
                 Wl[a, c] = Rn[0, a] * Jw[0, c] + Rn[1, a] * Jw[1, c] + Rn[2, a] * Jw[2, c]
         section_moments(K, Kg, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1, w2,
                         gl0, gl1, gl2, mo)
-        m0 = K[0]
-        S0 = mo[0]
-        S1 = mo[1]
-        S2 = mo[2]
-        tr = mo[3] + mo[6] + mo[8]
+        m0 = K[K_MASS]
+        S0 = mo[MO_P]
+        S1 = mo[MO_P + 1]
+        S2 = mo[MO_P + 2]
+        # Σppᵀ, upper triangle: xx, xy, xz, yy, yz, zz
+        pxx = mo[MO_PP]
+        pxy = mo[MO_PP + 1]
+        pxz = mo[MO_PP + 2]
+        pyy = mo[MO_PP + 3]
+        pyz = mo[MO_PP + 4]
+        pzz = mo[MO_PP + 5]
+        tr = pxx + pyy + pzz
         # I_O = tr(Σppᵀ) I − Σppᵀ
-        I00 = tr - mo[3]
-        I01 = -mo[4]
-        I02 = -mo[5]
-        I11 = tr - mo[6]
-        I12 = -mo[7]
-        I22 = tr - mo[8]
+        I00 = tr - pxx
+        I01 = -pxy
+        I02 = -pxz
+        I11 = tr - pyy
+        I12 = -pyz
+        I22 = tr - pzz
         o0 = nu
         o1 = nu + 1
-        M[o0, o0] += mo[21]
-        M[o0, o1] += mo[22]
-        M[o1, o1] += mo[23]
-        h[o0] += mo[30]
-        h[o1] += mo[31]
-        G[o0] -= mo[35]
-        G[o1] -= mo[36]
-        pe -= Kg[0] * (g[0] * P0 + g[1] * P1 + g[2] * P2) + mo[37]
-        sg0 = mo[33] * gl2 - mo[34] * gl1
-        sg1 = mo[34] * gl0 - mo[32] * gl2
-        sg2 = mo[32] * gl1 - mo[33] * gl0
+        M[o0, o0] += mo[MO_DD]
+        M[o0, o1] += mo[MO_DD + 1]
+        M[o1, o1] += mo[MO_DD + 2]
+        h[o0] += mo[MO_DB]
+        h[o1] += mo[MO_DB + 1]
+        G[o0] -= mo[MO_GD]
+        G[o1] -= mo[MO_GD + 1]
+        pe -= Kg[K_MASS] * (g[0] * P0 + g[1] * P1 + g[2] * P2) + mo[MO_GPG]
+        sg0 = mo[MO_GP + 1] * gl2 - mo[MO_GP + 2] * gl1
+        sg1 = mo[MO_GP + 2] * gl0 - mo[MO_GP] * gl2
+        sg2 = mo[MO_GP] * gl1 - mo[MO_GP + 1] * gl0
         for c in range(nu):
             a0 = Al[0, c]
             a1 = Al[1, c]
@@ -424,14 +640,15 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
             x1 = Wl[1, c]
             x2 = Wl[2, c]
             # upstream-own: A_c·T_j + W_c·U_j
-            M[c, o0] += a0 * mo[9] + a1 * mo[10] + a2 * mo[11] + (
-                x0 * mo[15] + x1 * mo[16] + x2 * mo[17])
-            M[c, o1] += a0 * mo[12] + a1 * mo[13] + a2 * mo[14] + (
-                x0 * mo[18] + x1 * mo[19] + x2 * mo[20])
+            M[c, o0] += a0 * mo[MO_D] + a1 * mo[MO_D + 1] + a2 * mo[MO_D + 2] + (
+                x0 * mo[MO_PXD] + x1 * mo[MO_PXD + 1] + x2 * mo[MO_PXD + 2])
+            M[c, o1] += a0 * mo[MO_D + 3] + a1 * mo[MO_D + 4] + a2 * mo[MO_D + 5] + (
+                x0 * mo[MO_PXD + 3] + x1 * mo[MO_PXD + 4] + x2 * mo[MO_PXD + 5])
             # h_c = A_c·Σb + W_c·Σp×b ; G_c = −(A_c·g Σm_g + W_c·(Σm_g p × g))
-            h[c] += a0 * mo[24] + a1 * mo[25] + a2 * mo[26] + (
-                x0 * mo[27] + x1 * mo[28] + x2 * mo[29])
-            G[c] -= Kg[0] * (a0 * gl0 + a1 * gl1 + a2 * gl2) + (x0 * sg0 + x1 * sg1 + x2 * sg2)
+            h[c] += a0 * mo[MO_B] + a1 * mo[MO_B + 1] + a2 * mo[MO_B + 2] + (
+                x0 * mo[MO_PXB] + x1 * mo[MO_PXB + 1] + x2 * mo[MO_PXB + 2])
+            G[c] -= Kg[K_MASS] * (a0 * gl0 + a1 * gl1 + a2 * gl2) + (
+                x0 * sg0 + x1 * sg1 + x2 * sg2)
             sw0 = S1 * x2 - S2 * x1
             sw1 = S2 * x0 - S0 * x2
             sw2 = S0 * x1 - S1 * x0
@@ -456,9 +673,12 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
         # --- propagate the frame to the section tip ---------------------------------
         section_point(th, ph, L[i], L[i], pt)
         section_frame(th, ph, fr)
-        r0 = R[0, 0] * pt[0] + R[0, 1] * pt[1] + R[0, 2] * pt[2]
-        r1 = R[1, 0] * pt[0] + R[1, 1] * pt[1] + R[1, 2] * pt[2]
-        r2 = R[2, 0] * pt[0] + R[2, 1] * pt[1] + R[2, 2] * pt[2]
+        px = pt[PT_P]
+        py = pt[PT_P + 1]
+        pz = pt[PT_P + 2]
+        r0 = R[0, 0] * px + R[0, 1] * py + R[0, 2] * pz
+        r1 = R[1, 0] * px + R[1, 1] * py + R[1, 2] * pz
+        r2 = R[2, 0] * px + R[2, 1] * py + R[2, 2] * pz
         for c in range(nu):
             x0 = Jw[0, c]
             x1 = Jw[1, c]
@@ -466,23 +686,26 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
             Jv[0, c] += x1 * r2 - x2 * r1
             Jv[1, c] += x2 * r0 - x0 * r2
             Jv[2, c] += x0 * r1 - x1 * r0
+        # ∂p/∂q_j at PT_DP + 2·axis + j, ∂²p at PT_DDP + 4·axis + 2j + k (same for ω)
         for j in range(2):
             for a in range(3):
-                Jv[a, nu + j] = R[a, 0] * pt[3 + j] + R[a, 1] * pt[5 + j] + R[a, 2] * pt[7 + j]
-                Jw[a, nu + j] = R[a, 0] * fr[9 + j] + R[a, 1] * fr[11 + j] + R[a, 2] * fr[13 + j]
+                Jv[a, nu + j] = (R[a, 0] * pt[PT_DP + j] + R[a, 1] * pt[PT_DP + 2 + j]
+                                 + R[a, 2] * pt[PT_DP + 4 + j])
+                Jw[a, nu + j] = (R[a, 0] * fr[FR_W + j] + R[a, 1] * fr[FR_W + 2 + j]
+                                 + R[a, 2] * fr[FR_W + 4 + j])
         # world own-velocity of the tip, local angular velocity, second-order terms
-        lv0 = pt[3] * thd + pt[4] * phd
-        lv1 = pt[5] * thd + pt[6] * phd
-        lv2 = pt[7] * thd + pt[8] * phd
-        E0 = (pt[9] * thd + pt[10] * phd) * thd + (pt[11] * thd + pt[12] * phd) * phd
-        E1 = (pt[13] * thd + pt[14] * phd) * thd + (pt[15] * thd + pt[16] * phd) * phd
-        E2 = (pt[17] * thd + pt[18] * phd) * thd + (pt[19] * thd + pt[20] * phd) * phd
-        lw0 = fr[9] * thd + fr[10] * phd
-        lw1 = fr[11] * thd + fr[12] * phd
-        lw2 = fr[13] * thd + fr[14] * phd
-        F0 = (fr[15] * thd + fr[16] * phd) * thd + (fr[17] * thd + fr[18] * phd) * phd
-        F1 = (fr[19] * thd + fr[20] * phd) * thd + (fr[21] * thd + fr[22] * phd) * phd
-        F2 = (fr[23] * thd + fr[24] * phd) * thd + (fr[25] * thd + fr[26] * phd) * phd
+        lv0 = pt[PT_DP] * thd + pt[PT_DP + 1] * phd
+        lv1 = pt[PT_DP + 2] * thd + pt[PT_DP + 3] * phd
+        lv2 = pt[PT_DP + 4] * thd + pt[PT_DP + 5] * phd
+        E0 = _quad(pt, PT_DDP, thd, phd)
+        E1 = _quad(pt, PT_DDP + 4, thd, phd)
+        E2 = _quad(pt, PT_DDP + 8, thd, phd)
+        lw0 = fr[FR_W] * thd + fr[FR_W + 1] * phd
+        lw1 = fr[FR_W + 2] * thd + fr[FR_W + 3] * phd
+        lw2 = fr[FR_W + 4] * thd + fr[FR_W + 5] * phd
+        F0 = _quad(fr, FR_DW, thd, phd)
+        F1 = _quad(fr, FR_DW + 4, thd, phd)
+        F2 = _quad(fr, FR_DW + 8, thd, phd)
         vv0 = R[0, 0] * lv0 + R[0, 1] * lv1 + R[0, 2] * lv2
         vv1 = R[1, 0] * lv0 + R[1, 1] * lv1 + R[1, 2] * lv2
         vv2 = R[2, 0] * lv0 + R[2, 1] * lv1 + R[2, 2] * lv2
@@ -515,11 +738,18 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
         P2 += r2
         for a in range(3):
             for b in range(3):
-                Rn[a, b] = R[a, 0] * fr[b] + R[a, 1] * fr[3 + b] + R[a, 2] * fr[6 + b]
+                Rn[a, b] = (R[a, 0] * fr[FR_R + b] + R[a, 1] * fr[FR_R + 3 + b]
+                            + R[a, 2] * fr[FR_R + 6 + b])
         for a in range(3):
             for b in range(3):
                 R[a, b] = Rn[a, b]
     return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, False, out)
+
+
+@njit(cache=True, inline='always')
+def _quad(a, o, u, v):
+    """Σ_jk a[o + 2j + k] q̇_j q̇_k for (q̇_0, q̇_1) = (u, v): a 2×2 block as a quadratic form."""
+    return (a[o] * u + a[o + 1] * v) * u + (a[o + 2] * u + a[o + 3] * v) * v
 
 
 @njit(cache=True)
@@ -562,7 +792,7 @@ def forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws):
     eval_fast_ws(q, qd, A, M, h, G, ws)
     for r in range(q.shape[0]):
         qdd[r] = tau[r] - h[r] - G[r] - A.damping[r] * qd[r]
-    return cho_solve_ws(M, qdd, ws[12])
+    return cho_solve_ws(M, qdd, ws[WS_CHOLESKY])
 
 
 @njit(cache=True)
