@@ -15,7 +15,10 @@ Prints, for the paper robot (N = 2):
   (16-node Gauss–Legendre quadrature, positions from the PCC formulas, Jacobians by central
   finite differences, Coriolis from finite differences of M, ``numpy.linalg.solve``),
   vectorised over the batch, its agreement with hrcr and the speed ratios;
-* model build time for N = 2 and N = 10 and the cost per evaluation for N = 1…10.
+* model build time for N = 2 and N = 10 and the cost per evaluation for N = 1…10;
+* curvature coordinates with the exact rotational energy against the paper's angle model
+  (issue 12: within 20 % of its speed): the compiled kernel per configuration for N = 2
+  and N = 5, measured in this process, and the ratio.
 
 The issue asks for the figures and the ratios; it sets no absolute targets. Batches of
 ≥ 256 configurations run on all of numba's threads (``numba.get_num_threads()``).
@@ -44,6 +47,7 @@ except ImportError:  # running from a clone without installing
 _T_IMPORT = time.perf_counter() - _T0
 
 from hrcr.dynamics.model import batch_forward  # noqa: E402
+from hrcr.kinematics import to_curvature  # noqa: E402
 from hrcr.params import RobotParams, paper  # noqa: E402
 
 # --- plain numpy baseline ------------------------------------------------------------------
@@ -323,8 +327,34 @@ def main(argv: list[str] | None = None) -> int:
         one = median_time(lambda r=r, a=(Qn[0], QDn[0], TAUn[0]): r.forward_dynamics(*a), 300, 3)
         ref = per if ref is None else ref
         print(f"{N:3d}{per * 1e6:25.2f}{one * 1e6:10.2f}{per / ref / N**3:12.3f}")
+    coordinates_ratio(rng)
     print(f"\ntotal benchmark time {time.perf_counter() - t_start:.1f} s")
     return 0 if ok else 1
+
+
+def coordinates_ratio(rng, B: int = 2000) -> dict[int, float]:
+    """Compiled forward dynamics per configuration: angles with the paper's rotational
+    terms (the reproduction model) vs curvature coordinates with the exact rotational
+    energy (the same configurations, converted); prints and returns the ratios."""
+    from dataclasses import replace
+
+    print("\n== curvature coordinates + exact rotational energy vs angles + paper terms")
+    print(f"{'N':>3s}{'angles, µs/config':>20s}{'curvature, µs/config':>23s}{'ratio':>8s}")
+    out = {}
+    for N in (2, 5):
+        ra = hrcr.ContinuumRobot(paper(N))
+        rk = hrcr.ContinuumRobot(replace(paper(N), rotational_ke="exact"), "curvature")
+        Q, QD, TAU = random_states(rng, N, B, theta=(-1.5, 1.5))
+        K = np.ascontiguousarray(to_curvature(Q))
+        times = {}
+        for name, r, X in (("a", ra, Q), ("k", rk, K)):
+            batch_forward(X, QD, TAU, r.arrays)
+            times[name] = median_time(
+                lambda r=r, X=X, D=QD, T=TAU: batch_forward(X, D, T, r.arrays), 1, 7, True)[1] / B
+        out[N] = times["k"] / times["a"]
+        print(f"{N:3d}{times['a'] * 1e6:20.2f}{times['k'] * 1e6:23.2f}{out[N]:8.2f}")
+    print("(single thread, fastest of 7 repeats; issue 12 asks for a ratio <= 1.2)")
+    return out
 
 
 if __name__ == "__main__":

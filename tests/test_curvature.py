@@ -405,3 +405,49 @@ def test_passive_motion_from_straight_through_the_axis():
     Q, QD = _rk4_passive(robot, np.zeros(4), np.array([2.0, 1.0, -1.0, 0.5]), 2.0, 1e-3)
     E = robot.energy(Q, QD)
     assert np.abs(E - E[0]).max() <= 1e-8 * robot.kinetic_energy(Q, QD).max()
+
+
+# --- simulation and scenarios in curvature coordinates --------------------------------
+
+
+def test_closed_loop_pid_on_kappa_is_the_linear_loop():
+    """simulate (the compiled loop, unchanged) runs a curvature robot: with the same model
+    in controller and plant, inverse-dynamics PID makes the loop linear per coordinate,
+    ë + K_d ė + K_p e + K_i∫e = 0, so the κ error of a bending-vector step through straight
+    equals the angle error of the paper robot for the same initial error (both integrate
+    the same linear ODE with RK4 at 1 ms; they differ by rounding of the plant, ≤ 1e-9)."""
+    from hrcr.controllers import make
+    from hrcr.simulate import simulate
+    from hrcr.trajectories import StepReference
+
+    rk = exact_robot(2, "curvature", True)
+    ra = hrcr.ContinuumRobot.paper_consistent(2)
+    k0 = np.array([0.3, -0.2, 0.0, 0.4])
+    k_target = np.array([-0.2, 0.1, 0.5, -0.3])  # section 1 passes through straight
+    q0 = np.array([0.6, 0.2, 0.5, 0.1])
+    runs = {}
+    for name, robot, x0 in (("k", rk, k0), ("a", ra, q0)):
+        target = x0 + (k_target - k0)
+        res = simulate(robot, make("pid", robot), StepReference(target), t_final=1.0,
+                       dt=1e-3, q0=x0)
+        runs[name] = res.q_ref - res.q
+    np.testing.assert_allclose(runs["k"], runs["a"], rtol=0, atol=1e-9)
+
+
+def test_scenario_coordinates_and_rotational_ke():
+    from hrcr.scenario import scenario_from_dict
+
+    doc = {"name": "s", "kind": "step", "t_final_s": 0.1, "controllers": ["pid"],
+           "robot": {"preset": "paper_consistent", "coordinates": "curvature",
+                     "rotational_ke": "exact"},
+           "step": {"q0_rad": [0.0, 0.0, 0.1, 0.0], "q_target_rad": [0.1, 0.1, 0.0, 0.0]}}
+    sc = scenario_from_dict(doc)
+    assert sc.coordinates == "curvature" and sc.robot.rotational_ke == "exact"
+    robot = sc.robot_model()
+    assert robot.coordinates == "curvature"
+    doc["robot"]["rotational_ke"] = "paper"
+    with pytest.raises(ValueError, match="rotational_ke"):
+        scenario_from_dict(doc)
+    doc["robot"]["coordinates"] = "spherical"
+    with pytest.raises(ValueError, match="coordinates"):
+        scenario_from_dict(doc)

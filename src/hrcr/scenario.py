@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -47,7 +47,8 @@ _TOP = {
     "controllers": "list", "t_final": "s", "dt": "s",
     "torque_limit": "N·m",
 }
-_ROBOT = {"preset": "text", "n_sections": "int", "file": "text"}
+_ROBOT = {"preset": "text", "n_sections": "int", "file": "text", "coordinates": "text",
+          "rotational_ke": "text"}
 _STEP = {"q0": "rad", "q_target": "rad"}
 _PATH = {
     # shared
@@ -152,6 +153,8 @@ class Scenario:
     step : dict — ``q0``, ``q_target`` (rad) for a step
     path : dict — path parameters (SI) for a trajectory
     source : str — where the scenario was read from
+    coordinates : str — ``angles`` or ``curvature`` ([robot] coordinates; q0, q_target
+        are in these coordinates); ``rotational_ke`` of [robot] goes into ``robot``
     """
 
     name: str
@@ -166,6 +169,13 @@ class Scenario:
     step: dict[str, Any] = field(default_factory=dict)
     path: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    coordinates: str = "angles"
+
+    def robot_model(self):
+        """The :class:`~hrcr.robot.ContinuumRobot` of this scenario, in its coordinates."""
+        from .robot import ContinuumRobot
+
+        return ContinuumRobot(self.robot, self.coordinates)
 
     def with_duration(self, t_final: float) -> Scenario:
         """A copy with another duration (for shortened studies)."""
@@ -207,6 +217,18 @@ def scenario_from_dict(
                 "paper_consistent"
             )
         robot = paper(n) if preset == "paper" else paper_consistent(n)
+    if "rotational_ke" in robot_tab:
+        try:
+            robot = replace(robot, rotational_ke=robot_tab["rotational_ke"])
+        except ValueError as err:
+            raise ValueError(f"{where} [robot]: {err}") from None
+    coordinates = robot_tab.get("coordinates", "angles")
+    if coordinates not in ("angles", "curvature"):
+        raise ValueError(f"{where} [robot]: coordinates = {coordinates!r} is invalid: allowed "
+                         "are angles, curvature")
+    if coordinates == "curvature" and robot.rotational_ke != "exact":
+        raise ValueError(f"{where} [robot]: coordinates = 'curvature' needs rotational_ke = "
+                         "'exact' (the paper's rotational terms are singular at κ = 0)")
     parsed = {
         "step": _parse_table(tables.get("step", {}), _STEP, f"{where} [step]"),
         "path": _parse_table(tables.get("path", {}), _PATH, f"{where} [path]"),
@@ -239,7 +261,7 @@ def scenario_from_dict(
         controllers=tuple(ctrls), robot=robot, title=str(top.get("title", "")),
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
-        source=source,
+        source=source, coordinates=coordinates,
     )
 
 

@@ -68,7 +68,7 @@ def run_scenario(
     {controller name: Result}
     """
     t0 = time.perf_counter()
-    robot = robot or ContinuumRobot(scenario.robot)
+    robot = robot or scenario.robot_model()
     reference, q0 = reference_for(scenario, robot)
     t1 = time.perf_counter()
     out = {}
@@ -215,7 +215,7 @@ def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Pat
 
     out = Path(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
-    robot = robot or ContinuumRobot(scenario.robot)
+    robot = robot or scenario.robot_model()
     for name, res in results.items():
         res.save(out / "data" / f"{scenario.name}_{name}.npz")
         res.save(out / "data" / f"{scenario.name}_{name}.csv")
