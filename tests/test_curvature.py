@@ -451,3 +451,16 @@ def test_scenario_coordinates_and_rotational_ke():
     doc["robot"]["coordinates"] = "spherical"
     with pytest.raises(ValueError, match="coordinates"):
         scenario_from_dict(doc)
+
+
+def test_readme_curvature_example():
+    """The README's curvature example (its second Python block) runs as written."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    ns: dict = {}
+    exec(compile(blocks[1], "README.md", "exec"), ns)
+    np.testing.assert_allclose(ns["robot_k"].section_tips(ns["k"]),
+                               hrcr.ContinuumRobot.paper().section_tips(ns["q"]), atol=1e-15)
