@@ -464,3 +464,34 @@ def test_readme_curvature_example():
     exec(compile(blocks[1], "README.md", "exec"), ns)
     np.testing.assert_allclose(ns["robot_k"].section_tips(ns["k"]),
                                hrcr.ContinuumRobot.paper().section_tips(ns["q"]), atol=1e-15)
+
+
+def test_evaluators_agree_for_every_model():
+    """eval_fast_ws (the simulator's entry point) gives exactly the point-wise model's M, h,
+    G and energy for the models it delegates (curvature, exact rotational energy) — the
+    exact-moment evaluator of the paper model is checked against it in test_dynamics —
+    and batches large enough for the threaded path give the per-configuration q̈."""
+    from hrcr.dynamics.model import (
+        eval_fast_ws,
+        eval_model_ws,
+        make_fast_workspace,
+        make_workspace,
+    )
+
+    rng = np.random.default_rng(5)
+    for robot in (exact_robot(3, "curvature"), exact_robot(3, "angles")):
+        n = robot.n_q
+        A = robot.arrays
+        for q in (np.zeros(n), rng.uniform(-1, 1, n)):
+            qd = rng.normal(size=n)
+            M1, M2 = np.empty((n, n)), np.empty((n, n))
+            h1, h2, G1, G2 = (np.empty(n) for _ in range(4))
+            pe1 = eval_fast_ws(q, qd, A, M1, h1, G1, make_fast_workspace(n))
+            pe2 = eval_model_ws(q, qd, A, M2, h2, G2, np.empty((n, n)), True, make_workspace(n))
+            for a, b in ((M1, M2), (h1, h2), (G1, G2), (pe1, pe2)):
+                np.testing.assert_array_equal(a, b)
+        Q = rng.uniform(-1, 1, (300, n))
+        QD = rng.normal(size=Q.shape)
+        batch = robot.forward_dynamics(Q, QD, 0.0)
+        one = np.array([robot.forward_dynamics(Q[b], QD[b], 0.0) for b in (0, 150, 299)])
+        np.testing.assert_allclose(batch[[0, 150, 299]], one, rtol=1e-14, atol=0)

@@ -106,13 +106,12 @@ def _cmd_step(args) -> int:
 def _cmd_track(args) -> int:
     import json
 
-    from .robot import ContinuumRobot
     from .scenario import load_scenario
     from .studies import run_scenario, track_summary, write_track_outputs
 
     sc = load_scenario(args.path)
     ctrls = list(sc.controllers) if args.controller in (None, "all") else [args.controller]
-    robot = ContinuumRobot(sc.robot)
+    robot = sc.robot_model()
     bar = _progress(len(ctrls), f"{sc.name} tracking", args.json)
     results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
     bar.close()
@@ -196,8 +195,8 @@ def _cmd_animate(args) -> int:
         from .studies import run_scenario
 
         sc = load_scenario(args.scenario)
-        robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
-            ContinuumRobot(sc.robot)
+        robot = ContinuumRobot(_params_from_file(args.robot), sc.coordinates) if args.robot \
+            else sc.robot_model()
         try:
             res = run_scenario(sc, [args.controller], robot=robot)[args.controller]
         except DivergenceError as exc:
