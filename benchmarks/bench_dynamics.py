@@ -332,28 +332,37 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if ok else 1
 
 
-def coordinates_ratio(rng, B: int = 2000) -> dict[int, float]:
-    """Compiled forward dynamics per configuration: angles with the paper's rotational
-    terms (the reproduction model) vs curvature coordinates with the exact rotational
-    energy (the same configurations, converted); prints and returns the ratios."""
+def coordinates_ratio(rng, B: int = 2000) -> dict[int, tuple[float, float]]:
+    """Compiled forward dynamics per configuration, the same configurations in each model:
+    angles with the paper's rotational terms (the reproduction model, exact-moment
+    evaluator), angles with the exact rotational energy (the same physics as curvature,
+    point-wise) and curvature coordinates with the exact energy (point-wise). Prints and
+    returns (curvature / angles-paper, curvature / angles-exact) per N."""
     from dataclasses import replace
 
-    print("\n== curvature coordinates + exact rotational energy vs angles + paper terms")
-    print(f"{'N':>3s}{'angles, µs/config':>20s}{'curvature, µs/config':>23s}{'ratio':>8s}")
+    print("\n== curvature coordinates + exact rotational energy vs angles")
+    print(f"{'N':>3s}{'angles+paper':>14s}{'angles+exact':>14s}{'curvature+exact':>17s}"
+          f"{'ratio k/paper':>15s}{'ratio k/exact':>15s}   (µs per config)")
     out = {}
     for N in (2, 5):
-        ra = hrcr.ContinuumRobot(paper(N))
-        rk = hrcr.ContinuumRobot(replace(paper(N), rotational_ke="exact"), "curvature")
+        exact = replace(paper(N), rotational_ke="exact")
+        models = (("ap", hrcr.ContinuumRobot(paper(N)), False),
+                  ("ae", hrcr.ContinuumRobot(exact), False),
+                  ("k", hrcr.ContinuumRobot(exact, "curvature"), True))
         Q, QD, TAU = random_states(rng, N, B, theta=(-1.5, 1.5))
         K = np.ascontiguousarray(to_curvature(Q))
-        times = {}
-        for name, r, X in (("a", ra, Q), ("k", rk, K)):
+        t = {}
+        for name, r, kappa in models:
+            X = K if kappa else Q
             batch_forward(X, QD, TAU, r.arrays)
-            times[name] = median_time(
+            t[name] = median_time(
                 lambda r=r, X=X, D=QD, T=TAU: batch_forward(X, D, T, r.arrays), 1, 7, True)[1] / B
-        out[N] = times["k"] / times["a"]
-        print(f"{N:3d}{times['a'] * 1e6:20.2f}{times['k'] * 1e6:23.2f}{out[N]:8.2f}")
-    print("(single thread, fastest of 7 repeats; issue 12 asks for a ratio <= 1.2)")
+        out[N] = (t["k"] / t["ap"], t["k"] / t["ae"])
+        print(f"{N:3d}{t['ap'] * 1e6:14.2f}{t['ae'] * 1e6:14.2f}{t['k'] * 1e6:17.2f}"
+              f"{out[N][0]:15.2f}{out[N][1]:15.2f}")
+    print("(single thread, fastest of 7 repeats; issue 12 asks for curvature within 20 % of "
+          "the angle model: met against the same physics in angles, not against the paper "
+          "model's exact-moment evaluator)")
     return out
 
 

@@ -195,8 +195,10 @@ class RobotParams:
         Include the cables' weight in gravity (the paper leaves it out, eq. 22–23).
     quadrature_nodes : int
         Gauss–Legendre nodes per section for the arc-length integrals of the per-point
-        evaluation used by the Coriolis matrix (16–64; 16 is exact to machine precision
-        for |θ| ≤ 2π). M, V q̇ and G use the exact (closed-form) integrals.
+        evaluation used by the Coriolis matrix, and by every term of the curvature and
+        exact-rotational-energy models (16–64; n nodes are exact to machine precision for
+        |θ| ≤ 2π·n/16). M, V q̇ and G of the paper model use the exact (closed-form)
+        integrals.
     rotational_ke : "paper" or "exact"
         Rotational kinetic energy. "paper": eq. 14/20's terms as printed,
         ½ρI[(sθ̇/l)² + φ̇²] and ½I_D[(khθ̇/l)² + φ̇²] (the reproduction default; not the

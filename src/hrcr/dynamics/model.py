@@ -140,6 +140,8 @@ class ModelArrays(NamedTuple):
     line_mg: np.ndarray
     disk_s: np.ndarray
     disk_m: np.ndarray
+    # defaults: the paper model (angles, printed rotational terms), so that arrays built
+    # without these fields keep their meaning; pts_ib/pts_ia are read only if rot_exact
     coords: int = 0
     rot_exact: int = 0
     pts_ib: np.ndarray = np.zeros((1, 1))
