@@ -495,3 +495,36 @@ def test_evaluators_agree_for_every_model():
         batch = robot.forward_dynamics(Q, QD, 0.0)
         one = np.array([robot.forward_dynamics(Q[b], QD[b], 0.0) for b in (0, 150, 299)])
         np.testing.assert_allclose(batch[[0, 150, 299]], one, rtol=1e-14, atol=0)
+
+
+def test_fast_and_quadrature_evaluators_agree_term_by_term(n_sections, rng, make_q):
+    """The paper model's two evaluators — exact arc-length moments (eval_fast_ws: M, h, G,
+    PE for the simulator) and Gauss–Legendre points (eval_model_ws, which also gives C) —
+    agree for every term to rounding (16 nodes are exact for |θ| ≤ 2π)."""
+    from hrcr.dynamics.model import batch_terms
+
+    robot = hrcr.ContinuumRobot.paper(n_sections)
+    Q = make_q(rng, n_sections, batch=(20,))
+    QD = rng.normal(size=Q.shape)
+    fast = batch_terms(Q, QD, robot.arrays, False)
+    quad = batch_terms(Q, QD, robot.arrays, True)
+    for k, name in ((0, "M"), (1, "h"), (2, "G"), (4, "PE")):
+        scale = np.abs(fast[k]).max()
+        np.testing.assert_allclose(quad[k], fast[k], rtol=0, atol=1e-13 * scale, err_msg=name)
+    np.testing.assert_allclose(np.einsum("bij,bj->bi", quad[3], QD), fast[1], rtol=0,
+                               atol=1e-13 * np.abs(fast[1]).max())
+
+
+def test_christoffel_matrix_transforms_with_the_coordinates(n_sections, rng, make_q, fd):
+    """C_a = Jᵀ C_κ J + Jᵀ M_κ J̇ for the Christoffel forms of the same Lagrangian (exact
+    KE), J = ∂κ/∂q; J̇ by 4th-order differences (h = 1e-3, error ~1e-12)."""
+    ra = exact_robot(n_sections, "angles")
+    rk = exact_robot(n_sections, "curvature")
+    q = make_q(rng, n_sections, theta=(0.1, 2.5))
+    qd = rng.normal(size=q.size)
+    J = kin.curvature_jacobian(q)
+    Jd = fd.first(kin.curvature_jacobian, q, qd, 1e-3)
+    k, kd = kin.to_curvature(q), J @ qd
+    ref = J.T @ rk.coriolis_matrix(k, kd) @ J + J.T @ rk.mass_matrix(k) @ Jd
+    Ca = ra.coriolis_matrix(q, qd)
+    np.testing.assert_allclose(Ca, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
