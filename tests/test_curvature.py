@@ -467,10 +467,12 @@ def test_readme_curvature_example():
 
 
 def test_evaluators_agree_for_every_model():
-    """eval_fast_ws (the simulator's entry point) gives exactly the point-wise model's M, h,
-    G and energy for the models it delegates (curvature, exact rotational energy) — the
-    exact-moment evaluator of the paper model is checked against it in test_dynamics —
-    and batches large enough for the threaded path give the per-configuration q̈."""
+    """eval_fast_ws (the simulator's entry point) against the point-wise model for every
+    term: curvature coordinates (section sums at the same nodes, assembled per section:
+    equal to rounding, 1e-13 relative) and angles with the exact energy (delegated:
+    identical); the paper model's exact moments are checked in
+    test_fast_and_quadrature_evaluators_agree_term_by_term. Batches large enough for the
+    threaded path give the per-configuration q̈."""
     from hrcr.dynamics.model import (
         eval_fast_ws,
         eval_model_ws,
@@ -489,7 +491,10 @@ def test_evaluators_agree_for_every_model():
             pe1 = eval_fast_ws(q, qd, A, M1, h1, G1, make_fast_workspace(n))
             pe2 = eval_model_ws(q, qd, A, M2, h2, G2, np.empty((n, n)), True, make_workspace(n))
             for a, b in ((M1, M2), (h1, h2), (G1, G2), (pe1, pe2)):
-                np.testing.assert_array_equal(a, b)
+                if robot.coordinates == "angles":
+                    np.testing.assert_array_equal(a, b)
+                else:
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
         Q = rng.uniform(-1, 1, (300, n))
         QD = rng.normal(size=Q.shape)
         batch = robot.forward_dynamics(Q, QD, 0.0)

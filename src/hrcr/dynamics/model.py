@@ -12,10 +12,10 @@ whose position depends on q:
   cross-section and disk (``rotational_ke="exact"``, see :func:`_rotation_exact`).
 
 Coordinates: the paper's angles q = [θ1, φ1, …] or curvature coordinates
-q = [κ1, …] (``ModelArrays.coords``; :mod:`hrcr.kinematics`). The fast evaluator serves
-angles with the paper's rotational terms; every other combination is evaluated point by
-point (:func:`eval_model_ws`), which :func:`eval_fast_ws` calls itself, so the compiled
-closed loop runs any robot unchanged.
+q = [κ1, …] (``ModelArrays.coords``; :mod:`hrcr.kinematics`). :func:`eval_fast_ws`
+serves every robot, so the compiled closed loop runs any of them unchanged: angles with
+the paper's terms from exact moments, curvature coordinates from per-section sums at the
+quadrature nodes, angles with the exact rotational energy through :func:`eval_model_ws`.
 
 For a mass point with position x(q) the Lagrangian gives M = m JᵀJ and the Christoffel
 Coriolis matrix C = m JᵀJ̇ (so Ṁ − 2C = m(J̇ᵀJ − JᵀJ̇) is skew), with J = ∂x/∂q and J̇
@@ -25,8 +25,9 @@ paper's velocity equations (15–17, which contain typos).
 
 Two evaluators of the same model:
 
-* :func:`eval_fast_ws` — M, h = V q̇, G and the potential energy from per-section
-  moments with exact arc-length integrals (used by the simulator and by the robot's
+* :func:`eval_fast_ws` — M, h = V q̇, G and the potential energy per section, from
+  moments with exact arc-length integrals (angles) or sums at the quadrature nodes
+  (curvature), assembled once per section (used by the simulator and by the robot's
   ``mass_matrix``, ``coriolis``, ``gravity``, ``forward_dynamics``);
 * :func:`eval_model_ws` — point by point at Gauss–Legendre nodes (``quadrature_nodes``),
   which also yields the full Coriolis matrix C (``coriolis_matrix``). The tests check
@@ -54,15 +55,17 @@ from .._kernels import (
     PT_SIZE,
     cable_length,
     fg_all,
-    section_frame,
-    section_point,
+    section_frame_k,
+    section_point_k,
 )
 from ..kinematics import (
     chain,
     chain_buffers,
     coordinates_code,
+    frame_kernel,
     frame_point,
     point,
+    point_kernel,
     reduce_angle,
 )
 from ..params import RobotParams
@@ -94,6 +97,14 @@ __all__ = ["WS_CHOLESKY", "ModelArrays", "pack"]
 
 #: index of the (n, n) Cholesky work array in :func:`make_fast_workspace`'s tuple
 WS_CHOLESKY = 12
+#: layout of the exact rotational sums of :func:`_local_sums` (base-frame components):
+#: Σ I (upper triangle), Σ I u_j (j, axis), Σ u_j·I u_k (00, 01, 11), Σ τ, Σ u_j·τ
+RS_I = 0
+RS_IU = 6
+RS_UIU = 12
+RS_T = 15
+RS_UT = 18
+RS_SIZE = 20
 #: axial / diametral moment of inertia of a disk and of a cross-section (thin disk,
 #: solid round section: polar moment 2I)
 AXIAL_RATIO = 2.0
@@ -490,6 +501,226 @@ def make_fast_workspace(n):
             make_workspace(n))
 
 
+@njit(cache=True, inline='always')
+def _angle_moments(th, ph, li, i, A, K, Kg, I, pt):
+    """Angles: the moments K, Kg of section i's mass points (exact backbone integrals,
+    disk sums) for ``section_moments``; returns (cos φ, sin φ) of the bending plane."""
+    ND = A.disk_s.shape[1]
+    backbone_integrals(th, I)
+    mu = A.line_m[i]
+    mug = A.line_mg[i]
+    K[K_MASS] = mu * li
+    Kg[K_MASS] = mug * li
+    for k in range(6):
+        K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
+        Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
+    for k in range(21):
+        K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
+    for d in range(ND):
+        md = A.disk_m[i, d]
+        if md == 0.0:
+            continue
+        sd = A.disk_s[i, d]
+        F0, F1, F2, G0, G1, G2 = fg_all(sd * th / li)
+        pt[0] = sd * F0
+        pt[1] = sd * G0
+        pt[2] = sd * sd / li * F1
+        pt[3] = sd * sd / li * G1
+        pt[4] = sd * sd * sd / (li * li) * F2
+        pt[5] = sd * sd * sd / (li * li) * G2
+        K[K_MASS] += md
+        Kg[K_MASS] += md
+        k = K_SECOND
+        for u in range(6):
+            K[K_FIRST + u] += md * pt[u]
+            Kg[K_FIRST + u] += md * pt[u]
+            for v in range(u, 6):
+                K[k] += md * pt[u] * pt[v]
+                k += 1
+    return np.cos(ph), np.sin(ph)
+
+
+@njit(cache=True)
+def _local_sums(kx, ky, kxd, kyd, li, i, A, la0, la1, la2, al0, al1, al2, w0, w1, w2,
+                gl0, gl1, gl2, pt, fr, mo, rs):
+    """Curvature coordinates: the sums of ``section_moments``'s layout (MO_*) over the
+    mass points of section i at its quadrature nodes and disks (the nodes of
+    :func:`eval_model_ws`), in the section's untwisted base frame, and the exact
+    rotational sums (layout RS_*). Returns (Σ m, Σ m_g).
+
+    For a point p with own Jacobian d_j and bias b = a + α×p + ω×(ω×p) + 2ω×ṗ + E
+    (E = Σ ∂²p κ̇κ̇); for a slice or disk with inertia I = ib·𝟙 + (ia − ib) t tᵀ, own
+    angular-velocity Jacobian u_j, ω = ω_base + u κ̇ and bias angular acceleration
+    β = α + ω_base × uκ̇ + Σ ∂u κ̇κ̇: Σ I, Σ I u_j, Σ u_j·I u_k, τ = Iβ + ω×Iω and
+    Σ u_j·τ (all base-frame components).
+    """
+    for k in range(MO_SIZE):
+        mo[k] = 0.0
+    for k in range(RS_SIZE):
+        rs[k] = 0.0
+    m0 = 0.0
+    mg0 = 0.0
+    exact = A.rot_exact != 0
+    for m in range(A.pts_s.shape[1]):
+        s = A.pts_s[i, m]
+        mi = A.pts_m[i, m]
+        mg = A.pts_mg[i, m]
+        if mi != 0.0 or mg != 0.0:
+            section_point_k(kx, ky, s, li, pt)
+            p0 = pt[PT_P]
+            p1 = pt[PT_P + 1]
+            p2 = pt[PT_P + 2]
+            a0 = pt[PT_DP]
+            b0 = pt[PT_DP + 1]
+            a1 = pt[PT_DP + 2]
+            b1 = pt[PT_DP + 3]
+            a2 = pt[PT_DP + 4]
+            b2 = pt[PT_DP + 5]
+            if mi != 0.0:
+                v0 = a0 * kxd + b0 * kyd
+                v1 = a1 * kxd + b1 * kyd
+                v2 = a2 * kxd + b2 * kyd
+                c0 = w1 * p2 - w2 * p1
+                c1 = w2 * p0 - w0 * p2
+                c2 = w0 * p1 - w1 * p0
+                e0 = (la0 + al1 * p2 - al2 * p1 + w1 * c2 - w2 * c1 + 2.0 * (w1 * v2 - w2 * v1)
+                      + _quad(pt, PT_DDP, kxd, kyd))
+                e1 = (la1 + al2 * p0 - al0 * p2 + w2 * c0 - w0 * c2 + 2.0 * (w2 * v0 - w0 * v2)
+                      + _quad(pt, PT_DDP + 4, kxd, kyd))
+                e2 = (la2 + al0 * p1 - al1 * p0 + w0 * c1 - w1 * c0 + 2.0 * (w0 * v1 - w1 * v0)
+                      + _quad(pt, PT_DDP + 8, kxd, kyd))
+                m0 += mi
+                mo[MO_P] += mi * p0
+                mo[MO_P + 1] += mi * p1
+                mo[MO_P + 2] += mi * p2
+                mo[MO_PP] += mi * p0 * p0
+                mo[MO_PP + 1] += mi * p0 * p1
+                mo[MO_PP + 2] += mi * p0 * p2
+                mo[MO_PP + 3] += mi * p1 * p1
+                mo[MO_PP + 4] += mi * p1 * p2
+                mo[MO_PP + 5] += mi * p2 * p2
+                mo[MO_D] += mi * a0
+                mo[MO_D + 1] += mi * a1
+                mo[MO_D + 2] += mi * a2
+                mo[MO_D + 3] += mi * b0
+                mo[MO_D + 4] += mi * b1
+                mo[MO_D + 5] += mi * b2
+                mo[MO_PXD] += mi * (p1 * a2 - p2 * a1)
+                mo[MO_PXD + 1] += mi * (p2 * a0 - p0 * a2)
+                mo[MO_PXD + 2] += mi * (p0 * a1 - p1 * a0)
+                mo[MO_PXD + 3] += mi * (p1 * b2 - p2 * b1)
+                mo[MO_PXD + 4] += mi * (p2 * b0 - p0 * b2)
+                mo[MO_PXD + 5] += mi * (p0 * b1 - p1 * b0)
+                mo[MO_DD] += mi * (a0 * a0 + a1 * a1 + a2 * a2)
+                mo[MO_DD + 1] += mi * (a0 * b0 + a1 * b1 + a2 * b2)
+                mo[MO_DD + 2] += mi * (b0 * b0 + b1 * b1 + b2 * b2)
+                mo[MO_B] += mi * e0
+                mo[MO_B + 1] += mi * e1
+                mo[MO_B + 2] += mi * e2
+                mo[MO_PXB] += mi * (p1 * e2 - p2 * e1)
+                mo[MO_PXB + 1] += mi * (p2 * e0 - p0 * e2)
+                mo[MO_PXB + 2] += mi * (p0 * e1 - p1 * e0)
+                mo[MO_DB] += mi * (a0 * e0 + a1 * e1 + a2 * e2)
+                mo[MO_DB + 1] += mi * (b0 * e0 + b1 * e1 + b2 * e2)
+            if mg != 0.0:
+                mg0 += mg
+                mo[MO_GP] += mg * p0
+                mo[MO_GP + 1] += mg * p1
+                mo[MO_GP + 2] += mg * p2
+                mo[MO_GD] += mg * (a0 * gl0 + a1 * gl1 + a2 * gl2)
+                mo[MO_GD + 1] += mg * (b0 * gl0 + b1 * gl1 + b2 * gl2)
+                mo[MO_GPG] += mg * (p0 * gl0 + p1 * gl1 + p2 * gl2)
+        ib = A.pts_ib[i, m]
+        dI = A.pts_ia[i, m] - ib
+        if not exact or (ib == 0.0 and dI == 0.0):
+            continue
+        sg = s / li
+        section_frame_k(kx * sg, ky * sg, fr)
+        t0 = fr[FR_R + 2]
+        t1 = fr[FR_R + 5]
+        t2 = fr[FR_R + 8]
+        u00 = sg * fr[FR_W]
+        u01 = sg * fr[FR_W + 1]
+        u10 = sg * fr[FR_W + 2]
+        u11 = sg * fr[FR_W + 3]
+        u20 = sg * fr[FR_W + 4]
+        u21 = sg * fr[FR_W + 5]
+        s2 = sg * sg
+        o0 = u00 * kxd + u01 * kyd
+        o1 = u10 * kxd + u11 * kyd
+        o2 = u20 * kxd + u21 * kyd
+        W0 = w0 + o0
+        W1 = w1 + o1
+        W2 = w2 + o2
+        be0 = al0 + w1 * o2 - w2 * o1 + s2 * _quad(fr, FR_DW, kxd, kyd)
+        be1 = al1 + w2 * o0 - w0 * o2 + s2 * _quad(fr, FR_DW + 4, kxd, kyd)
+        be2 = al2 + w0 * o1 - w1 * o0 + s2 * _quad(fr, FR_DW + 8, kxd, kyd)
+        # I v = ib v + dI t (t·v)
+        tb = dI * (t0 * be0 + t1 * be1 + t2 * be2)
+        tw = dI * (t0 * W0 + t1 * W1 + t2 * W2)
+        iw0 = ib * W0 + tw * t0
+        iw1 = ib * W1 + tw * t1
+        iw2 = ib * W2 + tw * t2
+        ta0 = ib * be0 + tb * t0 + W1 * iw2 - W2 * iw1
+        ta1 = ib * be1 + tb * t1 + W2 * iw0 - W0 * iw2
+        ta2 = ib * be2 + tb * t2 + W0 * iw1 - W1 * iw0
+        rs[RS_I] += ib + dI * t0 * t0
+        rs[RS_I + 1] += dI * t0 * t1
+        rs[RS_I + 2] += dI * t0 * t2
+        rs[RS_I + 3] += ib + dI * t1 * t1
+        rs[RS_I + 4] += dI * t1 * t2
+        rs[RS_I + 5] += ib + dI * t2 * t2
+        tu0 = dI * (t0 * u00 + t1 * u10 + t2 * u20)
+        tu1 = dI * (t0 * u01 + t1 * u11 + t2 * u21)
+        i00 = ib * u00 + tu0 * t0
+        i10 = ib * u10 + tu0 * t1
+        i20 = ib * u20 + tu0 * t2
+        i01 = ib * u01 + tu1 * t0
+        i11 = ib * u11 + tu1 * t1
+        i21 = ib * u21 + tu1 * t2
+        rs[RS_IU] += i00
+        rs[RS_IU + 1] += i10
+        rs[RS_IU + 2] += i20
+        rs[RS_IU + 3] += i01
+        rs[RS_IU + 4] += i11
+        rs[RS_IU + 5] += i21
+        rs[RS_UIU] += u00 * i00 + u10 * i10 + u20 * i20
+        rs[RS_UIU + 1] += u00 * i01 + u10 * i11 + u20 * i21
+        rs[RS_UIU + 2] += u01 * i01 + u11 * i11 + u21 * i21
+        rs[RS_T] += ta0
+        rs[RS_T + 1] += ta1
+        rs[RS_T + 2] += ta2
+        rs[RS_UT] += u00 * ta0 + u10 * ta1 + u20 * ta2
+        rs[RS_UT + 1] += u01 * ta0 + u11 * ta1 + u21 * ta2
+    return m0, mg0
+
+
+@njit(cache=True, inline='always')
+def _add_rotation(rs, Wl, nu, M, h):
+    """Adds a section's exact rotational sums ``rs`` (:func:`_local_sums`) to M (upper
+    triangle) and h: upstream columns c through the base frame's angular-velocity
+    Jacobian Wl (base-frame components), the section's own two through Σ I u_j."""
+    o0 = nu
+    o1 = nu + 1
+    for c in range(nu):
+        x0 = Wl[0, c]
+        x1 = Wl[1, c]
+        x2 = Wl[2, c]
+        M[c, o0] += x0 * rs[RS_IU] + x1 * rs[RS_IU + 1] + x2 * rs[RS_IU + 2]
+        M[c, o1] += x0 * rs[RS_IU + 3] + x1 * rs[RS_IU + 4] + x2 * rs[RS_IU + 5]
+        h[c] += x0 * rs[RS_T] + x1 * rs[RS_T + 1] + x2 * rs[RS_T + 2]
+        ix0 = rs[RS_I] * x0 + rs[RS_I + 1] * x1 + rs[RS_I + 2] * x2
+        ix1 = rs[RS_I + 1] * x0 + rs[RS_I + 3] * x1 + rs[RS_I + 4] * x2
+        ix2 = rs[RS_I + 2] * x0 + rs[RS_I + 4] * x1 + rs[RS_I + 5] * x2
+        for d in range(c, nu):
+            M[c, d] += Wl[0, d] * ix0 + Wl[1, d] * ix1 + Wl[2, d] * ix2
+    M[o0, o0] += rs[RS_UIU]
+    M[o0, o1] += rs[RS_UIU + 1]
+    M[o1, o1] += rs[RS_UIU + 2]
+    h[o0] += rs[RS_UT]
+    h[o1] += rs[RS_UT + 1]
+
+
 @njit(cache=True)
 def eval_fast_ws(q, qd, A, M, h, G, ws):
     """M, h = V(q, q̇)q̇ and G from section moments; returns the potential energy (J).
@@ -503,11 +734,16 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     velocity and angular velocity, bias accelerations), into the section's
     contributions to M, h and G, in the section's bending-plane frame.
 
-    Curvature coordinates and the exact rotational energy are evaluated point by point
-    by :func:`eval_model_ws` (``ws``'s last item), so that callers need not know.
+    In curvature coordinates the same assembly runs in the section's (untwisted) base
+    frame, with the sums over the section's mass points taken at its quadrature nodes
+    and disks (:func:`_local_sums`: the nodes of :func:`eval_model_ws`, no per-point
+    Jacobians) and the exact rotational energy added per section. Angles with the exact
+    rotational energy are evaluated point by point by :func:`eval_model_ws` (``ws``'s
+    last item), so that callers need not know.
     """
     Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I, mws = ws
-    if A.coords != 0 or A.rot_exact != 0:
+    curv = A.coords == 1
+    if A.rot_exact != 0 and not curv:
         return eval_model_ws(q, qd, A, M, h, G, Cdummy, False, mws)
     n = q.shape[0]
     N = n // 2
@@ -537,49 +773,19 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     aW2 = 0.0
     g = A.gravity
     pe = 0.0
-    ND = A.disk_s.shape[1]
     for i in range(N):
         th = q[2 * i]
-        ph = reduce_angle(q[2 * i + 1])
+        ph = q[2 * i + 1] if curv else reduce_angle(q[2 * i + 1])
         thd = qd[2 * i]
         phd = qd[2 * i + 1]
         nu = 2 * i
         li = L[i]
-        # --- moments K of the section's mass points (shape functions f1..f6) -------------
-        backbone_integrals(th, I)
-        mu = A.line_m[i]
-        mug = A.line_mg[i]
-        K[K_MASS] = mu * li
-        Kg[K_MASS] = mug * li
-        for k in range(6):
-            K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
-            Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
-        for k in range(21):
-            K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
-        for d in range(ND):
-            md = A.disk_m[i, d]
-            if md == 0.0:
-                continue
-            sd = A.disk_s[i, d]
-            F0, F1, F2, G0, G1, G2 = fg_all(sd * th / li)
-            pt[0] = sd * F0
-            pt[1] = sd * G0
-            pt[2] = sd * sd / li * F1
-            pt[3] = sd * sd / li * G1
-            pt[4] = sd * sd * sd / (li * li) * F2
-            pt[5] = sd * sd * sd / (li * li) * G2
-            K[K_MASS] += md
-            Kg[K_MASS] += md
-            k = K_SECOND
-            for u in range(6):
-                K[K_FIRST + u] += md * pt[u]
-                Kg[K_FIRST + u] += md * pt[u]
-                for v in range(u, 6):
-                    K[k] += md * pt[u] * pt[v]
-                    k += 1
-        # --- the base frame in bending-plane coordinates: R_B = R·Rz(φ) -----------------
-        cp = np.cos(ph)
-        sp_ = np.sin(ph)
+        if curv:
+            cp = 1.0  # curvature: the sums are taken in the base frame itself
+            sp_ = 0.0
+        else:
+            cp, sp_ = _angle_moments(th, ph, li, i, A, K, Kg, I, pt)
+        # --- the base frame in bending-plane coordinates: R_B = R·Rz(φ) (curvature: R) --
         for a in range(3):
             Rn[a, 0] = R[a, 0] * cp + R[a, 1] * sp_
             Rn[a, 1] = -R[a, 0] * sp_ + R[a, 1] * cp
@@ -600,8 +806,13 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
             for a in range(3):
                 Al[a, c] = Rn[0, a] * Jv[0, c] + Rn[1, a] * Jv[1, c] + Rn[2, a] * Jv[2, c]
                 Wl[a, c] = Rn[0, a] * Jw[0, c] + Rn[1, a] * Jw[1, c] + Rn[2, a] * Jw[2, c]
-        section_moments(K, Kg, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1, w2,
-                        gl0, gl1, gl2, mo)
+        if curv:
+            K[K_MASS], Kg[K_MASS] = _local_sums(th, ph, thd, phd, li, i, A, la0, la1, la2,
+                                                al0, al1, al2, w0, w1, w2, gl0, gl1, gl2,
+                                                pt, fr, mo, I)
+        else:
+            section_moments(K, Kg, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1, w2,
+                            gl0, gl1, gl2, mo)
         m0 = K[K_MASS]
         S0 = mo[MO_P]
         S1 = mo[MO_P + 1]
@@ -672,9 +883,11 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
                             - (b0 * sw0 + b1 * sw1 + b2 * sw2)
                             - (a0 * sd0 + a1 * sd1 + a2 * sd2)
                             + (y0 * iw0 + y1 * iw1 + y2 * iw2))
+        if curv and A.rot_exact != 0:
+            _add_rotation(I, Wl, nu, M, h)
         # --- propagate the frame to the section tip ---------------------------------
-        section_point(th, ph, L[i], L[i], pt)
-        section_frame(th, ph, fr)
+        point_kernel(A.coords, th, ph, L[i], L[i], pt)
+        frame_kernel(A.coords, th, ph, fr)
         px = pt[PT_P]
         py = pt[PT_P + 1]
         pz = pt[PT_P + 2]
