@@ -360,9 +360,9 @@ def coordinates_ratio(rng, B: int = 2000) -> dict[int, tuple[float, float]]:
         out[N] = (t["k"] / t["ap"], t["k"] / t["ae"])
         print(f"{N:3d}{t['ap'] * 1e6:14.2f}{t['ae'] * 1e6:14.2f}{t['k'] * 1e6:17.2f}"
               f"{out[N][0]:15.2f}{out[N][1]:15.2f}")
-    print("(single thread, fastest of 7 repeats; issue 12 asks for curvature within 20 % of "
-          "the angle model: met against the same physics in angles, not against the paper "
-          "model's exact-moment evaluator)")
+    print("(single thread, fastest of 7 repeats. Issue 12 asks for curvature within 20 % of "
+          "the angle model; the curvature model sums over the quadrature nodes where the "
+          "paper model has exact moments in closed form)")
     return out
 
 

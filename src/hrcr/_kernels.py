@@ -233,10 +233,8 @@ def cable_length(theta, Phi, l, alpha, offset, out):
 
 
 @njit(cache=True, inline='always')
-def section_point_k(kx, ky, s, l, out):
-    """Point at arc length s (m) of a section of length l (m) with bending vector κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ."""
-    w = (s / l) ** 2 * (kx * kx + ky * ky)
-    FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1 = fgh_w(w)
+def section_point_kh(kx, ky, s, l, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out):
+    """section_point_k with the helpers fgh_w(w), w = (s/l)²|κ|², given."""
     c0 = s**2
     c1 = c0/l
     c2 = FW0*c1
@@ -283,10 +281,8 @@ def section_point_k(kx, ky, s, l, out):
 
 
 @njit(cache=True, inline='always')
-def section_frame_k(kx, ky, out):
-    """Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector κ (rad); layout of section_frame with q = κ."""
-    w = kx * kx + ky * ky
-    FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1 = fgh_w(w)
+def section_frame_kh(kx, ky, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out):
+    """section_frame_k with the helpers fgh_w(w), w = |κ|², given."""
     c0 = kx**2
     c1 = FW0*c0 - 1
     c2 = FW0*ky
@@ -332,3 +328,20 @@ def section_frame_k(kx, ky, out):
     out[24] = -FW0 - c16*c5
     out[25] = FW0 + c0*c16
     out[26] = c17
+
+
+@njit(cache=True, inline='always')
+def section_point_k(kx, ky, s, l, out):
+    """Point at arc length s (m) of a section of length l (m) with bending vector
+    κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ."""
+    FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1 = fgh_w((s / l) ** 2 * (kx * kx + ky * ky))
+    section_point_kh(kx, ky, s, l, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out)
+
+
+@njit(cache=True, inline='always')
+def section_frame_k(kx, ky, out):
+    """Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector
+    κ (rad); layout of section_frame with q = κ. The frame at arc length s is
+    section_frame_k(κ·s/l), whose helpers are those of section_point_k at s."""
+    FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1 = fgh_w(kx * kx + ky * ky)
+    section_frame_kh(kx, ky, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out)

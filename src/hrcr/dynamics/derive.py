@@ -542,25 +542,41 @@ def generate_kernels() -> str:
     helpers = ", ".join(W_HELPERS)
     body.append(
         _emit_function(
-            "section_point_k",
-            ["kx", "ky", "s", "l", "out"],
+            "section_point_kh",
+            ["kx", "ky", "s", "l", *W_HELPERS, "out"],
             [("out", [*pk, *dpk, *ddpk])],
-            ["w = (s / l) ** 2 * (kx * kx + ky * ky)", f"{helpers} = fgh_w(w)"],
-            "Point at arc length s (m) of a section of length l (m) with bending vector "
-            "κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ.",
+            [],
+            "section_point_k with the helpers fgh_w(w), w = (s/l)²|κ|², given.",
         )
     )
     body.append("")
     body.append(
         _emit_function(
-            "section_frame_k",
-            ["kx", "ky", "out"],
+            "section_frame_kh",
+            ["kx", "ky", *W_HELPERS, "out"],
             [("out", [*Rk, *omk, *domk])],
-            ["w = kx * kx + ky * ky", f"{helpers} = fgh_w(w)"],
-            "Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector "
-            "κ (rad); layout of section_frame with q = κ.",
+            [],
+            "section_frame_k with the helpers fgh_w(w), w = |κ|², given.",
         )
     )
+    body += [
+        "",
+        "@njit(cache=True, inline='always')",
+        "def section_point_k(kx, ky, s, l, out):",
+        '    """Point at arc length s (m) of a section of length l (m) with bending vector',
+        "    κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ.\"\"\"",
+        f"    {helpers} = fgh_w((s / l) ** 2 * (kx * kx + ky * ky))",
+        f"    section_point_kh(kx, ky, s, l, {helpers}, out)",
+        "",
+        "",
+        "@njit(cache=True, inline='always')",
+        "def section_frame_k(kx, ky, out):",
+        '    """Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector',
+        "    κ (rad); layout of section_frame with q = κ. The frame at arc length s is",
+        "    section_frame_k(κ·s/l), whose helpers are those of section_point_k at s.\"\"\"",
+        f"    {helpers} = fgh_w(kx * kx + ky * ky)",
+        f"    section_frame_kh(kx, ky, {helpers}, out)",
+    ]
     return "\n".join(head + body).rstrip() + "\n"
 
 

@@ -55,8 +55,9 @@ from .._kernels import (
     PT_SIZE,
     cable_length,
     fg_all,
-    section_frame_k,
-    section_point_k,
+    fgh_w,
+    section_frame_kh,
+    section_point_kh,
 )
 from ..kinematics import (
     chain,
@@ -565,8 +566,16 @@ def _local_sums(kx, ky, kxd, kyd, li, i, A, la0, la1, la2, al0, al1, al2, w0, w1
         s = A.pts_s[i, m]
         mi = A.pts_m[i, m]
         mg = A.pts_mg[i, m]
+        ib = A.pts_ib[i, m]
+        dI = A.pts_ia[i, m] - ib
+        rot = exact and (ib != 0.0 or dI != 0.0)
+        if not (rot or mi != 0.0 or mg != 0.0):
+            continue
+        sg = s / li
+        # one evaluation of the helpers serves the point and its frame (κ·s/l)
+        H0, H1, H2, H3, H4, H5, H6, H7 = fgh_w(sg * sg * (kx * kx + ky * ky))
         if mi != 0.0 or mg != 0.0:
-            section_point_k(kx, ky, s, li, pt)
+            section_point_kh(kx, ky, s, li, H0, H1, H2, H3, H4, H5, H6, H7, pt)
             p0 = pt[PT_P]
             p1 = pt[PT_P + 1]
             p2 = pt[PT_P + 2]
@@ -630,12 +639,9 @@ def _local_sums(kx, ky, kxd, kyd, li, i, A, la0, la1, la2, al0, al1, al2, w0, w1
                 mo[MO_GD] += mg * (a0 * gl0 + a1 * gl1 + a2 * gl2)
                 mo[MO_GD + 1] += mg * (b0 * gl0 + b1 * gl1 + b2 * gl2)
                 mo[MO_GPG] += mg * (p0 * gl0 + p1 * gl1 + p2 * gl2)
-        ib = A.pts_ib[i, m]
-        dI = A.pts_ia[i, m] - ib
-        if not exact or (ib == 0.0 and dI == 0.0):
+        if not rot:
             continue
-        sg = s / li
-        section_frame_k(kx * sg, ky * sg, fr)
+        section_frame_kh(kx * sg, ky * sg, H0, H1, H2, H3, H4, H5, H6, H7, fr)
         t0 = fr[FR_R + 2]
         t1 = fr[FR_R + 5]
         t2 = fr[FR_R + 8]
