@@ -25,7 +25,8 @@ Every output array's layout is emitted as named offsets (``PT_DP``, ``FR_W``,
 
 The sections are composed numerically (:mod:`hrcr.dynamics.model`): positions are never
 differentiated by hand. Regenerate both with ``python -m hrcr.dynamics.derive``; the
-test suite fails when either is stale.
+test suite fails when either is stale (``python src/hrcr/dynamics/derive.py`` runs without
+importing the package).
 """
 
 from __future__ import annotations
@@ -660,6 +661,9 @@ def main(argv: list[str] | None = None) -> int:
 
     SymPy's output order depends on Python's hash seed, so the generator always runs
     with ``PYTHONHASHSEED=0`` (re-executing itself if needed): the text is reproducible.
+    This file imports nothing from hrcr, so ``python src/hrcr/dynamics/derive.py`` also
+    works when the package cannot be imported (generated files out of step with the
+    code that uses them); the re-execution runs it that way.
     """
     if os.environ.get("PYTHONHASHSEED") != "0":
         import subprocess
@@ -667,7 +671,7 @@ def main(argv: list[str] | None = None) -> int:
 
         env = {**os.environ, "PYTHONHASHSEED": "0"}
         argv = sys.argv[1:] if argv is None else argv
-        cmd = [sys.executable, "-m", "hrcr.dynamics.derive", *argv]
+        cmd = [sys.executable, str(Path(__file__).resolve()), *argv]
         return subprocess.run(cmd, env=env, check=False).returncode
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="exit 1 if a file is stale")
