@@ -15,7 +15,10 @@ Prints, for the paper robot (N = 2):
   (16-node Gauss–Legendre quadrature, positions from the PCC formulas, Jacobians by central
   finite differences, Coriolis from finite differences of M, ``numpy.linalg.solve``),
   vectorised over the batch, its agreement with hrcr and the speed ratios;
-* model build time for N = 2 and N = 10 and the cost per evaluation for N = 1…10.
+* model build time for N = 2 and N = 10 and the cost per evaluation for N = 1…10;
+* curvature coordinates with the exact rotational energy against the paper's angle model
+  (issue 12: within 20 % of its speed): the compiled kernel per configuration for N = 2
+  and N = 5, measured in this process, and the ratio.
 
 The issue asks for the figures and the ratios; it sets no absolute targets. Batches of
 ≥ 256 configurations run on all of numba's threads (``numba.get_num_threads()``).
@@ -44,6 +47,7 @@ except ImportError:  # running from a clone without installing
 _T_IMPORT = time.perf_counter() - _T0
 
 from hrcr.dynamics.model import batch_forward  # noqa: E402
+from hrcr.kinematics import to_curvature  # noqa: E402
 from hrcr.params import RobotParams, paper  # noqa: E402
 
 # --- plain numpy baseline ------------------------------------------------------------------
@@ -323,8 +327,43 @@ def main(argv: list[str] | None = None) -> int:
         one = median_time(lambda r=r, a=(Qn[0], QDn[0], TAUn[0]): r.forward_dynamics(*a), 300, 3)
         ref = per if ref is None else ref
         print(f"{N:3d}{per * 1e6:25.2f}{one * 1e6:10.2f}{per / ref / N**3:12.3f}")
+    coordinates_ratio(rng)
     print(f"\ntotal benchmark time {time.perf_counter() - t_start:.1f} s")
     return 0 if ok else 1
+
+
+def coordinates_ratio(rng, B: int = 2000) -> dict[int, tuple[float, float]]:
+    """Compiled forward dynamics per configuration, the same configurations in each model:
+    angles with the paper's rotational terms (the reproduction model, exact-moment
+    evaluator), angles with the exact rotational energy (the same physics as curvature,
+    point-wise) and curvature coordinates with the exact energy (point-wise). Prints and
+    returns (curvature / angles-paper, curvature / angles-exact) per N."""
+    from dataclasses import replace
+
+    print("\n== curvature coordinates + exact rotational energy vs angles")
+    print(f"{'N':>3s}{'angles+paper':>14s}{'angles+exact':>14s}{'curvature+exact':>17s}"
+          f"{'ratio k/paper':>15s}{'ratio k/exact':>15s}   (µs per config)")
+    out = {}
+    for N in (2, 5):
+        exact = replace(paper(N), rotational_ke="exact")
+        models = (("ap", hrcr.ContinuumRobot(paper(N)), False),
+                  ("ae", hrcr.ContinuumRobot(exact), False),
+                  ("k", hrcr.ContinuumRobot(exact, "curvature"), True))
+        Q, QD, TAU = random_states(rng, N, B, theta=(-1.5, 1.5))
+        K = np.ascontiguousarray(to_curvature(Q))
+        t = {}
+        for name, r, kappa in models:
+            X = K if kappa else Q
+            batch_forward(X, QD, TAU, r.arrays)
+            t[name] = median_time(
+                lambda r=r, X=X, D=QD, T=TAU: batch_forward(X, D, T, r.arrays), 1, 7, True)[1] / B
+        out[N] = (t["k"] / t["ap"], t["k"] / t["ae"])
+        print(f"{N:3d}{t['ap'] * 1e6:14.2f}{t['ae'] * 1e6:14.2f}{t['k'] * 1e6:17.2f}"
+              f"{out[N][0]:15.2f}{out[N][1]:15.2f}")
+    print("(single thread, fastest of 7 repeats. Issue 12 asks for curvature within 20 % of "
+          "the angle model; the curvature model sums over the quadrature nodes where the "
+          "paper model has exact moments in closed form)")
+    return out
 
 
 if __name__ == "__main__":

@@ -56,6 +56,14 @@ from .kinematics import as_batch, chain, chain_buffers, point
 __all__ = ["Equilibrium", "EquilibriumError", "compliance", "equilibrium", "tensions_for"]
 
 
+def _angles_only(robot) -> None:
+    """The statics kernels work in the paper's angles (θ, φ)."""
+    if getattr(robot, "coordinates", "angles") != "angles":
+        raise ValueError(
+            "hrcr.statics works in angle coordinates: pass ContinuumRobot(robot.params) and "
+            "convert the result with robot.to_curvature(q)")
+
+
 class EquilibriumError(ValueError):
     """Newton's method (with continuation) found no equilibrium."""
 
@@ -442,6 +450,7 @@ def default_start(robot, tensions, *, tip_force=None, loads=(), routing: str = "
     gravity and loads this is the exact equilibrium (each section balances its cables'
     moment alone: θ = f α l / EI_total for one cable).
     """
+    _angles_only(robot)
     f = _tensions(robot, tensions)
     L3 = _loads_arrays(robot, loads, tip_force)
     mu = _moments(robot, f, routing)
@@ -663,6 +672,7 @@ def equilibrium(
     >>> eq.relative_residual < 1e-10, eq.stable
     (True, True)
     """
+    _angles_only(robot)
     if method not in ("minimize", "newton"):
         raise ValueError(f"method = {method!r} is invalid: allowed are minimize, newton")
     f = _tensions(robot, tensions)
@@ -720,6 +730,7 @@ def equilibrium(
 def static_hessian(robot, q, tensions, *, tip_force=None, loads=(), routing="through"):
     """The exact Jacobian H = ∂r/∂q (2N, 2N) N·m/rad of the static residual (the Hessian
     of the total potential) and the residual r (2N,) N·m, at q."""
+    _angles_only(robot)
     f = _tensions(robot, tensions)
     L3 = _loads_arrays(robot, loads, tip_force)
     q = as_batch(q, robot.n_q)[0][0]
@@ -757,6 +768,7 @@ def tensions_for(
     Allocation
         status ``exact`` when the configuration can be held within the bounds.
     """
+    _angles_only(robot)
     if (q is None) == (tips is None):
         raise ValueError("give exactly one of q (rad) and tips (m)")
     if q is None:
@@ -794,6 +806,7 @@ def compliance(
     ``loads`` those already acting). Symmetric, positive definite at a stable
     equilibrium; where H is singular (θ_k = 0), the pseudo-inverse.
     """
+    _angles_only(robot)
     H, _ = static_hessian(robot, q, tensions, tip_force=tip_force, loads=loads, routing=routing)
     Jt = robot.tip_jacobian(np.asarray(q, dtype=np.float64))
     try:
