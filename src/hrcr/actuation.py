@@ -94,6 +94,8 @@ EXACT = 0
 SATURATED = 1
 SINGULAR = 2
 ROUTINGS = ("through", "paper")
+#: φ is reduced mod 2π in the kernels (the model is periodic in φ; φ = 1e308 stays finite)
+_TWO_PI = 2.0 * math.pi
 
 
 class CableArrays(NamedTuple):
@@ -164,7 +166,7 @@ def cable_lengths_ws(q, cab, out):
         acc = 0.0
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
-            Phi += q[2 * k + 1]
+            Phi += np.fmod(q[2 * k + 1], _TWO_PI)
             if k >= cab.first[c]:
                 if cab.coords:
                     acc += cab.length[k] - cab.alpha[k] * (q[2 * k] * cab.cos_beta[c]
@@ -183,7 +185,7 @@ def cable_jacobian_ws(q, cab, J):
             J[c, r] = 0.0
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
-            Phi += q[2 * k + 1]
+            Phi += np.fmod(q[2 * k + 1], _TWO_PI)
             if k >= cab.first[c] and cab.coords:
                 J[c, 2 * k] = -cab.alpha[k] * cab.cos_beta[c]
                 J[c, 2 * k + 1] = -cab.alpha[k] * cab.sin_beta[c]
@@ -218,7 +220,7 @@ def torque_from_moments_ws(q, mu, tau):
     N = mu.shape[0]
     Phi = 0.0
     for k in range(N):
-        Phi += q[2 * k + 1]
+        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
         c = np.cos(Phi)
         s = np.sin(Phi)
         tau[2 * k] = mu[k, 0] * c + mu[k, 1] * s
@@ -238,7 +240,7 @@ def torque_jacobian_from_moments_ws(q, mu, D):
             D[r, c] = 0.0
     Phi = 0.0
     for k in range(N):
-        Phi += q[2 * k + 1]
+        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
         c = np.cos(Phi)
         s = np.sin(Phi)
         a = mu[k, 0] * c + mu[k, 1] * s  # μ·e_r
@@ -507,7 +509,7 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     # section moments μ_k from the projected τ
     Phi = 0.0
     for k in range(N):
-        Phi += q[2 * k + 1]
+        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
         c = np.cos(Phi)
         s = np.sin(Phi)
         cs[k, 0] = c

@@ -53,7 +53,7 @@ from .actuation import (
 from .controllers.base import Controller
 from .controllers.law import compiled_law
 from .controllers.python import PythonController
-from .dynamics.model import cho_solve_ws, eval_fast_ws, make_fast_workspace
+from .dynamics.model import WS_CHOLESKY, cho_solve_ws, eval_fast_ws, make_fast_workspace
 from .kinematics import chain, chain_buffers, point
 from .loads import LoadArrays, describe_loads, pack_loads, profile_eval
 from .result import Result
@@ -92,9 +92,11 @@ class DivergenceError(RuntimeError):
         self.coordinate = coordinate
 
 
-def coordinate_names(n_sections: int) -> list[str]:
-    """['theta1', 'phi1', …, 'thetaN', 'phiN']."""
-    return [f"{a}{i}" for i in range(1, n_sections + 1) for a in ("theta", "phi")]
+def coordinate_names(n_sections: int, coordinates: str = "angles") -> list[str]:
+    """['theta1', 'phi1', …, 'thetaN', 'phiN'], or ['kx1', 'ky1', …] in curvature
+    coordinates."""
+    pair = ("kx", "ky") if coordinates == "curvature" else ("theta", "phi")
+    return [f"{a}{i}" for i in range(1, n_sections + 1) for a in pair]
 
 
 class Limits(NamedTuple):
@@ -278,7 +280,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, 
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
             qdd[r] = applied[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
-        return 0 if cho_solve_ws(W.Mc, qdd, W.wsc[12]) else 3, regime
+        return 0 if cho_solve_ws(W.Mc, qdd, W.wsc[WS_CHOLESKY]) else 3, regime
     # 6 plant terms
     if same and not sampled:
         if loaded:
@@ -301,7 +303,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, 
     else:
         for r in range(n):
             qdd[r] = applied[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
-    return 0 if cho_solve_ws(Mq, qdd, W.wsp[12]) else 3, regime
+    return 0 if cho_solve_ws(Mq, qdd, W.wsp[WS_CHOLESKY]) else 3, regime
 
 
 @njit(cache=True)
@@ -815,7 +817,7 @@ def simulate(
     AA = actuation.pack(robot)
     z0 = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
     same = controller.model is robot or controller.model.params == robot.params
-    names = coordinate_names(robot.n_sections)
+    names = coordinate_names(robot.n_sections, robot.coordinates)
     state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
     python = not controller.compiled
     if method == "adaptive":
@@ -1245,7 +1247,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, AAs, Q0, QD0, Z0, ref,
                float(dt), nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info)
     out = []
-    names = coordinate_names(robot0.n_sections)
+    names = coordinate_names(robot0.n_sections, robot0.coordinates)
     for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
         status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
         state_names = [f"{s}_{cn}" for s in c.state_names for cn in names]
