@@ -24,10 +24,12 @@ from .params import robot_to_dict
 from .robot import ContinuumRobot
 from .scenario import Scenario, load_scenario
 from .studies import (
+    cable_study,
     pid_linear_theory,
     run_scenario,
     step_summary,
     table4_rows,
+    tension_mode_step,
     track_summary,
     workspace_samples,
     write_step_outputs,
@@ -157,6 +159,7 @@ def reproduce(
 
     # --- trajectories ------------------------------------------------------------------
     track = {}
+    track_res = {}
     track_figs = {}
     scenarios = {"step": step_sc}
     for name in PATHS:
@@ -168,6 +171,17 @@ def reproduce(
         track_figs[name] = write_track_outputs(sc, res, out, robot, figures=figures)
         timings["plot_s"] += time.perf_counter() - t0
         track[name] = track_summary(res)
+        track_res[name] = res
+
+    # --- cables: the tensions the runs need, and the step in tension mode -------------
+    t0 = time.perf_counter()
+    all_res = {"step": {k: v for k, v in step_res.items() if k != "amouri_pid"}}
+    all_res.update(track_res)
+    cables = {"f_min_N": 1.0, "routing": "through",
+              "needed": cable_study(all_res, robot, f_min=1.0),
+              "tension_step": tension_mode_step(step_sc, robot, step_res, f_min=1.0)}
+    timings["simulate_s"] += time.perf_counter() - t0
+    tick("cables")
 
     # --- workspace -----------------------------------------------------------------------
     t0 = time.perf_counter()
@@ -194,6 +208,7 @@ def reproduce(
         "controllers": {name: res.meta["controller"] for name, res in step_res.items()},
         "pid_linear_theory": pid_linear_theory(),
         "tracking": track,
+        "cables": cables,
         "paper_values": {
             "table4": paper_values.TABLE4,
             "sine_smc_max_error_mm": paper_values.SINE_SMC_MAX_ERROR_MM,
@@ -207,6 +222,36 @@ def reproduce(
     write_atomic(out / "report.md", rep.markdown().encode())
     write_atomic(out / "report.html", rep.html().encode())
     return summary
+
+
+def _cable_section(rep: Report, summary: dict) -> None:
+    """Beyond the paper: the cable tensions behind its generalised torques."""
+    cab = summary.get("cables")
+    if not cab:
+        return
+    rep.h(1, "Beyond the paper: the cable tensions these torques need")
+    rep.p(f"The paper's controllers output generalised torques; its robot pulls cables. Each "
+          f"run's τ(t) is allocated to the six cables (`routing = \"{cab['routing']}\"`: a "
+          f"distal cable runs through the proximal disks; least-norm tensions ≥ "
+          f"{cab['f_min_N']:g} N of pretension, no upper limit, `hrcr.actuation.allocate`). "
+          "'Not exact' counts the samples where no set of pulls makes τ — at θ = 0 no "
+          "tension makes a φ torque in the paper's angle coordinates. The kilonewtons come "
+          "from the paper preset's 7 kg backbone per section (ERRATA, Table 3).")
+    rows = []
+    for scen, per in cab["needed"].items():
+        for ctrl, m in per.items():
+            rows.append([scen, ctrl, _f(m["peak_N"]), _f(m["rms_N"]),
+                         f"{100 * m['inexact_fraction']:.2g} %", _f(m["max_residual_nm"])])
+    rep.table(["run", "controller", "peak N", "RMS N", "not exact", "max residual N·m"], rows)
+    rows = []
+    for ctrl, m in cab["tension_step"].items():
+        for key, label in (("overshoot_pct", "overshoot %"), ("rise_time_s", "rise s"),
+                           ("settling_time_5pct_s", "settling 5 % s")):
+            rows.append([ctrl, label, _f(m["torque"][key]), _f(m["tension"][key])])
+        rows.append([ctrl, "largest deviation of q, rad", "", _f(m["max_q_difference_rad"])])
+    rep.p("The step of §7.1 run in tension mode (the plant receives −(∂l/∂q)ᵀf of the "
+          "allocated tensions) beside the torque-mode run:")
+    rep.table(["controller", "θ1 metric", "torque mode", "tension mode"], rows)
 
 
 def _rel(path: str | Path, out: Path) -> str:
@@ -356,6 +401,7 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
                 if key in figs:
                     rep.img(_rel(figs[key], out), f"{name}: {cap}")
         rep.img("fig04_workspace.png", "Fig. 4: workspace of each section's tip")
+    _cable_section(rep, summary)
     # --- timing -----------------------------------------------------------------------------
     t = summary["timings_s"]
     rep.h(1, "Run time")

@@ -22,11 +22,13 @@ from .simulate import Result, simulate
 from .trajectories import StepReference
 
 __all__ = [
+    "cable_study",
     "format_table4",
     "pid_linear_theory",
     "run_scenario",
     "step_summary",
     "table4_rows",
+    "tension_mode_step",
     "write_step_outputs",
 ]
 
@@ -246,3 +248,62 @@ def workspace_samples(robot: ContinuumRobot, n: int = 20000, *, theta_max: float
     q[:, 0::2] = rng.uniform(0, theta_max, (n, robot.n_sections))
     q[:, 1::2] = rng.uniform(-np.pi, np.pi, (n, robot.n_sections))
     return robot.section_tips(q)
+
+
+def cable_study(results: dict[str, dict[str, Result]], robot: ContinuumRobot, *,
+                f_min: float = 1.0, routing: str = "through") -> dict:
+    """The cable tensions the paper's torque-mode runs need (cable-actuation issue §4).
+
+    For every run, τ(t) at q(t) is allocated (:func:`hrcr.actuation.allocate`, least-norm,
+    f ≥ ``f_min``, no upper limit): the peak and RMS tension, and the share of samples at
+    which no set of pulls makes τ (the allocation is not exact: at θ = 0 no tension makes
+    a φ torque, so a cable "would have to push" or the torque is lost), with the largest
+    residual.
+
+    Parameters
+    ----------
+    results : {scenario: {controller: Result}}
+    robot : the robot of the runs
+
+    Returns
+    -------
+    {scenario: {controller: {"peak_N", "rms_N", "inexact_fraction", "max_residual_nm"}}}
+    """
+    from .actuation import allocate
+
+    out: dict = {}
+    for scen, per in results.items():
+        out[scen] = {}
+        for name, res in per.items():
+            a = allocate(robot, res.q, res.tau, f_min=f_min, routing=routing)
+            scale = max(1.0, float(np.abs(res.tau).max()))
+            inexact = np.asarray(a.residual) > 1e-9 * scale
+            out[scen][name] = {
+                "peak_N": float(a.tensions.max()),
+                "rms_N": float(np.sqrt(np.mean(a.tensions**2))),
+                "inexact_fraction": float(np.mean(inexact)),
+                "max_residual_nm": float(np.max(a.residual)),
+            }
+    return out
+
+
+def tension_mode_step(scenario: Scenario, robot: ContinuumRobot, torque_results:
+                      dict[str, Result], *, f_min: float = 1.0) -> dict:
+    """The step study run in tension mode beside its torque-mode results: θ1 metrics of
+    both and the peak tension, per controller (pid, flc, smc)."""
+    from dataclasses import replace
+
+    from .actuation import Actuation
+
+    sc = replace(scenario, actuation=Actuation("tension", f_min=f_min))
+    names = [n for n in ("pid", "flc", "smc") if n in torque_results]
+    ten = run_scenario(sc, names, robot=robot)
+    out = {}
+    for name in names:
+        out[name] = {
+            "torque": result_step_metrics(torque_results[name])["theta1"],
+            "tension": result_step_metrics(ten[name])["theta1"],
+            "peak_tension_N": float(ten[name].tensions.max()),
+            "max_q_difference_rad": float(np.abs(ten[name].q - torque_results[name].q).max()),
+        }
+    return out
