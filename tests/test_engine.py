@@ -612,3 +612,19 @@ def test_tension_batch_equals_singles_and_scenario_table():
                        ({"f_min": 5.0}, "without its unit")]:
         with pytest.raises(ValueError, match=match):
             scenario_from_dict(_doc(actuation=bad))
+
+
+def test_inputs_figure_shows_what_the_result_has(tmp_path):
+    from hrcr.actuation import Actuation
+    from hrcr.viz.figures import inputs_figure, save
+
+    robot = hrcr.ContinuumRobot.paper()
+    r = simulate(robot, PID(robot), StepReference(QT), t_final=0.5, q0=Q1,
+                 loads=[Disturbance(torque=(0.1, 0, 0, 0))], sensor=Sensor(noise_q=1e-3, seed=2),
+                 actuation=Actuation("tension"))
+    fig = inputs_figure(r, "all three")
+    assert len(fig.axes) == 3
+    assert save(fig, tmp_path / "in.png").stat().st_size > 1000
+    plain = simulate(robot, PID(robot), StepReference(QT), t_final=0.1, q0=Q1)
+    with pytest.raises(ValueError, match="no measured signals"):
+        inputs_figure(plain)

@@ -54,3 +54,30 @@ def test_five_sections_example_runs(capsys):
     out = capsys.readouterr().out
     err = float(out.split("largest joint error is ")[1].split("°")[0])
     assert err < 0.01  # SMC with the exact model settles every one of the 10 coordinates
+
+
+def test_readme_engine_block_runs():
+    text = (ROOT / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S)
+                 if "simulate_batch" in b)
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    assert ns["res"].ok and ns["res"].q_meas.shape == ns["res"].q.shape
+    assert [r.status for r in ns["runs"]] == ["ok"] * 3
+    assert np.all(ns["ten"].tensions >= 1.0 - 1e-12)
+
+
+def test_readme_scenario_tables_parse():
+    import tomllib
+
+    from hrcr.scenario import scenario_from_dict
+
+    text = (ROOT / "README.md").read_text()
+    block = next(b for b in re.findall(r"```toml\n(.*?)```", text, flags=re.S)
+                 if "[[loads]]" in b)
+    doc = {"name": "x", "kind": "step", "t_final_s": 1.0, "controllers": ["smc"],
+           "step": {"q0_deg": [60.0, 80, 90, 170], "q_target_deg": [80.0, 90, 110, 180]},
+           **tomllib.loads(block)}
+    sc = scenario_from_dict(doc)
+    assert len(sc.loads) == 2 and sc.sensor.rate_hz == 1000.0
+    assert sc.actuation.tension and sc.gains["smc"]["mu"] == 12.0

@@ -204,6 +204,20 @@ def write_step_outputs(results: dict[str, Result], out: Path, *, figures: bool =
     if "amouri_pid" in results:
         written["fig08"] = str(F.save(F.validation_figure(results["amouri_pid"]),
                                       out / "fig08_amouri_validation.png"))
+    written.update(_inputs_figures(results, out, "step"))
+    return written
+
+
+def _inputs_figures(results: dict[str, Result], out: Path, prefix: str) -> dict[str, str]:
+    """One figure per run that has measured signals, loads or tensions to show."""
+    from .viz import figures as F
+
+    written = {}
+    for name, res in results.items():
+        if res.q_meas is not None or res.tau_ext is not None or res.tensions is not None:
+            written[f"inputs_{name}"] = str(F.save(
+                F.inputs_figure(res, f"{prefix} / {name}: sensor, loads, tensions"),
+                out / f"{prefix}_{name}_inputs.png"))
     return written
 
 
@@ -234,6 +248,7 @@ def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Pat
             out / f"{scenario.name}_configuration.png"))
         written["error"] = str(F.save(F.tip_error_figure(results, f"{scenario.title}: tip error"),
                                       out / f"{scenario.name}_tip_error.png"))
+        written.update(_inputs_figures(results, out, scenario.name))
     return written
 
 

@@ -18,6 +18,7 @@ __all__ = [
     "control_surface",
     "error_figure",
     "membership_figure",
+    "inputs_figure",
     "plot_result",
     "response_figure",
     "save",
@@ -69,6 +70,42 @@ def plot_result(result, ax=None):
     ax.set_ylabel("q [deg]")
     ax.legend(ncol=2, fontsize=8)
     ax.grid(alpha=0.3)
+    return fig
+
+
+def inputs_figure(result, title: str = ""):
+    """What acted on the run besides the controller, and what it saw: one panel each for
+    the measured vs true q (a non-ideal sensor), the loads' generalised force Σ JᵀF + τ_d,
+    and the cable tensions (tension actuation) — the panels the result has data for."""
+    plt = _plt()
+    panels = [p for p, ok in (("meas", result.q_meas is not None),
+                              ("ext", result.tau_ext is not None),
+                              ("ten", result.tensions is not None)) if ok]
+    if not panels:
+        raise ValueError("this result has no measured signals, loads or tensions to show")
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7, 2.6 * len(panels)), sharex=True,
+                             squeeze=False)
+    for ax, p in zip(axes[:, 0], panels, strict=True):
+        if p == "meas":
+            for j, name in enumerate(result.coordinates):
+                (line,) = ax.plot(result.t, np.rad2deg(result.q_meas[:, j]), lw=0.6,
+                                  label=f"{coord_label(name)} measured")
+                ax.plot(result.t, np.rad2deg(result.q[:, j]), color=line.get_color(), lw=1.2)
+            ax.set_ylabel("q [deg]")
+        elif p == "ext":
+            for j, name in enumerate(result.coordinates):
+                ax.plot(result.t, result.tau_ext[:, j], label=coord_label(name))
+            ax.set_ylabel(r"$\Sigma J^T F + \tau_d$ [N·m]")
+        else:
+            for c in range(result.tensions.shape[1]):
+                ax.plot(result.t, result.tensions[:, c], label=f"cable {c + 1}")
+            ax.set_ylabel("tension [N]")
+        ax.legend(ncol=3, fontsize=7)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
     return fig
 
 
