@@ -17,8 +17,8 @@ from ..io import write_atomic
 __all__ = [
     "control_surface",
     "error_figure",
-    "membership_figure",
     "inputs_figure",
+    "membership_figure",
     "plot_result",
     "response_figure",
     "save",
