@@ -8,6 +8,8 @@ a subprocess, a few minutes more). Nothing is asserted; PASS/FAIL is printed.
 1. One 10 s step of §7.1 per controller at default settings: real-time factor (target
    ≥ 1000× for PID and SMC, ≥ 300× for FLC), and its ratio to the model-evaluation floor
    (4 RK4 stages × steps × one ``eval_fast_ws``, timed here) — the loop's own overhead.
+   The floor evaluates the model at the run's own states (near θ = 0 the exact moments
+   use their series, which cost more than at the 80° target).
 2. A batch of ``--runs`` step runs with random gains (±30 %) on numba's threads (target
    1000 runs ≤ 8 s on 2 threads): runs/s and the speed-up over single ``simulate`` calls
    (200 of them timed, scaled).
@@ -47,6 +49,21 @@ from hrcr.simulate import simulate, simulate_batch
 from hrcr.trajectories import StepReference
 
 RT_TARGET = {"pid": 1000.0, "smc": 1000.0, "flc": 300.0}
+
+
+@numba.njit(cache=True)
+def _evals_at(Q, QD, A, reps):
+    """``reps`` model evaluations at each row of (Q, QD): the run's own states."""
+    n = Q.shape[1]
+    M = np.empty((n, n))
+    h = np.empty(n)
+    G = np.empty(n)
+    ws = make_fast_workspace(n)
+    acc = 0.0
+    for i in range(Q.shape[0]):
+        for _ in range(reps):
+            acc += eval_fast_ws(Q[i], QD[i], A, M, h, G, ws)
+    return acc
 
 
 @numba.njit(cache=True)
@@ -98,9 +115,12 @@ def main(argv=None) -> None:
     for name in ("pid", "smc", "flc"):
         ctrl = make(name, robot)
         res = simulate(robot, ctrl, ref, t_final=T, q0=q0)
-        steps = int(round(T / ctrl.default_dt))
-        evals = 4 * steps + 4 * 8 * res.meta["integrator"]["refined_steps"]
-        floor, _ = best(lambda evals=evals: _evals(q, qd, robot.arrays, evals))
+        # the floor: one model evaluation per RK4 stage at the run's own states (4 per
+        # step, 32 more per refined step), nothing else
+        reps = 4 + round(32 * res.meta["integrator"]["refined_steps"] / len(res.t))
+        Qs, QDs = np.ascontiguousarray(res.q), np.ascontiguousarray(res.qd)
+        _evals_at(Qs[:2], QDs[:2], robot.arrays, 1)
+        floor, _ = best(lambda Qs=Qs, QDs=QDs, reps=reps: _evals_at(Qs, QDs, robot.arrays, reps))
         w, wmed = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0))
         print(f"{name:<5}{w * 1e3:9.2f}{T / w:13.0f}{RT_TARGET[name]:9.0f}{floor * 1e3:10.2f}"
               f"{w / floor:12.2f}  {verdict(T / w >= RT_TARGET[name])} (median "
