@@ -628,3 +628,31 @@ def test_inputs_figure_shows_what_the_result_has(tmp_path):
     plain = simulate(robot, PID(robot), StepReference(QT), t_final=0.1, q0=Q1)
     with pytest.raises(ValueError, match="no measured signals"):
         inputs_figure(plain)
+
+
+def test_payload_conserves_the_energy_of_robot_plus_point_mass():
+    """No damping, no input: E = ½q̇ᵀMq̇ + PE + ½m|J_tip q̇|² − m gᵀx_tip is conserved only if
+    the payload's inertia, velocity (m Jᵀ J̇q̇) and weight terms are all right."""
+    p = hrcr.params.paper_consistent()
+    robot = hrcr.ContinuumRobot(p)
+    m = 0.03
+    g = np.asarray(p.gravity)
+    q0 = np.array([0.6, 0.4, 0.8, -0.5])
+    qd0 = np.array([0.5, 1.0, -0.5, 0.8])
+    drift = []
+    for dt in (1e-3, 5e-4):
+        res = simulate(robot, Passive(robot), StepReference(np.zeros(4)), t_final=1.0, dt=dt,
+                       q0=q0, qd0=qd0, loads=[TipPayload(mass=m)])
+        Jq = np.einsum("tij,tj->ti", robot.tip_jacobian(res.q), res.qd)
+        E = (robot.energy(res.q, res.qd) + 0.5 * m * np.sum(Jq**2, axis=1)
+             - m * robot.tip(res.q) @ g)
+        ke = robot.kinetic_energy(res.q, res.qd) + 0.5 * m * np.sum(Jq**2, axis=1)
+        drift.append(np.abs(E - E[0]).max() / ke.max())
+    # RK4's truncation error: small, and falling with h⁴ (a wrong term would not converge)
+    assert drift[1] < 1e-7 and drift[1] < drift[0] / 8
+    # dropping the velocity term breaks it: the same run with the payload as a plain
+    # force m·g (no inertia) has another energy
+    res2 = simulate(robot, Passive(robot), StepReference(np.zeros(4)), t_final=1.0, dt=5e-4,
+                    q0=q0, qd0=qd0,
+                    loads=[PointForce(section=1, s=float(robot.lengths[1]), force=tuple(m * g))])
+    assert np.abs(res2.q[-1] - res.q[-1]).max() > 1e-3
