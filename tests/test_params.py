@@ -22,6 +22,7 @@ from hrcr.params import (
     Material,
     RobotParams,
     Section,
+    allowed_range,
     load_robot,
     paper,
     paper_consistent,
@@ -108,6 +109,10 @@ _SEC = paper().sections[0]
 _MAT = _SEC.backbone
 
 
+def _rng(name: str) -> str:
+    return re.escape(allowed_range(name))
+
+
 def _msg(field: str, value, rng_text: str) -> str:
     """Regex: the message names the field, the value and the allowed range."""
     return re.escape(field) + r".*" + re.escape(repr(value)) + r".*allowed.*" + rng_text
@@ -115,34 +120,34 @@ def _msg(field: str, value, rng_text: str) -> str:
 
 @pytest.mark.parametrize("value", [0.0, -0.5, math.nan, math.inf, -math.inf])
 def test_section_length_invalid(value):
-    with pytest.raises(ValueError, match=_msg("Section.length", value, r"\(0, inf\)")):
+    with pytest.raises(ValueError, match=_msg("Section.length", value, _rng("length"))):
         replace(_SEC, length=value)
 
 
 @pytest.mark.parametrize("field", ["disk_spacing", "cable_distance"])
 @pytest.mark.parametrize("value", [0.0, -1.0, math.nan])
 def test_section_positive_fields(field, value):
-    with pytest.raises(ValueError, match=_msg(f"Section.{field}", value, r"\(0, inf\)")):
+    with pytest.raises(ValueError, match=_msg(f"Section.{field}", value, _rng(field))):
         replace(_SEC, **{field: value})
 
 
 @pytest.mark.parametrize("field", ["disk_mass", "disk_inertia"])
 @pytest.mark.parametrize("value", [-1e-3, math.nan])
 def test_section_nonnegative_fields(field, value):
-    with pytest.raises(ValueError, match=_msg(f"Section.{field}", value, r"\[0, inf\)")):
+    with pytest.raises(ValueError, match=_msg(f"Section.{field}", value, _rng(field))):
         replace(_SEC, **{field: value})
     assert getattr(replace(_SEC, **{field: 0.0}), field) == 0.0  # zero is allowed
 
 
 @pytest.mark.parametrize("value", [-1, 2.5, 5.0, True, "5", None])
 def test_section_n_disks_invalid(value):
-    with pytest.raises(ValueError, match=_msg("Section.n_disks", value, "integers >= 0")):
+    with pytest.raises(ValueError, match=_msg("Section.n_disks", value, _rng("n_disks"))):
         replace(_SEC, n_disks=value)
 
 
 @pytest.mark.parametrize("value", [2, 0, 3.0, False])
 def test_section_n_cables_invalid(value):
-    with pytest.raises(ValueError, match=_msg("Section.n_cables", value, "integers >= 3")):
+    with pytest.raises(ValueError, match=_msg("Section.n_cables", value, _rng("n_cables"))):
         replace(_SEC, n_cables=value)
 
 
@@ -168,7 +173,7 @@ def test_disk_at_the_tip_allowed():
 @pytest.mark.parametrize("field", ["youngs_modulus", "density", "area", "second_moment"])
 @pytest.mark.parametrize("value", [0.0, -2.0, math.nan])
 def test_material_invalid(field, value):
-    with pytest.raises(ValueError, match=_msg(f"Material.{field}", value, r"\(0, inf\)")):
+    with pytest.raises(ValueError, match=_msg(f"Material.{field}", value, _rng(field))):
         replace(_MAT, **{field: value})
 
 
@@ -181,12 +186,13 @@ def test_robot_params_invalid():
         RobotParams(sections=(_SEC,), gravity=(0.0, -9.81))
     with pytest.raises(ValueError, match=r"RobotParams\.gravity.*allowed"):
         RobotParams(sections=(_SEC,), gravity=(0.0, math.nan, 0.0))
-    with pytest.raises(ValueError, match=_msg("RobotParams.damping", -0.1, r"\[0, inf\)")):
+    with pytest.raises(ValueError, match=_msg("RobotParams.damping", -0.1, _rng("damping"))):
         RobotParams(sections=(_SEC,), damping=-0.1)
     with pytest.raises(ValueError, match=r"RobotParams\.damping has 3 values.*allowed is 1 or 2N"):
         RobotParams(sections=(_SEC,), damping=(0.1, 0.2, 0.3))
     for nodes in (1, 8, 65, 16.0, True):
-        with pytest.raises(ValueError, match=_msg("RobotParams.quadrature_nodes", nodes, "16..64")):
+        pattern = _msg("RobotParams.quadrature_nodes", nodes, _rng("quadrature_nodes"))
+        with pytest.raises(ValueError, match=pattern):
             RobotParams(sections=(_SEC,), quadrature_nodes=nodes)
     with pytest.raises(ValueError, match=r"Section\.backbone must be a Material"):
         replace(_SEC, backbone=1.0)
@@ -301,16 +307,18 @@ def test_toml_missing_key(tmp_path, part, key):
         sec = d["sections"][0]
         del (sec if part is None else sec[part])[key]
 
-    with pytest.raises(ValueError, match=rf"sections\[0\].*missing key\(s\) \['{key}'\]"):
+    pattern = rf"robot\.toml: \[\[sections\]\] 1.*missing key\(s\) \['{key}'\]"
+    with pytest.raises(ValueError, match=pattern):
         _edit_and_load(tmp_path, edit)
 
 
 def test_toml_missing_tables(tmp_path):
-    with pytest.raises(ValueError, match=r"sections\[0\]\.cable is missing"):
+    pattern = r"robot\.toml: \[\[sections\]\] 1: \[sections\.cable\] is missing"
+    with pytest.raises(ValueError, match=pattern):
         _edit_and_load(tmp_path, lambda d: d["sections"][0].pop("cable"))
-    with pytest.raises(ValueError, match=r"robot\.sections is missing"):
+    with pytest.raises(ValueError, match=r"robot\.toml: \[\[sections\]\] is missing"):
         _edit_and_load(tmp_path, lambda d: d.pop("sections"))
-    with pytest.raises(ValueError, match=r"robot\.sections is missing"):
+    with pytest.raises(ValueError, match=r"robot\.toml: \[\[sections\]\] is missing"):
         _edit_and_load(tmp_path, lambda d: d.update(sections=[]))
 
 
@@ -327,9 +335,12 @@ def test_toml_optional_keys_default(tmp_path):
 @pytest.mark.parametrize(
     ("key", "value", "pattern"),
     [
-        ("length_m", -0.5, r"Section\.length = -0\.5.*allowed range is \(0, inf\)"),
-        ("n_disks", 2.5, r"Section\.n_disks = 2\.5.*allowed range is integers >= 0"),
-        ("n_disks", 7, r"Section\.n_disks = 7.*beyond the section end"),
+        ("length_m", -0.5,
+         r"\[\[sections\]\] 1: length_m = -0\.5.*allowed range is \[0\.0001, 100\] m"),
+        ("n_disks", 2.5,
+         r"\[\[sections\]\] 1: n_disks = 2\.5.*allowed range is integers 0\.\.10000"),
+        ("n_disks", 7, r"n_disks = 7 with disk_spacing_m = 0\.1 m.*beyond the section end.*"
+         r"n_disks \* disk_spacing_m <= length_m"),
     ],
 )
 def test_toml_invalid_value(tmp_path, key, value, pattern):
@@ -351,7 +362,9 @@ def test_toml_material_validation_through_file(tmp_path):
     def edit(d):
         d["sections"][1]["cable"]["density_kg_m3"] = 0.0
 
-    with pytest.raises(ValueError, match=r"Material\.density = 0\.0.*allowed range"):
+    pattern = (r"robot\.toml: \[\[sections\]\] 2, cable: density_kg_m3 = 0\.0 is invalid: "
+               r"allowed range is \[1, 100000\] kg/m³")
+    with pytest.raises(ValueError, match=pattern):
         _edit_and_load(tmp_path, edit)
 
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -24,9 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from .io import write_atomic
+from .errors import FieldError, show
+from .io import read_toml, write_atomic
 
 __all__ = [
+    "RANGES",
     "Material",
     "RobotParams",
     "Section",
@@ -37,12 +38,57 @@ __all__ = [
 ]
 
 
-def _check_positive(owner: str, name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value >= 0 if allow_zero else value > 0)
+#: Allowed range of each physical parameter: field → (low, high, unit). Both ends are
+#: included. The ranges are wide (from a 0.1 mm micro-robot to a 100 m boom) but finite,
+#: so that every quantity derived from them (masses, stiffness, M(q), G(q)) stays finite.
+RANGES: dict[str, tuple[float, float, str]] = {
+    # Material
+    "youngs_modulus": (1e3, 1e13, "Pa"),
+    "density": (1.0, 1e5, "kg/m³"),
+    "area": (1e-14, 1.0, "m²"),
+    "second_moment": (1e-28, 1.0, "m⁴"),
+    # Section
+    "length": (1e-4, 100.0, "m"),
+    "disk_spacing": (1e-6, 100.0, "m"),
+    "cable_distance": (1e-6, 10.0, "m"),
+    "disk_mass": (0.0, 1e4, "kg"),
+    "disk_inertia": (0.0, 1e4, "kg·m²"),
+    "n_disks": (0, 10_000, ""),
+    "n_cables": (3, 1000, ""),
+    # RobotParams
+    "gravity": (-1e3, 1e3, "m/s²"),
+    "damping": (0.0, 1e6, "N·m·s/rad"),
+    "quadrature_nodes": (16, 64, ""),
+}
+
+
+def _esc(text: str) -> str:
+    return text.replace("{", "{{").replace("}", "}}")
+
+
+def allowed_range(name: str) -> str:
+    """The allowed range of parameter ``name`` as text, e.g. ``[0.0001, 100] m``."""
+    lo, hi, unit = RANGES[name]
+    if isinstance(lo, int) and isinstance(hi, int):
+        return f"integers {lo}..{hi}"
+    return f"[{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+
+
+def _check_range(owner: str, name: str, value: Any) -> None:
+    lo, hi, _ = RANGES[name]
+    integer = isinstance(lo, int) and isinstance(hi, int)
+    if integer:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and lo <= value <= hi
     if not ok:
-        rng = "[0, inf)" if allow_zero else "(0, inf)"
-        raise ValueError(f"{owner}.{name} = {value!r} is invalid: allowed range is {rng}")
+        raise FieldError(
+            owner,
+            f"{{{name}}} = {_esc(show(value))} is invalid: allowed range is "
+            f"{_esc(allowed_range(name))}",
+            (name,),
+        )
 
 
 @dataclass(frozen=True)
@@ -68,7 +114,7 @@ class Material:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            _check_positive("Material", f.name, getattr(self, f.name))
+            _check_range("Material", f.name, getattr(self, f.name))
 
     @property
     def line_density(self) -> float:
@@ -119,33 +165,23 @@ class Section:
     n_cables: int = 3
 
     def __post_init__(self) -> None:
-        _check_positive("Section", "length", self.length)
-        _check_positive("Section", "disk_spacing", self.disk_spacing)
-        _check_positive("Section", "cable_distance", self.cable_distance)
-        _check_positive("Section", "disk_mass", self.disk_mass, allow_zero=True)
-        _check_positive("Section", "disk_inertia", self.disk_inertia, allow_zero=True)
-        if not isinstance(self.n_disks, int) or isinstance(self.n_disks, bool) or self.n_disks < 0:
-            raise ValueError(
-                f"Section.n_disks = {self.n_disks!r} is invalid: allowed range is integers >= 0"
-            )
-        if (
-            not isinstance(self.n_cables, int)
-            or isinstance(self.n_cables, bool)
-            or self.n_cables < 3
-        ):
-            raise ValueError(
-                f"Section.n_cables = {self.n_cables!r} is invalid: allowed range is integers >= 3"
-            )
+        for name in ("length", "disk_spacing", "cable_distance", "disk_mass", "disk_inertia",
+                     "n_disks", "n_cables"):
+            _check_range("Section", name, getattr(self, name))
         last = self.n_disks * self.disk_spacing
         if last > self.length * (1 + 1e-12):
-            raise ValueError(
-                f"Section.n_disks = {self.n_disks} with disk_spacing = {self.disk_spacing} puts "
-                f"the last disk at s = {last:g} m, beyond the section end: allowed range is "
-                f"n_disks * disk_spacing <= length = {self.length:g} m"
+            raise FieldError(
+                "Section",
+                f"{{n_disks}} = {self.n_disks} with {{disk_spacing}} = {self.disk_spacing:g} m "
+                f"puts the last disk at s = {last:g} m, beyond the section end: allowed is "
+                f"{{n_disks}} * {{disk_spacing}} <= {{length}} = {self.length:g} m",
+                ("n_disks", "disk_spacing", "length"),
             )
         for name in ("backbone", "cable"):
             if not isinstance(getattr(self, name), Material):
-                raise ValueError(f"Section.{name} must be a Material, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"Section.{name} must be a Material, got {show(getattr(self, name))}"
+                )
 
     @property
     def disk_positions(self) -> tuple[float, ...]:
@@ -212,48 +248,47 @@ class RobotParams:
             raise ValueError("RobotParams.sections = () is invalid: allowed range is N >= 1")
         for i, s in enumerate(secs):
             if not isinstance(s, Section):
-                raise ValueError(f"RobotParams.sections[{i}] must be a Section, got {s!r}")
-        try:
-            g = tuple(float(v) for v in self.gravity)
-        except (TypeError, ValueError):
-            g = ()
-        if len(g) != 3 or not all(math.isfinite(v) for v in g):
-            raise ValueError(
-                f"RobotParams.gravity = {self.gravity!r} is invalid: allowed is 3 finite values"
-                " (m/s²)"
+                raise ValueError(f"RobotParams.sections[{i}] must be a Section, got {show(s)}")
+        g = self.gravity
+        if isinstance(g, np.ndarray):
+            g = g.tolist()
+        ok = isinstance(g, Sequence) and not isinstance(g, str) and len(g) == 3
+        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in g)
+        if not ok or not all(math.isfinite(v) and abs(v) <= 1e3 for v in g):
+            raise FieldError(
+                "RobotParams",
+                f"{{gravity}} = {_esc(show(self.gravity))} is invalid: allowed is 3 numbers, "
+                f"each in {_esc(allowed_range('gravity'))}",
+                ("gravity",),
             )
-        object.__setattr__(self, "gravity", g)
+        object.__setattr__(self, "gravity", tuple(float(v) for v in g))
         if not isinstance(self.cables_in_gravity, bool):
-            raise ValueError(
-                f"RobotParams.cables_in_gravity = {self.cables_in_gravity!r} is invalid: "
-                "allowed are true, false"
+            raise FieldError(
+                "RobotParams",
+                f"{{cables_in_gravity}} = {_esc(show(self.cables_in_gravity))} is invalid: "
+                "allowed are true, false",
+                ("cables_in_gravity",),
             )
         d = self.damping
         if isinstance(d, np.ndarray):
-            d = tuple(d.tolist()) if d.ndim else float(d)
+            d = tuple(d.tolist()) if d.ndim else d.item()
         if isinstance(d, Sequence) and not isinstance(d, str):
-            try:
-                d = tuple(float(v) for v in d)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"RobotParams.damping = {self.damping!r} is invalid: allowed is a number or "
-                    f"2N = {2 * len(secs)} numbers >= 0 (N·m·s/rad)"
-                ) from None
+            d = tuple(d)
             if len(d) != 2 * len(secs):
-                raise ValueError(
-                    f"RobotParams.damping has {len(d)} values: allowed is 1 or 2N = {2 * len(secs)}"
+                raise FieldError(
+                    "RobotParams",
+                    f"{{damping}} has {len(d)} values: allowed is 1 or 2N = {2 * len(secs)} "
+                    f"numbers, each in {_esc(allowed_range('damping'))}",
+                    ("damping",),
                 )
             for v in d:
-                _check_positive("RobotParams", "damping", v, allow_zero=True)
+                _check_range("RobotParams", "damping", v)
+            d = tuple(float(v) for v in d)
         else:
-            _check_positive("RobotParams", "damping", d, allow_zero=True)
+            _check_range("RobotParams", "damping", d)
             d = float(d)
         object.__setattr__(self, "damping", d)
-        q = self.quadrature_nodes
-        if not isinstance(q, int) or isinstance(q, bool) or not 16 <= q <= 64:
-            raise ValueError(
-                f"RobotParams.quadrature_nodes = {q!r} is invalid: allowed range is 16..64"
-            )
+        _check_range("RobotParams", "quadrature_nodes", self.quadrature_nodes)
 
     @property
     def n_sections(self) -> int:
@@ -373,9 +408,9 @@ def robot_to_dict(p: RobotParams) -> dict[str, Any]:
     return out
 
 
-def _take(d: Mapping[str, Any], keys: Mapping[str, str], where: str, extra: set[str]) -> dict:
+def _take(d: Any, keys: Mapping[str, str], where: str, extra: set[str]) -> dict:
     if not isinstance(d, Mapping):
-        raise ValueError(f"{where} = {d!r} is invalid: allowed is a table of keys")
+        raise ValueError(f"{where} = {show(d)} is invalid: allowed is a table of keys")
     unknown = set(d) - set(keys.values()) - extra
     if unknown:
         raise ValueError(
@@ -385,46 +420,61 @@ def _take(d: Mapping[str, Any], keys: Mapping[str, str], where: str, extra: set[
     return {name: d[key] for name, key in keys.items() if key in d}
 
 
-def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
-    """Inverse of :func:`robot_to_dict`; unknown or missing keys raise ValueError."""
-    top = _take(d, _ROBOT_KEYS, "robot", {"sections"})
-    if "gravity" in top:
-        if not isinstance(top["gravity"], list):
-            raise ValueError(
-                f"robot: gravity_m_s2 = {top['gravity']!r} is invalid: allowed is 3 numbers"
-            )
-        top["gravity"] = tuple(top["gravity"])
-    if isinstance(top.get("damping"), list):
-        top["damping"] = tuple(top["damping"])
+def _build(cls, kw: dict, keys: Mapping[str, str], where: str):
+    """``cls(**kw)`` with a :class:`FieldError` re-worded with the file's key names."""
+    try:
+        return cls(**kw)
+    except FieldError as exc:
+        raise ValueError(f"{where}: {exc.render(keys)}") from None
+
+
+def robot_from_dict(d: Mapping[str, Any], source: str | None = None) -> RobotParams:
+    """Inverse of :func:`robot_to_dict`; unknown or missing keys raise ValueError.
+
+    Messages name ``source`` (the file), the section number (1-based, in file order),
+    backbone or cable, and the key as written in the file (``density_kg_m3``).
+    """
+    root = f"robot file {source}" if source else "robot"
+    top = _take(d, _ROBOT_KEYS, root, {"sections"})
+    for name in ("gravity", "damping"):
+        if isinstance(top.get(name), list):
+            top[name] = tuple(top[name])
     raw = d.get("sections")
     if not isinstance(raw, list) or not raw:
-        raise ValueError("robot.sections is missing: allowed is a list of >= 1 [[sections]] tables")
+        raise ValueError(
+            f"{root}: [[sections]] is missing: allowed is a list of >= 1 [[sections]] tables"
+            + (f" (got sections = {show(raw)})" if raw is not None else "")
+        )
     sections = []
     for i, sd in enumerate(raw):
-        where = f"robot.sections[{i}]"
+        where = f"{root}: [[sections]] {i + 1}"
         kw = _take(sd, _SECTION_KEYS, where, {"backbone", "cable"})
         for part in ("backbone", "cable"):
             if part not in sd:
-                raise ValueError(f"{where}.{part} is missing")
-            mk = _take(sd[part], _MATERIAL_KEYS, f"{where}.{part}", set())
+                raise ValueError(f"{where}: [sections.{part}] is missing")
+            pw = f"{where}, {part}"
+            mk = _take(sd[part], _MATERIAL_KEYS, pw, set())
             missing = set(_MATERIAL_KEYS) - set(mk)
             if missing:
                 raise ValueError(
-                    f"{where}.{part}: missing key(s) {sorted(_MATERIAL_KEYS[m] for m in missing)}"
+                    f"{pw}: missing key(s) {sorted(_MATERIAL_KEYS[m] for m in missing)}"
                 )
-            kw[part] = Material(**mk)
+            kw[part] = _build(Material, mk, _MATERIAL_KEYS, pw)
         missing = {n for n in _SECTION_KEYS if n != "n_cables"} - set(kw)
         if missing:
             raise ValueError(f"{where}: missing key(s) {sorted(_SECTION_KEYS[m] for m in missing)}")
-        sections.append(Section(**kw))
-    return RobotParams(sections=tuple(sections), **top)
+        sections.append(_build(Section, kw, _SECTION_KEYS, where))
+    return _build(lambda **kw: RobotParams(sections=tuple(sections), **kw), top, _ROBOT_KEYS,
+                  root)
 
 
 def load_robot(path: str | os.PathLike[str]) -> RobotParams:
-    """Read robot parameters from a TOML file (layout of :func:`robot_to_dict`)."""
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    return robot_from_dict(data)
+    """Read robot parameters from a TOML file (layout of :func:`robot_to_dict`).
+
+    Raises ValueError naming the file when it is missing, a folder, unreadable or not
+    valid TOML, and the section, part and key for an invalid value.
+    """
+    return robot_from_dict(read_toml(path, "robot file"), str(path))
 
 
 def save_robot(params: RobotParams, path: str | os.PathLike[str]) -> None:
