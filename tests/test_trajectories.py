@@ -175,7 +175,13 @@ def test_waypoint_times_from_chord_length(tmp_path):
         ("x,y,z\n0,0,1\n0,0,0.9\n", "header"),
         ("x_m,y_m\n0,0\n1,1\n", "header"),
         ("x_m,y_m,z_m,w_m\n0,0,1,0\n0,0,0.9,0\n", "header"),
-        ("x_m,y_m,z_m\n0,0,1\n0,zero,0.9\n", "non-numeric"),
+        ("x_m,y_m,z_m\n0,0,1\n0,zero,0.9\n",
+         "line 3: \\['0', 'zero', '0.9'\\] is invalid: allowed are numbers"),
+        ("x_m,y_m,z_m\n0,0,1\n0,0\n", "line 3: 2 values, the header has 3"),
+        ("x_m,y_m,z_m\n0,0,nan\n0,0,1\n", "line 2.*not finite"),
+        ("x_m,y_m,z_m\n", "0 waypoint row"),
+        ("x_m,y_m,z_m\n0,0,1\n", "1 waypoint row"),
+        ("x_m,x_m,z_m\n0,0,1\n0,0,1\n", "each once"),
         ("x_m,y_m,z_m\n0,0,1\n0,0,0.9\n", "duration"),
         ("t_s,x_m,y_m,z_m\n0,0,0,1\n0,0,0,0.9\n", "t_s"),
         ("t_s,x_m,y_m,z_m\n0.5,0,0,1\n1,0,0,0.9\n", "t_s"),
@@ -185,8 +191,16 @@ def test_waypoint_times_from_chord_length(tmp_path):
 def test_waypoint_csv_errors(tmp_path, text, needle):
     f = tmp_path / "bad.csv"
     f.write_text(text)
-    with pytest.raises(ValueError, match=needle):
+    with pytest.raises(ValueError, match=needle) as ei:
         WaypointPath.from_csv(f)
+    assert str(ei.value).startswith(f"waypoint file {f}")  # names the file
+
+
+def test_waypoint_csv_missing_or_a_folder(tmp_path):
+    with pytest.raises(ValueError, match=r"waypoint file .*nope\.csv does not exist"):
+        WaypointPath.from_csv(tmp_path / "nope.csv")
+    with pytest.raises(ValueError, match=r"is a folder"):
+        WaypointPath.from_csv(tmp_path)
 
 
 def test_waypoint_degenerate_points():

@@ -374,12 +374,15 @@ def _rot_zy(theta: np.ndarray, phi: np.ndarray) -> np.ndarray:
     )
 
 
-def inverse_kinematics(tips: np.ndarray) -> np.ndarray:
+def inverse_kinematics(tips: np.ndarray, lengths: np.ndarray | None = None) -> np.ndarray:
     """Geometric inverse kinematics from the section tips (eq. 7–9), any N.
 
     Parameters
     ----------
     tips : (..., N, 3) array, m — section tip positions O_i in frame 0.
+    lengths : (N,) array, m, optional — section lengths; near θ = 2π, where the tip
+        returns to the section's base and its direction is lost to rounding, θ is then
+        taken from the chord |O_i − O_{i−1}| = l·sin(θ/2)/(θ/2) instead.
 
     Returns
     -------
@@ -408,8 +411,13 @@ def inverse_kinematics(tips: np.ndarray) -> np.ndarray:
         loc = np.einsum("...ba,...b->...a", R, O[..., i, :] - prev)
         phi = np.arctan2(loc[..., 1], loc[..., 0])
         beta = np.arctan2(np.hypot(loc[..., 0], loc[..., 1]), loc[..., 2])
+        if lengths is not None:  # chord ratio r = sin β/β ≈ δ/(π − δ) for β = π − δ
+            r = np.linalg.norm(loc, axis=-1) / float(lengths[i])
+            beta = np.where((r < 1e-5) & (beta > 0.5 * np.pi), np.pi * (1 - r / (1 + r)), beta)
         theta = 2.0 * beta
-        theta = np.where(theta >= 2 * np.pi, theta - 2 * np.pi, theta)
+        # β = π (θ = 2π) only when the tip lies on the base's −z axis or, within rounding,
+        # at the base: that is θ just below 2π (θ = 0 puts the tip a full length away)
+        theta = np.where(theta >= 2 * np.pi, np.nextafter(2 * np.pi, 0.0), theta)
         phi = np.where(phi <= -np.pi, phi + 2 * np.pi, phi)
         q[..., 2 * i] = theta
         q[..., 2 * i + 1] = phi

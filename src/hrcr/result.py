@@ -9,9 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from .io import write_atomic
+from .errors import show
+from .io import os_error_text, write_atomic
 
-__all__ = ["Result"]
+__all__ = ["FIELDS", "ArrayField", "Result"]
 
 
 # --- result --------------------------------------------------------------------------
@@ -90,22 +91,50 @@ class Result:
         return plot_result(self, ax=ax)
 
     # --- I/O ---------------------------------------------------------------------------
-    _ARRAYS = ("t", "q", "qd", "q_ref", "qd_ref", "qdd_ref", "tau", "states", "tips")
+
+    def _present(self) -> list[ArrayField]:
+        return [f for f in FIELDS if getattr(self, f.name) is not None]
+
+    def check(self, source: str = "result") -> Result:
+        """Check the arrays' shapes against each other; ValueError naming the array."""
+        T = np.shape(self.t)[0] if np.ndim(self.t) == 1 else None
+        if T is None:
+            raise ValueError(f"{source}: array 't' has shape {np.shape(self.t)}: expected (T,)")
+        for f in self._present():
+            arr = np.asarray(getattr(self, f.name))
+            want = f.expected_shape(self, T)
+            if arr.shape != want:
+                raise ValueError(f"{source}: array {f.name!r} has shape {arr.shape}: expected "
+                                 f"{want} ({f.layout} layout, T = {T} rows)")
+        for attr in ("coordinates", "state_names"):
+            names = getattr(self, attr)
+            if not all(isinstance(n, str) for n in names):
+                raise ValueError(f"{source}: {attr} = {show(names)} is invalid: allowed are "
+                                 "strings")
+        return self
 
     def save(self, path: str | Path) -> Path:
-        """Save as ``.npz`` (everything) or ``.csv`` (one row per time, named columns)."""
+        """Save as ``.npz`` (everything) or ``.csv`` (one row per time, named columns).
+
+        The arrays saved are the fields of :data:`FIELDS` that are not None; a CSV also
+        stores the row count, the array shapes and the names in its first line, so a
+        truncated or edited file is refused on :meth:`load`. Raises ValueError naming the
+        path when it cannot be written.
+        """
         path = Path(path)
         if path.suffix == ".npz":
             import io
 
+            self.check()
             buf = io.BytesIO()
             np.savez_compressed(
                 buf,
-                **{k: getattr(self, k) for k in self._ARRAYS},
+                **{f.name: np.asarray(getattr(self, f.name), dtype=np.float64)
+                   for f in self._present()},
                 state_names=np.array(self.state_names, dtype=str),
                 coordinates=np.array(self.coordinates, dtype=str),
                 meta=np.array(json.dumps(self.meta)),
-                **({} if self.tip_ref is None else {"tip_ref": self.tip_ref}),
+                hrcr_result=np.array(FORMAT_VERSION),
             )
             write_atomic(path, buf.getvalue())
         elif path.suffix == ".csv":
@@ -116,80 +145,230 @@ class Result:
 
     def csv_columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (T, K) table of :meth:`to_csv`."""
-        cols = ["t_s"]
-        blocks = [self.t[:, None]]
-        for label, arr, unit in (
-            ("q", self.q, "rad"),
-            ("qd", self.qd, "rad_s"),
-            ("q_ref", self.q_ref, "rad"),
-            ("qd_ref", self.qd_ref, "rad_s"),
-            ("qdd_ref", self.qdd_ref, "rad_s2"),
-            ("tau", self.tau, "N_m"),
-        ):
-            cols += [f"{label}_{c}_{unit}" for c in self.coordinates]
-            blocks.append(arr)
-        cols += [f"state_{s}" for s in self.state_names]
-        blocks.append(self.states)
-        N = self.tips.shape[1]
-        cols += [f"tip{i + 1}_{a}_m" for i in range(N) for a in "xyz"]
-        blocks.append(self.tips.reshape(len(self.t), -1))
-        if self.tip_ref is not None:
-            cols += [f"ref_tip_{a}_m" for a in "xyz"]
-            blocks.append(self.tip_ref)
+        self.check()
+        for attr in ("coordinates", "state_names"):
+            names = getattr(self, attr)
+            for n in names:
+                if not n or any(ch in n for ch in ',"\n\r#') or n != n.strip():
+                    raise ValueError(
+                        f"{attr} name {n!r} cannot be written to CSV: allowed are non-empty "
+                        "names without commas, quotes, '#', line breaks or outer spaces "
+                        "(save as .npz instead)"
+                    )
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ValueError(f"{attr} has duplicate names {dup}: CSV columns must be "
+                                 "distinct (save as .npz instead)")
+        T = len(self.t)
+        cols: list[str] = []
+        blocks = []
+        for f in self._present():
+            cols += f.columns(self)
+            blocks.append(np.asarray(getattr(self, f.name), dtype=np.float64).reshape(T, -1)
+                          if T else np.zeros((0, f.width(self))))
         return cols, np.hstack(blocks)
 
+    def _layout(self) -> dict:
+        return {
+            "hrcr_result": FORMAT_VERSION,
+            "rows": len(self.t),
+            "arrays": {f.name: list(np.shape(getattr(self, f.name))[1:])
+                       for f in self._present()},
+            "coordinates": list(self.coordinates),
+            "state_names": list(self.state_names),
+        }
+
     def to_csv(self) -> str:
-        """The result as CSV text with a header row; metadata as a leading # comment."""
+        """The result as CSV text with a header row; a leading ``# {json}`` line holds the
+        metadata (``meta``) and the layout (row count, array shapes, names)."""
         import io
 
         cols, table = self.csv_columns()
         buf = io.StringIO()
-        buf.write("# " + json.dumps(self.meta) + "\n")
-        np.savetxt(buf, table, delimiter=",", header=",".join(cols), comments="", fmt="%.17g")
+        buf.write("# " + json.dumps({**self._layout(), "meta": self.meta}) + "\n")
+        buf.write(",".join(cols) + "\n")
+        if len(table):
+            np.savetxt(buf, table, delimiter=",", comments="", fmt="%.17g")
         return buf.getvalue()
 
     @classmethod
     def load(cls, path: str | Path) -> Result:
-        """Load a result written by :meth:`save` (``.npz`` or ``.csv``)."""
+        """Load a result written by :meth:`save` (``.npz`` or ``.csv``).
+
+        Raises ValueError naming the file when it is missing, not an hrcr result, or
+        truncated (fewer rows than its header records).
+        """
         path = Path(path)
-        if path.suffix == ".npz":
+        if path.suffix not in (".npz", ".csv"):
+            raise ValueError(f"path suffix {path.suffix!r} is invalid: allowed are .npz, .csv")
+        if not path.exists():
+            raise ValueError(f"result file {path} does not exist")
+        if path.is_dir():
+            raise ValueError(f"result file {path} is a folder: allowed is a .npz or .csv file")
+        where = f"result file {path}"
+        try:
+            res = cls._load_npz(path) if path.suffix == ".npz" else cls._load_csv(path, where)
+        except _NotResult as exc:
+            raise ValueError(f"{where} is not an hrcr result ({exc})") from None
+        except OSError as exc:
+            raise ValueError(f"{where} cannot be read: {os_error_text(exc)}") from None
+        return res.check(where)
+
+    @classmethod
+    def _load_npz(cls, path: Path) -> Result:
+        import zipfile
+        import zlib
+
+        if not zipfile.is_zipfile(path):
+            raise _NotResult("not an NPZ archive")
+        try:
             with np.load(path, allow_pickle=False) as d:
-                arrays = {k: d[k] for k in cls._ARRAYS}
+                keys = set(d.files)
+                need = {f.name for f in FIELDS if not f.optional} | {
+                    "state_names", "coordinates", "meta"}
+                if not need <= keys:
+                    raise _NotResult(f"missing arrays {sorted(need - keys)}")
+                arrays = {f.name: d[f.name] for f in FIELDS if f.name in keys}
+                for k, a in arrays.items():
+                    if a.dtype.kind not in "fiu":
+                        raise _NotResult(f"array {k!r} holds {a.dtype} values, not numbers")
+                meta = json.loads(str(d["meta"]))
                 return cls(
                     **arrays,
                     state_names=[str(s) for s in d["state_names"]],
                     coordinates=[str(s) for s in d["coordinates"]],
-                    meta=json.loads(str(d["meta"])),
-                    tip_ref=d["tip_ref"] if "tip_ref" in d else None,
+                    meta=meta if isinstance(meta, dict) else {},
                 )
-        if path.suffix == ".csv":
-            with open(path) as fh:
-                meta = json.loads(fh.readline()[1:].strip())
-                header = fh.readline().strip().split(",")
-            table = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
-            col = {c: i for i, c in enumerate(header)}
-            coords = [c[len("q_"): -len("_rad")] for c in header if c.startswith("q_")
-                      and not c.startswith("q_ref") and c.endswith("_rad")]
+        except _NotResult:
+            raise
+        except (ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+            raise _NotResult(f"unreadable archive: {type(exc).__name__}") from None
 
-            def block(label: str, unit: str) -> np.ndarray:
-                return table[:, [col[f"{label}_{c}_{unit}"] for c in coords]]
+    @classmethod
+    def _load_csv(cls, path: Path, where: str) -> Result:
+        try:
+            with open(path, encoding="utf-8") as fh:
+                first = fh.readline()
+                header = fh.readline().rstrip("\n").split(",")
+                body = fh.read()
+        except UnicodeDecodeError:
+            raise _NotResult("not UTF-8 text") from None
+        if not first.startswith("# {"):
+            raise _NotResult("its first line is not the '# {...}' layout line")
+        try:
+            info = json.loads(first[2:])
+            rows = int(info["rows"])
+            shapes = {k: tuple(int(n) for n in v) for k, v in info["arrays"].items()}
+            coords = [str(c) for c in info["coordinates"]]
+            states = [str(c) for c in info["state_names"]]
+            meta = info.get("meta", {})
+        except (ValueError, KeyError, TypeError, AttributeError):
+            raise _NotResult("its first line is not an hrcr layout line") from None
+        fields = {f.name: f for f in FIELDS}
+        unknown = sorted(set(shapes) - set(fields))
+        missing = sorted(f.name for f in FIELDS if not f.optional and f.name not in shapes)
+        if unknown or missing:
+            raise _NotResult(f"unknown arrays {unknown}" if unknown else
+                             f"missing arrays {missing}")
+        shell = cls(t=np.zeros(rows), q=None, qd=None, q_ref=None, qd_ref=None,
+                    qdd_ref=None, tau=None, states=None, tips=None,
+                    state_names=states, coordinates=coords)
+        present = [f for f in FIELDS if f.name in shapes]
+        for f in present:
+            setattr(shell, f.name, np.zeros((rows, *shapes[f.name])))
+        expected = [c for f in present for c in f.columns(shell)]
+        if header != expected:
+            raise ValueError(f"{where}: its header row does not match its layout line "
+                             "(edited or not written by hrcr)")
+        lines = [ln for ln in body.splitlines() if ln.strip()]
+        if len(lines) != rows:
+            raise ValueError(f"{where} has {len(lines)} data rows, its first line records "
+                             f"{rows}: the file is truncated or was edited")
+        try:
+            table = np.loadtxt(lines, delimiter=",", ndmin=2) if rows else \
+                np.zeros((0, len(expected)))
+        except ValueError as exc:
+            raise ValueError(f"{where}: a data row is malformed ({exc})") from None
+        if table.shape[1] != len(expected):
+            raise ValueError(f"{where}: rows have {table.shape[1]} columns: expected "
+                             f"{len(expected)} (the file is truncated or was edited)")
+        out = {}
+        k = 0
+        for f in present:
+            w = int(np.prod(shapes[f.name], dtype=int))
+            out[f.name] = table[:, k:k + w].reshape((rows, *shapes[f.name]))
+            k += w
+        return cls(**out, state_names=states, coordinates=coords,
+                   meta=meta if isinstance(meta, dict) else {})
 
-            states = [c[len("state_"):] for c in header if c.startswith("state_")]
-            tip_cols = [c for c in header if c.startswith("tip")]
-            ref_cols = [c for c in header if c.startswith("ref_tip_")]
-            return cls(
-                t=table[:, col["t_s"]],
-                q=block("q", "rad"),
-                qd=block("qd", "rad_s"),
-                q_ref=block("q_ref", "rad"),
-                qd_ref=block("qd_ref", "rad_s"),
-                qdd_ref=block("qdd_ref", "rad_s2"),
-                tau=block("tau", "N_m"),
-                states=table[:, [col[f"state_{s}"] for s in states]].reshape(len(table), -1),
-                tips=table[:, [col[c] for c in tip_cols]].reshape(len(table), -1, 3),
-                state_names=states,
-                coordinates=coords,
-                meta=meta,
-                tip_ref=table[:, [col[c] for c in ref_cols]] if ref_cols else None,
-            )
-        raise ValueError(f"path suffix {path.suffix!r} is invalid: allowed are .npz, .csv")
+
+class _NotResult(Exception):
+    """Internal: the file is not an hrcr result (the reason is the message)."""
+
+
+FORMAT_VERSION = 2
+
+
+@dataclass(frozen=True)
+class ArrayField:
+    """One array of a :class:`Result`, as saved to NPZ and CSV.
+
+    Attributes
+    ----------
+    name : str — the Result attribute
+    layout : str — ``time`` (T,); ``named`` (T, K) with K names in ``names`` (an
+        attribute: ``coordinates`` or ``state_names``); ``points`` (T, P, 3), columns
+        ``<label><p>_<x|y|z><unit>``; ``xyz`` (T, 3), columns ``<label><x|y|z><unit>``
+    label, unit : str — CSV column prefix and suffix
+    names : str — for ``named``: the attribute holding the column names
+    optional : bool — may be None (not saved then)
+    """
+
+    name: str
+    layout: str
+    label: str = ""
+    unit: str = ""
+    names: str = ""
+    optional: bool = False
+
+    def width(self, res: Result) -> int:
+        arr = getattr(res, self.name)
+        return int(np.prod(np.shape(arr)[1:], dtype=int))
+
+    def expected_shape(self, res: Result, T: int) -> tuple[int, ...]:
+        arr = np.asarray(getattr(res, self.name))
+        if self.layout == "time":
+            return (T,)
+        if self.layout == "named":
+            return (T, len(getattr(res, self.names)))
+        if self.layout == "points":
+            return (T, arr.shape[1] if arr.ndim == 3 else -1, 3)
+        return (T, 3)
+
+    def columns(self, res: Result) -> list[str]:
+        if self.layout == "time":
+            return [f"{self.label}{self.unit}"]
+        if self.layout == "named":
+            return [f"{self.label}{n}{self.unit}" for n in getattr(res, self.names)]
+        if self.layout == "points":
+            P = np.shape(getattr(res, self.name))[1]
+            return [f"{self.label}{i + 1}_{a}{self.unit}" for i in range(P) for a in "xyz"]
+        return [f"{self.label}{a}{self.unit}" for a in "xyz"]
+
+
+#: The arrays of a Result, in file order. A new time series (a measured signal, a load)
+#: is one more dataclass field (default None) and one more entry here.
+FIELDS: tuple[ArrayField, ...] = (
+    ArrayField("t", "time", "t", "_s"),
+    ArrayField("q", "named", "q_", "_rad", "coordinates"),
+    ArrayField("qd", "named", "qd_", "_rad_s", "coordinates"),
+    ArrayField("q_ref", "named", "q_ref_", "_rad", "coordinates"),
+    ArrayField("qd_ref", "named", "qd_ref_", "_rad_s", "coordinates"),
+    ArrayField("qdd_ref", "named", "qdd_ref_", "_rad_s2", "coordinates"),
+    ArrayField("tau", "named", "tau_", "_N_m", "coordinates"),
+    ArrayField("states", "named", "state_", "", "state_names"),
+    ArrayField("tips", "points", "tip", "_m"),
+    ArrayField("tip_ref", "xyz", "ref_tip_", "_m", optional=True),
+)
+#: names of the arrays every result has (the non-optional :data:`FIELDS`)
+Result._ARRAYS = tuple(f.name for f in FIELDS if not f.optional)

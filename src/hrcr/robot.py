@@ -150,7 +150,7 @@ class ContinuumRobot:
         O = np.asarray(tips, dtype=np.float64)
         if O.ndim < 2 or O.shape[-2:] != (self.n_sections, 3):
             raise ValueError(f"tips has shape {O.shape}: expected (..., {self.n_sections}, 3)")
-        q = kin.inverse_kinematics(O)
+        q = kin.inverse_kinematics(O, self._L)
         err = np.linalg.norm(self.section_tips(q) - O, axis=-1)
         if np.any(err > tol):
             idx = np.unravel_index(int(np.argmax(err)), err.shape)

@@ -10,6 +10,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from .errors import show
+
 __all__ = [
     "CirclePath",
     "ConicalHelixPath",
@@ -257,27 +259,66 @@ class WaypointPath(TaskPath):
 
     @classmethod
     def from_csv(cls, path, duration: float | None = None) -> WaypointPath:
-        """Read a CSV with header ``x_m,y_m,z_m`` and optional ``t_s``."""
+        """Read a CSV with header ``x_m,y_m,z_m`` and optional ``t_s``, one waypoint a row.
+
+        Raises ValueError naming the file (and the line) when it is missing, has no data
+        rows, a malformed header, a short or non-numeric row, or invalid times.
+        """
         import csv
 
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        from .io import os_error_text
+
+        where = f"waypoint file {path}"
+        try:
+            with open(path, newline="", encoding="utf-8") as fh:
+                rows = list(csv.reader(fh))
+        except FileNotFoundError:
+            raise ValueError(f"{where} does not exist") from None
+        except IsADirectoryError:
+            raise ValueError(f"{where} is a folder: allowed is a CSV file") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{where} is not UTF-8 text") from None
+        except OSError as exc:
+            raise ValueError(f"{where} cannot be read: {os_error_text(exc)}") from None
+        except csv.Error as exc:
+            raise ValueError(f"{where} is not valid CSV: {exc}") from None
         if not rows:
-            raise ValueError(f"{path}: empty file")
+            raise ValueError(f"{where} is empty: allowed is a header x_m,y_m,z_m[,t_s] and "
+                             ">= 2 waypoint rows")
         header = [h.strip() for h in rows[0]]
         allowed = {"x_m", "y_m", "z_m", "t_s"}
-        if not {"x_m", "y_m", "z_m"} <= set(header) or not set(header) <= allowed:
+        if (not {"x_m", "y_m", "z_m"} <= set(header) or not set(header) <= allowed
+                or len(set(header)) != len(header)):
             raise ValueError(
-                f"{path}: header {header} is invalid: allowed columns are x_m,y_m,z_m[,t_s]"
+                f"{where}: header {header} is invalid: allowed columns are x_m,y_m,z_m[,t_s], "
+                "each once"
             )
-        try:
-            data = np.array([[float(v) for v in r] for r in rows[1:] if r], dtype=np.float64)
-        except ValueError as exc:
-            raise ValueError(f"{path}: non-numeric value: {exc}") from exc
+        data = []
+        for line, r in enumerate(rows[1:], start=2):
+            if not r or all(not v.strip() for v in r):
+                continue
+            if len(r) != len(header):
+                raise ValueError(f"{where}, line {line}: {len(r)} values, the header has "
+                                 f"{len(header)}")
+            try:
+                vals = [float(v) for v in r]
+            except ValueError:
+                raise ValueError(f"{where}, line {line}: {show(r)} is invalid: allowed are "
+                                 "numbers") from None
+            if not all(np.isfinite(vals)):
+                raise ValueError(f"{where}, line {line}: {show(r)} is not finite")
+            data.append(vals)
+        if len(data) < 2:
+            raise ValueError(f"{where} has {len(data)} waypoint row(s): allowed are >= 2 rows "
+                             "below the header")
+        arr = np.array(data, dtype=np.float64)
         col = {h: i for i, h in enumerate(header)}
-        P = data[:, [col["x_m"], col["y_m"], col["z_m"]]]
-        times = data[:, col["t_s"]] if "t_s" in col else None
-        return cls(P, times, duration)
+        P = arr[:, [col["x_m"], col["y_m"], col["z_m"]]]
+        times = arr[:, col["t_s"]] if "t_s" in col else None
+        try:
+            return cls(P, times, duration)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
 
     def evaluate(self, t):
         t = np.clip(np.asarray(t, dtype=np.float64).reshape(-1), 0.0, self.duration)
@@ -351,26 +392,64 @@ class JointTrajectory(Reference):
 
 
 def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: float = 1e-12,
-                      max_iter: int = 100, planar: bool = False) -> tuple[np.ndarray, float]:
+                      max_iter: int = 100, planar: bool = False,
+                      accept: float | None = 1e-7) -> tuple[np.ndarray, float]:
     """Newton/least-squares IK of the end tip: min-norm steps from ``q_guess``.
 
-    Returns the configuration and the remaining tip error (m).
+    Parameters
+    ----------
+    robot : ContinuumRobot
+    target : (3,) m — the desired end-tip position
+    q_guess : (2N,) rad — start of the iterations
+    tol : float, m — stop when the tip error is below it
+    max_iter : int
+    planar : bool — solve for θ_i only (φ_i kept as in ``q_guess``)
+    accept : float or None, m — raise when the final error is above it (None: never
+        raise; the caller must then check the returned error)
+
+    Returns
+    -------
+    q : (2N,) rad
+    err : float, m — the remaining tip error |tip(q) − target|
+
+    Raises
+    ------
+    ValueError
+        When the target is not 3 finite values, or the error stays above ``accept``
+        (an unreachable target), naming the point and the residual.
     """
     from .kinematics import damped_pinv_solve
 
+    p = np.asarray(target, dtype=np.float64)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"target = {show(np.asarray(target).tolist())} is invalid: allowed is "
+                         "3 finite values (m)")
     q = np.array(q_guess, dtype=np.float64)
+    if q.shape != (robot.n_q,) or not np.all(np.isfinite(q)):
+        raise ValueError(f"q_guess = {show(q.tolist())} is invalid: allowed is {robot.n_q} "
+                         "finite values (rad)")
     cols = np.arange(0, robot.n_q, 2) if planar else np.arange(robot.n_q)
+    limit = 8 * np.pi  # beyond it a Newton step has run away (unreachable target)
     err = np.inf
     for _ in range(max_iter):
-        r = target - robot.tip(q)
+        r = p - robot.tip(q)
         err = float(np.linalg.norm(r))
         if err < tol:
             break
         J = robot.tip_jacobian(q)[:, cols]
         step = damped_pinv_solve(J, r, 1e-9)
+        if not np.all(np.isfinite(step)):
+            break
         q[cols] += step
-    else:
-        err = float(np.linalg.norm(target - robot.tip(q)))
+        if np.max(np.abs(q)) > limit:
+            break
+    err = float(np.linalg.norm(p - robot.tip(q)))
+    if accept is not None and not err <= accept:
+        raise ValueError(
+            f"IK found no configuration for the tip point {np.round(p, 9).tolist()} m: "
+            f"residual {err:.3g} m > {accept:g} m after {max_iter} iterations (the point is "
+            "unreachable, or give a q_guess closer to it)"
+        )
     return q, err
 
 
@@ -417,7 +496,7 @@ def joint_trajectory(robot, path: TaskPath, *, q_guess=None, planar: bool = Fals
     worst = 0.0
     for k in range(n + 1):
         q, err = solve_position_ik(robot, P[k], q, tol=1e-13, max_iter=60 if k == 0 else 12,
-                                   planar=planar)
+                                   planar=planar, accept=None)
         if not err < tol:
             raise ValueError(
                 f"path is outside the workspace: first unreachable point at t = {t[k]:.4g} s, "
