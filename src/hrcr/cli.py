@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -60,12 +61,47 @@ def _robot_from_args(args):
     return ContinuumRobot.paper(n)
 
 
+# --- argument types: a wrong option value is an ``hrcr: error:`` line, exit 2 ----------
+
+
+def _int_in(lo: int, hi: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is invalid: allowed are {what} {lo}..{hi}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} is invalid: allowed range is {lo}..{hi}")
+        return v
+
+    return parse
+
+
+def _float_in(lo: float, hi: float, *, open_low: bool = True):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed is a number") \
+                from None
+        ok = math.isfinite(v) and (v > lo if open_low else v >= lo) and v <= hi
+        if not ok:
+            rng = f"{'(' if open_low else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"{text} is invalid: allowed range is {rng}")
+        return v
+
+    return parse
+
+
 def _add_robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", help="robot parameter file (TOML); default: the paper() preset")
     p.add_argument(
-        "--preset", choices=["paper", "paper_consistent"], default="paper", help="robot preset"
+        "--preset", choices=["paper", "paper_consistent"], default="paper",
+        help="robot preset when no --robot file is given (default paper)",
     )
-    p.add_argument("--sections", type=int, default=2, help="number of sections of the preset")
+    p.add_argument("--sections", type=_int_in(1, 100, "integers"), default=2,
+                   help="number of sections of the preset (1..100, default 2)")
 
 
 def _cmd_model(args) -> int:
@@ -73,28 +109,49 @@ def _cmd_model(args) -> int:
     return 0
 
 
-def _progress(total: int, desc: str, quiet: bool):
-    """A tqdm progress bar on stderr (disabled with ``quiet``)."""
+def _progress(total: int, desc: str, quiet: bool, unit: str = "run"):
+    """A tqdm progress bar on stderr (disabled with ``quiet``); use it in a ``with``
+    block, so that an error closes it and its message starts on a clean line."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="run", disable=quiet, file=sys.stderr, leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, disable=quiet, file=sys.stderr, leave=False)
+
+
+def _prepare(robot, controllers, quiet: bool) -> None:
+    """The compiled kernels, as their own stage: compiled on the first run, then loaded
+    from the cache (a fraction of a second)."""
+    from .studies import prepare
+
+    with _progress(len(controllers), "loading compiled code (compiles on the first run)",
+                   quiet, unit="controller") as bar:
+        prepare(robot, controllers, progress=lambda name: bar.update(1))
+
+
+def _out_dir(args, default: str | None) -> Path | None:
+    from .io import check_output_dir
+
+    out = args.out if args.out else default
+    return None if out is None else check_output_dir(out)
 
 
 def _cmd_step(args) -> int:
     import json
 
-    from .scenario import load_scenario
+    from .robot import ContinuumRobot
+    from .scenario import check_kind, load_scenario
     from .studies import format_table4, run_scenario, step_summary, write_step_outputs
 
     sc = load_scenario(args.scenario)
+    check_kind(sc, "step")
+    out = _out_dir(args, None if args.json else "hrcr-out/step")
     ctrls = args.controller or list(sc.controllers)
-    bar = _progress(len(ctrls), "step study", args.json)
-    results = run_scenario(sc, ctrls, progress=lambda name: bar.update(1))
-    bar.close()
+    robot = ContinuumRobot(sc.robot)
+    _prepare(robot, ctrls, args.json)
+    with _progress(len(ctrls), "step study", args.json) as bar:
+        results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
     summary = step_summary(results)
-    out = args.out if args.out else (None if args.json else "hrcr-out/step")
     if out:
-        written = write_step_outputs(results, Path(out), figures=not args.no_figures)
+        written = write_step_outputs(results, out, figures=not args.no_figures)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -107,19 +164,20 @@ def _cmd_track(args) -> int:
     import json
 
     from .robot import ContinuumRobot
-    from .scenario import load_scenario
+    from .scenario import check_kind, load_scenario
     from .studies import run_scenario, track_summary, write_track_outputs
 
     sc = load_scenario(args.path)
+    check_kind(sc, "track")
+    out = _out_dir(args, None if args.json else f"hrcr-out/{sc.name}")
     ctrls = list(sc.controllers) if args.controller in (None, "all") else [args.controller]
     robot = ContinuumRobot(sc.robot)
-    bar = _progress(len(ctrls), f"{sc.name} tracking", args.json)
-    results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
-    bar.close()
+    _prepare(robot, ctrls, args.json)
+    with _progress(len(ctrls), f"{sc.name} tracking", args.json) as bar:
+        results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
     summary = track_summary(results)
-    out = args.out if args.out else (None if args.json else f"hrcr-out/{sc.name}")
     if out:
-        write_track_outputs(sc, results, Path(out), robot, figures=not args.no_figures)
+        write_track_outputs(sc, results, out, robot, figures=not args.no_figures)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -138,9 +196,17 @@ def _cmd_workspace(args) -> int:
     from .viz.figures import save, workspace_figure
 
     robot = _robot_from_args(args)
-    tips = workspace_samples(robot, args.samples)
-    out = Path(args.out or "hrcr-out/workspace")
-    path = save(workspace_figure(tips), out / "fig04_workspace.png")
+    out = _out_dir(args, "hrcr-out/workspace")
+    n = args.samples
+    chunks = max(1, -(-n // 10_000))
+    with _progress(chunks + 2, f"workspace ({n} samples)", False, unit="step") as bar:
+        tips = workspace_samples(robot, n, progress=lambda k: bar.update(1))
+        bar.set_postfix_str("drawing")
+        fig = workspace_figure(tips)
+        bar.update(1)
+        bar.set_postfix_str("writing the PNG")
+        path = save(fig, out / "fig04_workspace.png")
+        bar.update(1)
     r = np.linalg.norm(tips, axis=-1)
     for i in range(robot.n_sections):
         print(f"section {i + 1} tip: distance from base {r[:, i].min():.3f}–{r[:, i].max():.3f} m,"
@@ -153,22 +219,34 @@ def _cmd_reproduce(args) -> int:
     import time
 
     t0 = time.perf_counter()
-    from .report import reproduce
+    from .report import N_STAGES, reproduce
     from .robot import ContinuumRobot
 
-    ContinuumRobot.paper().forward_dynamics([0.1, 0, 0.1, 0], [0, 0, 0, 0], [0, 0, 0, 0])
+    out = _out_dir(args, "hrcr-out/reproduce")
+    _prepare(ContinuumRobot.paper(), ["pid", "flc", "smc", "amouri_pid"], False)
     startup = time.perf_counter() - t0
-    bar = _progress(14, "reproduce", False)
-    summary = reproduce(args.out, t_scale=args.t_scale, figures=not args.no_figures,
-                        progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
-    bar.close()
+    with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
+        summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
+                            progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
     t = summary["timings_s"]
-    print(f"wrote {args.out}/report.md, report.html, summary.json, figures and data/")
+    print(f"wrote {out}/report.md, report.html, summary.json, figures and data/")
     print(f"time: startup (imports and compiled-code cache; compilation on a cold cache) "
           f"{startup:.2f} s, model build and "
           f"references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, figures "
           f"{t['plot_s']:.2f} s; total {time.perf_counter() - t0:.2f} s")
     return 0
+
+
+def _animation_out(args, name: str) -> Path:
+    out = Path(args.out or f"hrcr-out/{name}.mp4")
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"--out {out} is invalid: allowed is a .mp4 or .gif file")
+    if out.is_dir():
+        raise ValueError(f"--out {out} is an existing folder: allowed is a .mp4 or .gif file")
+    from .io import check_output_dir
+
+    check_output_dir(out.parent)
+    return out
 
 
 def _cmd_animate(args) -> int:
@@ -179,32 +257,30 @@ def _cmd_animate(args) -> int:
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
         if not str(args.out or "").lower().endswith(".gif"):
-            print("hrcr: error: MP4 export needs imageio-ffmpeg: pip install 'hrcr[video]'",
-                  file=sys.stderr)
-            return 2
+            raise ValueError("MP4 export needs imageio-ffmpeg: pip install 'hrcr[video]', or "
+                             "write a GIF with --out NAME.gif") from None
     if args.result:
         from .simulate import Result
         from .viz.animation import robot_for_result
 
         res = Result.load(args.result)
+        name = Path(args.result).stem
+        out = _animation_out(args, name)
         robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
             robot_for_result(res)
-        name = Path(args.result).stem
     else:
         from .scenario import load_scenario
-        from .simulate import DivergenceError
         from .studies import run_scenario
 
         sc = load_scenario(args.scenario)
+        name = f"{sc.name}_{args.controller}"
+        out = _animation_out(args, name)
         robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
             ContinuumRobot(sc.robot)
-        try:
-            res = run_scenario(sc, [args.controller], robot=robot)[args.controller]
-        except DivergenceError as exc:
-            print(f"hrcr: error: {exc}", file=sys.stderr)
-            return 1
-        name = f"{sc.name}_{args.controller}"
-    out = Path(args.out or f"hrcr-out/{name}.mp4")
+        _prepare(robot, [args.controller], args.quiet)
+        with _progress(1, f"simulating {sc.name} ({args.controller})", args.quiet) as bar:
+            res = run_scenario(sc, [args.controller], robot=robot,
+                               progress=lambda n: bar.update(1))[args.controller]
     render_animation(robot, res, out, fps=args.fps, speed=args.speed, dpi=args.dpi,
                      progress=not args.quiet)
     print(f"wrote {out}")
@@ -224,9 +300,8 @@ def _cmd_app(args) -> int:
 
         from .app.server import run
     except ImportError as exc:
-        print(f"hrcr: error: the app needs its extra ({exc.name} is missing): "
-              "pip install 'hrcr[app]'", file=sys.stderr)
-        return 2
+        raise ValueError(f"the app needs its extra ({exc.name} is missing): "
+                         "pip install 'hrcr[app]'") from None
     url = f"http://{args.host}:{args.port}/"
     print(f"hrcr app on {url} (Ctrl+C stops it)")
     if args.open:
@@ -234,83 +309,155 @@ def _cmd_app(args) -> int:
         import webbrowser
 
         threading.Timer(1.0, webbrowser.open, (url,)).start()
-    run(host=args.host, port=args.port, debug=args.debug)
+    try:
+        run(host=args.host, port=args.port, debug=args.debug)
+    except OSError as exc:
+        from .io import os_error_text
+
+        raise ValueError(f"cannot serve on {args.host}:{args.port}: {os_error_text(exc)} "
+                         "(choose another --port or --host)") from None
     return 0
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors in the ``hrcr: error:`` form (one line, exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"hrcr: error: {message} (see {self.prog} --help)\n")
+
+
+_DEBUG_HELP = "on an error, show the full traceback instead of the one-line message"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
-    ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
-    sub = ap.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("model", help="print the robot model summary")
+    from . import __version__
+
+    ap = _Parser(
+        prog="hrcr", description="Hyper-redundant continuum robots",
+        epilog="Errors in the input (files, keys, values, options) end with one line "
+               "'hrcr: error: …' naming what is wrong and what is allowed, and exit "
+               "status 2; --debug shows the traceback.",
+    )
+    ap.add_argument("--version", action="version", version=f"hrcr {__version__}",
+                    help="print the version and exit")
+    ap.add_argument("--debug", action="store_true", help=_DEBUG_HELP)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help=_DEBUG_HELP)
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    p = sub.add_parser("model", help="print the robot model summary", parents=[common])
     _add_robot_args(p)
     p.set_defaults(func=_cmd_model)
 
-    p = sub.add_parser("step", help="the step study of section 7.1 (Table 4, Figs. 6-13)")
+    ctrl_names = ["pid", "flc", "smc", "amouri_pid"]
+    p = sub.add_parser("step", help="the step study of section 7.1 (Table 4, Figs. 6-13)",
+                       parents=[common])
     p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
     p.add_argument("--out", help="output folder for figures and data (default hrcr-out/step)")
-    p.add_argument("--scenario", default="step", help="scenario name or TOML file")
-    p.add_argument("--controller", action="append", choices=["pid", "flc", "smc", "amouri_pid"],
-                   help="run only this controller (repeatable)")
+    p.add_argument("--scenario", default="step",
+                   help="step scenario: a built-in name (step) or a TOML file (default step)")
+    p.add_argument("--controller", action="append", choices=ctrl_names,
+                   help="run only this controller (repeatable; default: the scenario's list)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.set_defaults(func=_cmd_step)
 
-    p = sub.add_parser("track", help="task-space tracking (section 7.2, Figs. 14-19)")
-    p.add_argument("path", help="circle, sine, helix, or a scenario TOML file")
-    p.add_argument("--controller", default="all", choices=["pid", "flc", "smc", "all"])
+    p = sub.add_parser("track", help="task-space tracking (section 7.2, Figs. 14-19)",
+                       parents=[common])
+    p.add_argument("path", help="tracking scenario: circle, sine, helix, or a TOML file")
+    p.add_argument("--controller", default="all", choices=["pid", "flc", "smc", "all"],
+                   help="run only this controller (default all: the scenario's list)")
     p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
-    p.add_argument("--out", help="output folder (default hrcr-out/<path>)")
+    p.add_argument("--out", help="output folder (default hrcr-out/<scenario name>)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.set_defaults(func=_cmd_track)
 
-    p = sub.add_parser("workspace", help="sample and plot the workspace (Fig. 4)")
+    p = sub.add_parser("workspace", help="sample and plot the workspace (Fig. 4)",
+                       parents=[common])
     _add_robot_args(p)
-    p.add_argument("--samples", type=int, default=20000)
+    p.add_argument("--samples", type=_int_in(1, 10_000_000, "integers"), default=20000,
+                   help="number of random configurations (1..10000000, default 20000)")
     p.add_argument("--out", help="output folder (default hrcr-out/workspace)")
     p.set_defaults(func=_cmd_workspace)
 
-    p = sub.add_parser("reproduce", help="run the whole study and write the report")
-    p.add_argument("--out", default="hrcr-out/reproduce", help="output folder")
-    p.add_argument("--t-scale", type=float, default=1.0,
+    p = sub.add_parser("reproduce", help="run the whole study and write the report",
+                       parents=[common])
+    p.add_argument("--out", default="hrcr-out/reproduce",
+                   help="output folder (default hrcr-out/reproduce)")
+    p.add_argument("--t-scale", type=_float_in(0.0, 1.0), default=1.0,
                    help="scale all durations (0 < s <= 1) for a quick look")
-    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--no-figures", action="store_true",
+                   help="write the report, summary and data without figures (faster)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("animate", help="3D animation of a run as MP4 or GIF")
+    p = sub.add_parser("animate", help="3D animation of a run as MP4 or GIF", parents=[common])
     p.add_argument("scenario", nargs="?", default="step",
                    help="scenario name (step, circle, sine, helix) or TOML file")
-    p.add_argument("--controller", default="smc", choices=["pid", "flc", "smc", "amouri_pid"],
+    p.add_argument("--controller", default="smc", choices=ctrl_names,
                    help="controller (default smc)")
     p.add_argument("--result", help="animate a saved result (.npz or .csv) instead")
     p.add_argument("--robot", help="robot parameter file (TOML) of the run")
     p.add_argument("--out", help="output .mp4 or .gif (default hrcr-out/<name>.mp4)")
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
-    p.add_argument("--speed", type=float, default=1.0,
-                   help="playback speed factor (default 1: real time)")
-    p.add_argument("--dpi", type=int, default=100, help="resolution (default 100: 1200x640)")
+    p.add_argument("--fps", type=_float_in(0.0, 240.0), default=30.0,
+                   help="frames per second (0 < fps <= 240, default 30)")
+    p.add_argument("--speed", type=_float_in(0.0, 100.0), default=1.0,
+                   help="playback speed factor (0 < s <= 100, default 1: real time)")
+    p.add_argument("--dpi", type=_int_in(10, 600, "integers"), default=100,
+                   help="resolution (10..600, default 100: 1200x640)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_animate)
 
     p = sub.add_parser("app", help="the interactive web app (local)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8050, help="port (default 8050)")
+    p.add_argument("--port", type=_int_in(1, 65535, "port numbers"), default=8050,
+                   help="port (1..65535, default 8050)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
-    p.add_argument("--debug", action="store_true", help="Dash debug mode")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="Dash debug mode, and full tracebacks on an error")
     p.set_defaults(func=_cmd_app)
     return ap
 
 
+#: errors that are the user's input, not a bug in hrcr: printed as one line, exit 2
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError)
+
+
+def error_line(exc: BaseException) -> str:
+    """The one-line ``hrcr: error: …`` form of a user error."""
+    if isinstance(exc, OSError) and not isinstance(exc, ValueError):
+        from .io import os_error_text
+
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        text = where + os_error_text(exc)
+    else:
+        text = str(exc) or type(exc).__name__
+    return "hrcr: error: " + " ".join(text.split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hrcr`` command."""
+    """Entry point of the ``hrcr`` command.
+
+    Every user error (a ValueError from the library, a divergence, an OS error on a file)
+    ends in one line ``hrcr: error: …`` on stderr and exit status 2; with ``--debug`` the
+    traceback is shown instead. Ctrl+C exits with status 130.
+    """
     ap = build_parser()
     args = ap.parse_args(argv)
     from .simulate import DivergenceError
 
     try:
         return int(args.func(args) or 0)
-    except (ValueError, DivergenceError) as exc:
-        print(f"hrcr: error: {exc}", file=sys.stderr)
+    except (*USER_ERRORS, DivergenceError) as exc:
+        if getattr(args, "debug", False):
+            raise
+        sys.stdout.flush()
+        print(error_line(exc), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if getattr(args, "debug", False):
+            raise
+        print("hrcr: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

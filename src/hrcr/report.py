@@ -37,6 +37,120 @@ from .studies import (
 __all__ = ["Report", "reproduce"]
 
 PATHS = ("circle", "sine", "helix")
+#: progress ticks of :func:`reproduce`: 4 step runs, 3 × 3 path runs, the workspace and
+#: the figures (waiting for the drawing processes)
+N_STAGES = 15
+
+
+class FigurePool:
+    """Draws figures in ``workers`` processes, or here when ``workers`` <= 1.
+
+    Each worker is a fresh interpreter (``python -m hrcr.viz._worker``): it re-runs no
+    caller's ``__main__`` and shares no threads with this process's compiled kernels. They
+    start at once and import matplotlib while the simulations run. Use as ``draw`` of
+    :func:`hrcr.studies.write_step_outputs`; :meth:`wait` returns once every figure is
+    written and re-raises a worker's error.
+    """
+
+    def __init__(self, workers: int) -> None:
+        import queue
+        import threading
+
+        self.jobs: queue.Queue = queue.Queue()
+        self.errors: list[BaseException] = []
+        self.threads: list[threading.Thread] = []
+        self.procs: list = []
+        for _ in range(workers if workers > 1 else 0):
+            try:
+                proc = self._start()
+            except OSError:
+                break  # draw here instead
+            self.procs.append(proc)
+            t = threading.Thread(target=self._serve, args=(proc,), daemon=True)
+            t.start()
+            self.threads.append(t)
+
+    @staticmethod
+    def _start():
+        import os
+        import subprocess
+        import sys
+
+        src = str(Path(__file__).resolve().parents[1])
+        env = dict(os.environ)
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
+                                   else "")
+        return subprocess.Popen([sys.executable, "-m", "hrcr.viz._worker"],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+
+    def _serve(self, proc) -> None:
+        from .viz._worker import read_message, write_message
+
+        try:
+            ready = read_message(proc.stdout)
+            if ready is None:
+                raise RuntimeError("a figure process did not start")
+            while True:
+                job = self.jobs.get()
+                if job is None:
+                    break
+                write_message(proc.stdin, job)
+                answer = read_message(proc.stdout)
+                if answer is None:
+                    raise RuntimeError(f"a figure process ended while drawing {job[2]}")
+                if answer[0] == "error":
+                    self.errors.append(answer[1])
+        except BaseException as exc:
+            self.errors.append(exc)
+            # drain the queue here so that wait() does not hang
+            from .viz.figures import draw_figure
+
+            while True:
+                job = self.jobs.get()
+                if job is None:
+                    break
+                try:
+                    draw_figure(*job)
+                except Exception as e2:
+                    self.errors.append(e2)
+
+    def __call__(self, builder: str, args: tuple, path: Path) -> str:
+        from .viz.figures import draw_figure
+
+        if not self.threads:
+            return draw_figure(builder, args, path)
+        self.jobs.put((builder, args, str(path)))
+        return str(path)
+
+    def wait(self) -> None:
+        """Wait for every figure; re-raise the first error of a worker."""
+        self.close()
+        if self.errors:
+            raise self.errors[0]
+
+    def close(self) -> None:
+        for _ in self.threads:
+            self.jobs.put(None)
+        for t in self.threads:
+            t.join()
+        for p in self.procs:
+            if p.stdin:
+                p.stdin.close()
+            p.wait()
+            if p.stdout:
+                p.stdout.close()
+        self.threads, self.procs = [], []
+
+
+def default_workers() -> int:
+    """Processes for the report's figures: the CPUs this process may use, 1 to 4."""
+    import os
+
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    return max(1, min(4, n))
 
 
 class Report:
@@ -111,33 +225,8 @@ def _f(v, fmt: str = ".3g") -> str:
     return "never" if v is None else format(v, fmt)
 
 
-def reproduce(
-    out: str | Path,
-    *,
-    t_scale: float = 1.0,
-    figures: bool = True,
-    progress: Callable[[str], None] | None = None,
-) -> dict:
-    """Run the whole study and write the report into ``out``.
-
-    Parameters
-    ----------
-    out : folder
-    t_scale : float — scale every scenario's duration (1 = the paper's; tests use less)
-    figures : bool — write figures (the report refers to them)
-    progress : callable — called with a label after each run
-
-    Returns
-    -------
-    dict — the summary written to ``summary.json`` (plus ``timings_s``).
-    """
-    if not 0 < t_scale <= 1:
-        raise ValueError(f"t_scale = {t_scale!r} is invalid: allowed range is (0, 1]")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
-    tick = progress or (lambda label: None)
+def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw):
+    """The runs of :func:`reproduce`, with their data and figures (drawn by ``draw``)."""
 
     def scaled(sc: Scenario) -> Scenario:
         if t_scale == 1.0:
@@ -151,7 +240,7 @@ def reproduce(
     step_res = run_scenario(step_sc, robot=robot, timings=timings,
                             progress=lambda n: tick(f"step/{n}"))
     t0 = time.perf_counter()
-    step_figs = write_step_outputs(step_res, out, figures=figures)
+    step_figs = write_step_outputs(step_res, out, figures=figures, draw=draw)
     timings["plot_s"] += time.perf_counter() - t0
     summary_step = step_summary(step_res)
 
@@ -165,18 +254,58 @@ def reproduce(
         res = run_scenario(sc, robot=robot, timings=timings,
                            progress=lambda n, name=name: tick(f"{name}/{n}"))
         t0 = time.perf_counter()
-        track_figs[name] = write_track_outputs(sc, res, out, robot, figures=figures)
+        track_figs[name] = write_track_outputs(sc, res, out, robot, figures=figures, draw=draw)
         timings["plot_s"] += time.perf_counter() - t0
         track[name] = track_summary(res)
 
     # --- workspace -----------------------------------------------------------------------
     t0 = time.perf_counter()
     if figures:
-        from .viz.figures import save, workspace_figure
-
-        save(workspace_figure(workspace_samples(robot, 20000)), out / "fig04_workspace.png")
+        draw("workspace_figure", (workspace_samples(robot, 20000),), out / "fig04_workspace.png")
     timings["plot_s"] += time.perf_counter() - t0
     tick("workspace")
+    return summary_step, step_res, step_sc, robot, step_figs, track, track_figs, scenarios
+
+
+def reproduce(
+    out: str | Path,
+    *,
+    t_scale: float = 1.0,
+    figures: bool = True,
+    progress: Callable[[str], None] | None = None,
+    workers: int | None = None,
+) -> dict:
+    """Run the whole study and write the report into ``out``.
+
+    Parameters
+    ----------
+    out : folder
+    t_scale : float — scale every scenario's duration (1 = the paper's; tests use less)
+    figures : bool — write figures (the report refers to them)
+    progress : callable — called with a label after each of the :data:`N_STAGES` stages
+    workers : int, optional — processes that draw the figures (default
+        :func:`default_workers`; 1 draws them in this process)
+
+    Returns
+    -------
+    dict — the summary written to ``summary.json`` (plus ``timings_s``).
+    """
+    if not 0 < t_scale <= 1:
+        raise ValueError(f"t_scale = {t_scale!r} is invalid: allowed range is (0, 1]")
+    out = Path(out)
+    t_start = time.perf_counter()
+    timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
+    tick = progress or (lambda label: None)
+    pool = FigurePool((workers or default_workers()) if figures else 1)
+    try:
+        summary_step, step_res, step_sc, _robot, step_figs, track, track_figs, scenarios = \
+            _run_all(out, t_scale, figures, tick, timings, pool)
+        t0 = time.perf_counter()
+        pool.wait()
+        timings["plot_s"] += time.perf_counter() - t0
+    finally:
+        pool.close()
+    tick("figures")
 
     summary = {
         "provenance": {

@@ -86,7 +86,8 @@ _TEXT, _LIST = Key("text"), Key("list")
 _TOP = {
     "name": _TEXT, "title": _TEXT, "kind": _TEXT, "description": _TEXT,
     "controllers": _LIST,
-    "t_final": Key("s", low=0.0, high=1e6, open_low=True),
+    "t_final": Key("s", low=0.0, open_low=True),  # the run's memory is checked before it
+
     "dt": Key("s", low=0.0, high=1.0, open_low=True),
     "torque_limit": Key("N·m", "any", low=0.0, high=1e6, open_low=True),
 }
@@ -381,7 +382,8 @@ def check_kind(scenario: Scenario, command: str) -> None:
 
     ``command`` is ``step`` (a step scenario) or ``track`` (a task-space path).
     """
-    label = scenario.source or scenario.name
+    builtin = scenario.source == f"hrcr/scenarios/{scenario.name}.toml"
+    label = scenario.name if builtin or not scenario.source else scenario.source
     if command == "step" and scenario.kind != "step":
         raise ValueError(f"scenario {label} is a {scenario.kind} path, not a step scenario; "
                          f"use hrcr track {label}")

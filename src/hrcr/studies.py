@@ -14,6 +14,7 @@ import numpy as np
 
 from . import paper_values
 from .controllers import make
+from .errors import show
 from .io import write_atomic
 from .metrics import result_step_metrics
 from .robot import ContinuumRobot
@@ -24,10 +25,12 @@ from .trajectories import StepReference
 __all__ = [
     "format_table4",
     "pid_linear_theory",
+    "prepare",
     "run_scenario",
     "step_summary",
     "table4_rows",
     "write_step_outputs",
+    "write_track_outputs",
 ]
 
 STEP_COORDS = ("theta1", "phi1", "theta2", "phi2")
@@ -41,6 +44,46 @@ def reference_for(scenario: Scenario, robot: ContinuumRobot):
 
     ref = task_reference(scenario, robot)
     return ref, None
+
+
+#: the largest run :func:`run_scenario` starts (bytes of arrays held at once)
+MAX_RUN_BYTES = 4 * 2**30
+
+
+def run_memory(n_q: int, n_states: int, t_final: float, dt: float, refine: int = 8) -> float:
+    """Bytes a closed-loop RK4 run holds: the reference at every (refined) half step,
+    3 × (2·refine·steps + 1) × 2N, twice (evaluated and packed), and the result, ~8 + S
+    arrays of (steps + 1) × 2N plus the tips."""
+    steps = t_final / dt
+    ref = 2 * 3 * (2 * refine * steps + 1) * n_q
+    res = (steps + 1) * ((7 + n_states) * n_q + 3 * (n_q // 2 + 1) + 1)
+    return 8.0 * (ref + res)
+
+
+def check_run_size(scenario: Scenario, dt: float, n_q: int, n_states: int = 2) -> None:
+    """Refuse a run that would need more than :data:`MAX_RUN_BYTES` before allocating it,
+    naming the scenario, ``t_final_s``, ``dt_s`` and the memory it would need."""
+    need = run_memory(n_q, n_states, scenario.t_final, dt)
+    if need > MAX_RUN_BYTES:
+        steps = scenario.t_final / dt
+        raise ValueError(
+            f"scenario {scenario.source or scenario.name}: t_final_s = {scenario.t_final:g} "
+            f"with dt_s = {dt:g} is {steps:.3g} steps and would need about "
+            f"{need / 2**30:.3g} GiB of memory (the limit is {MAX_RUN_BYTES / 2**30:g} GiB): "
+            "shorten t_final_s or take a larger dt_s"
+        )
+
+
+def prepare(robot: ContinuumRobot, controllers: Iterable[str] = ("pid", "flc", "smc"), *,
+            progress: Callable[[str], None] | None = None) -> None:
+    """Load (on the first run: compile) the closed-loop kernels for these controllers,
+    with a two-step run each, so that the runs that follow are timed on their own."""
+    ref = StepReference(np.zeros(robot.n_q))
+    for name in dict.fromkeys(controllers):
+        ctrl = make(name, robot)
+        simulate(robot, ctrl, ref, t_final=2 * ctrl.default_dt, q0=np.full(robot.n_q, 1e-3))
+        if progress is not None:
+            progress(name)
 
 
 def run_scenario(
@@ -69,11 +112,15 @@ def run_scenario(
     """
     t0 = time.perf_counter()
     robot = robot or ContinuumRobot(scenario.robot)
+    names = list(controllers or scenario.controllers)
+    ctrls = {name: make(name, robot, **(gains or {}).get(name, {})) for name in names}
+    for ctrl in ctrls.values():
+        check_run_size(scenario, scenario.dt or ctrl.default_dt, robot.n_q,
+                       len(ctrl.state_names))
     reference, q0 = reference_for(scenario, robot)
     t1 = time.perf_counter()
     out = {}
-    for name in controllers or scenario.controllers:
-        ctrl = make(name, robot, **(gains or {}).get(name, {}))
+    for name, ctrl in ctrls.items():
         out[name] = simulate(
             robot, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
             q0=q0, torque_limit=scenario.torque_limit,
@@ -162,12 +209,24 @@ def format_table4(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def write_step_outputs(results: dict[str, Result], out: Path, *, figures: bool = True) -> dict:
-    """Write the step study's figures (Figs. 6–13), data (CSV/NPZ) and metrics JSON."""
-    from .viz import figures as F
+def draw_inline(builder: str, args: tuple, path: Path) -> str:
+    """Draw figure ``builder`` of :mod:`hrcr.viz.figures` with ``args`` and save it as PNG
+    at ``path``, in this process (the default ``draw`` of the writers below)."""
+    from .viz.figures import draw_figure
+
+    return draw_figure(builder, args, path)
+
+
+def write_step_outputs(results: dict[str, Result], out: Path, *, figures: bool = True,
+                       draw: Callable[[str, tuple, Path], str] = draw_inline) -> dict:
+    """Write the step study's figures (Figs. 6–13), data (CSV/NPZ) and metrics JSON.
+
+    ``draw(builder, args, path)`` draws one figure (default: here and now; the report
+    passes a pool of processes) and returns the path it writes.
+    """
+    from .viz.figures import LABELS
 
     out = Path(out)
-    (out / "data").mkdir(parents=True, exist_ok=True)
     written: dict[str, str] = {}
     for name, res in results.items():
         res.save(out / "data" / f"step_{name}.npz")
@@ -178,28 +237,29 @@ def write_step_outputs(results: dict[str, Result], out: Path, *, figures: bool =
         return written
     main = {k: v for k, v in results.items() if k in ("pid", "flc", "smc")}
     if main:
-        written["fig09_responses"] = str(F.save(
-            F.response_figure(main, "Step responses (Fig. 9)"), out / "fig09_step_responses.png"))
+        written["fig09_responses"] = draw("response_figure", (main, "Step responses (Fig. 9)"),
+                                          out / "fig09_step_responses.png")
     for num, name in ((10, "pid"), (11, "flc"), (12, "smc")):
         if name in results:
-            written[f"fig{num}"] = str(F.save(
-                F.error_figure(results[name], f"{F.LABELS[name]}: error and error rate "
-                               f"(Fig. {num})"), out / f"fig{num}_{name}_errors.png"))
+            written[f"fig{num}"] = draw(
+                "error_figure",
+                (results[name], f"{LABELS[name]}: error and error rate (Fig. {num})"),
+                out / f"fig{num}_{name}_errors.png")
     if "smc" in results:
         lam = np.asarray(results["smc"].meta["controller"]["lambda"])
-        written["fig13"] = str(F.save(F.sliding_surface_figure(results["smc"], lam),
-                                      out / "fig13_smc_sliding_surface.png"))
+        written["fig13"] = draw("sliding_surface_figure", (results["smc"], lam),
+                                out / "fig13_smc_sliding_surface.png")
     if "flc" in results:
         from .controllers import FuzzySets
 
         d = results["flc"].meta["controller"]
         sets = FuzzySets(**{k: d[k] for k in ("e_peaks", "edot_peaks", "u_peaks", "k_e",
                                               "k_edot", "k_u")})
-        written["fig06"] = str(F.save(F.membership_figure(sets), out / "fig06_flc_membership.png"))
-        written["fig07"] = str(F.save(F.control_surface(sets), out / "fig07_flc_surface.png"))
+        written["fig06"] = draw("membership_figure", (sets,), out / "fig06_flc_membership.png")
+        written["fig07"] = draw("control_surface", (sets,), out / "fig07_flc_surface.png")
     if "amouri_pid" in results:
-        written["fig08"] = str(F.save(F.validation_figure(results["amouri_pid"]),
-                                      out / "fig08_amouri_validation.png"))
+        written["fig08"] = draw("validation_figure", (results["amouri_pid"],),
+                                out / "fig08_amouri_validation.png")
     return written
 
 
@@ -209,12 +269,11 @@ def track_summary(results: dict[str, Result]) -> dict[str, dict[str, float]]:
 
 
 def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Path,
-                        robot: ContinuumRobot | None = None, *, figures: bool = True) -> dict:
-    """Write a trajectory study's figures (Figs. 14–19), data and metrics."""
-    from .viz import figures as F
-
+                        robot: ContinuumRobot | None = None, *, figures: bool = True,
+                        draw: Callable[[str, tuple, Path], str] = draw_inline) -> dict:
+    """Write a trajectory study's figures (Figs. 14–19), data and metrics (``draw``: see
+    :func:`write_step_outputs`)."""
     out = Path(out)
-    (out / "data").mkdir(parents=True, exist_ok=True)
     robot = robot or ContinuumRobot(scenario.robot)
     for name, res in results.items():
         res.save(out / "data" / f"{scenario.name}_{name}.npz")
@@ -223,24 +282,31 @@ def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Pat
                  json.dumps(track_summary(results), indent=2).encode())
     written: dict[str, str] = {}
     if figures:
-        written["path"] = str(F.save(F.tracking_figure(results, robot, scenario.title),
-                                     out / f"{scenario.name}_path.png"))
-        written["config"] = str(F.save(
-            F.response_figure(results, f"{scenario.title}: configuration response"),
-            out / f"{scenario.name}_configuration.png"))
-        written["error"] = str(F.save(F.tip_error_figure(results, f"{scenario.title}: tip error"),
-                                      out / f"{scenario.name}_tip_error.png"))
+        written["path"] = draw("tracking_figure", (results, robot, scenario.title),
+                               out / f"{scenario.name}_path.png")
+        written["config"] = draw(
+            "response_figure", (results, f"{scenario.title}: configuration response"),
+            out / f"{scenario.name}_configuration.png")
+        written["error"] = draw("tip_error_figure", (results, f"{scenario.title}: tip error"),
+                                out / f"{scenario.name}_tip_error.png")
     return written
 
 
 def workspace_samples(robot: ContinuumRobot, n: int = 20000, *, theta_max: float = np.pi,
-                      seed: int = 0) -> np.ndarray:
+                      seed: int = 0, progress: Callable[[int], None] | None = None,
+                      chunk: int = 10_000) -> np.ndarray:
     """Section tips for random configurations, θ_i ∈ [0, θ_max], φ_i ∈ (−π, π]:
-    (n, N, 3) m (Fig. 4)."""
-    if not (isinstance(n, int) and n >= 1):
-        raise ValueError(f"n = {n!r} is invalid: allowed range is integers >= 1")
+    (n, N, 3) m (Fig. 4). ``progress`` is called with the number of samples done after
+    each ``chunk`` (the samples do not depend on it)."""
+    if not (isinstance(n, int) and not isinstance(n, bool) and n >= 1):
+        raise ValueError(f"n = {show(n)} is invalid: allowed range is integers >= 1")
     rng = np.random.default_rng(seed)
     q = np.empty((n, robot.n_q))
     q[:, 0::2] = rng.uniform(0, theta_max, (n, robot.n_sections))
     q[:, 1::2] = rng.uniform(-np.pi, np.pi, (n, robot.n_sections))
-    return robot.section_tips(q)
+    tips = np.empty((n, robot.n_sections, 3))
+    for k in range(0, n, chunk):
+        tips[k:k + chunk] = robot.section_tips(q[k:k + chunk])
+        if progress is not None:
+            progress(min(k + chunk, n))
+    return tips

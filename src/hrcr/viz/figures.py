@@ -15,13 +15,17 @@ from ..io import write_atomic
 
 __all__ = [
     "control_surface",
+    "draw_figure",
     "error_figure",
     "membership_figure",
     "plot_result",
     "response_figure",
     "save",
     "sliding_surface_figure",
+    "tip_error_figure",
+    "tracking_figure",
     "validation_figure",
+    "workspace_figure",
 ]
 
 COLORS = {"pid": "tab:blue", "flc": "tab:green", "smc": "tab:red", "amouri_pid": "tab:purple"}
@@ -46,13 +50,27 @@ def coord_label(name: str) -> str:
 
 
 def save(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Write a figure as PNG (atomically) and close it."""
+    """Write a figure as PNG (atomically) and close it.
+
+    A figure with a layout engine (the builders here set ``tight``) is laid out and drawn
+    once; others are cropped to their content (``bbox_inches="tight"``, a second draw).
+    """
     plt = _plt()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    bbox = None if fig.get_layout_engine() is not None else "tight"
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox)
     plt.close(fig)
     write_atomic(Path(path), buf.getvalue())
     return Path(path)
+
+
+def draw_figure(builder: str, args: tuple, path: str | Path) -> str:
+    """``save(builder(*args), path)`` for the figure function named ``builder`` (a
+    picklable job, so that a pool of processes can draw the report's figures)."""
+    if builder not in __all__ or builder in ("save", "draw_figure"):
+        raise ValueError(f"builder = {builder!r} is invalid: allowed are the figure "
+                         "functions of hrcr.viz.figures")
+    return str(save(globals()[builder](*args), path))
 
 
 def plot_result(result, ax=None):
@@ -98,7 +116,7 @@ def response_figure(results: dict, title: str = "", order=("theta1", "theta2", "
     axes[0, 0].legend(fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -117,7 +135,7 @@ def error_figure(result, title: str = ""):
         a.legend(fontsize=8, ncol=2)
     fig.suptitle(title or f"{LABELS.get(result.meta.get('controller', {}).get('controller'), '')}"
                  " error and error rate")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -138,7 +156,7 @@ def sliding_surface_figure(result, lam: np.ndarray):
     ax.set_title("SMC sliding surface and boundary layer")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -162,7 +180,7 @@ def membership_figure(sets):
         ax.set_ylim(-0.05, 1.1)
         ax.legend(fontsize=7, ncol=5, loc="upper center")
         ax.grid(alpha=0.3)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -182,7 +200,7 @@ def control_surface(sets, n: int = 61):
     ax.set_ylabel("ė [deg/s]")
     ax.set_zlabel("q̈_f [rad/s²]")
     ax.set_title("FLC control surface")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -201,7 +219,7 @@ def validation_figure(result):
         a.set_ylabel("[deg]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -269,7 +287,7 @@ def tracking_figure(results: dict, robot, title: str = ""):
     ax2.set_title("(b) magnified around the start point")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -285,7 +303,7 @@ def tip_error_figure(results: dict, title: str = ""):
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(title or "tip tracking error")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -313,5 +331,5 @@ def workspace_figure(tips: np.ndarray):
     ax2.set_aspect("equal")
     ax2.grid(alpha=0.3)
     ax2.set_title("section through the z axis")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
