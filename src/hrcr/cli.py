@@ -139,13 +139,20 @@ def _cmd_step(args) -> int:
 
     from .robot import ContinuumRobot
     from .scenario import check_kind, load_scenario
-    from .studies import format_table4, run_scenario, step_summary, write_step_outputs
+    from .studies import (
+        check_scenario,
+        format_table4,
+        run_scenario,
+        step_summary,
+        write_step_outputs,
+    )
 
     sc = load_scenario(args.scenario)
     check_kind(sc, "step")
     out = _out_dir(args, None if args.json else "hrcr-out/step")
     ctrls = args.controller or list(sc.controllers)
     robot = ContinuumRobot(sc.robot)
+    check_scenario(sc, ctrls, robot=robot)
     _prepare(robot, ctrls, args.json)
     with _progress(len(ctrls), "step study", args.json) as bar:
         results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
@@ -165,13 +172,14 @@ def _cmd_track(args) -> int:
 
     from .robot import ContinuumRobot
     from .scenario import check_kind, load_scenario
-    from .studies import run_scenario, track_summary, write_track_outputs
+    from .studies import check_scenario, run_scenario, track_summary, write_track_outputs
 
     sc = load_scenario(args.path)
     check_kind(sc, "track")
     out = _out_dir(args, None if args.json else f"hrcr-out/{sc.name}")
     ctrls = list(sc.controllers) if args.controller in (None, "all") else [args.controller]
     robot = ContinuumRobot(sc.robot)
+    check_scenario(sc, ctrls, robot=robot)
     _prepare(robot, ctrls, args.json)
     with _progress(len(ctrls), f"{sc.name} tracking", args.json) as bar:
         results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
@@ -245,6 +253,11 @@ def _animation_out(args, name: str) -> Path:
         raise ValueError(f"--out {out} is an existing folder: allowed is a .mp4 or .gif file")
     from .io import check_output_dir
 
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {out}: {parent} is a file, not a folder")
+            break
     check_output_dir(out.parent)
     return out
 
@@ -270,13 +283,14 @@ def _cmd_animate(args) -> int:
             robot_for_result(res)
     else:
         from .scenario import load_scenario
-        from .studies import run_scenario
+        from .studies import check_scenario, run_scenario
 
         sc = load_scenario(args.scenario)
         name = f"{sc.name}_{args.controller}"
         out = _animation_out(args, name)
         robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
             ContinuumRobot(sc.robot)
+        check_scenario(sc, [args.controller], robot=robot)
         _prepare(robot, [args.controller], args.quiet)
         with _progress(1, f"simulating {sc.name} ({args.controller})", args.quiet) as bar:
             res = run_scenario(sc, [args.controller], robot=robot,
@@ -345,7 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help=_DEBUG_HELP)
-    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                            metavar="COMMAND",
+                            help="one of the commands below (hrcr COMMAND --help)")
     p = sub.add_parser("model", help="print the robot model summary", parents=[common])
     _add_robot_args(p)
     p.set_defaults(func=_cmd_model)
@@ -443,6 +459,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     ap = build_parser()
     args = ap.parse_args(argv)
+    if not getattr(args, "debug", False):
+        import logging
+        import warnings
+
+        # matplotlib's notes (font cache, layout) are not the user's business
+        warnings.filterwarnings("ignore", module="matplotlib")
+        logging.getLogger("matplotlib").setLevel(logging.ERROR)
     from .simulate import DivergenceError
 
     try:

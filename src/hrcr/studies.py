@@ -23,6 +23,7 @@ from .simulate import Result, simulate
 from .trajectories import StepReference
 
 __all__ = [
+    "check_scenario",
     "format_table4",
     "pid_linear_theory",
     "prepare",
@@ -74,6 +75,23 @@ def check_run_size(scenario: Scenario, dt: float, n_q: int, n_states: int = 2) -
         )
 
 
+def check_scenario(scenario: Scenario, controllers: Iterable[str] | None = None, *,
+                   robot: ContinuumRobot | None = None,
+                   gains: dict[str, dict] | None = None) -> dict:
+    """Build the controllers of a run and refuse it if it would not fit in memory
+    (:func:`check_run_size`), before anything is compiled or allocated.
+
+    Returns ``{name: controller}``.
+    """
+    robot = robot or ContinuumRobot(scenario.robot)
+    names = list(controllers or scenario.controllers)
+    ctrls = {name: make(name, robot, **(gains or {}).get(name, {})) for name in names}
+    for ctrl in ctrls.values():
+        check_run_size(scenario, scenario.dt or ctrl.default_dt, robot.n_q,
+                       len(ctrl.state_names))
+    return ctrls
+
+
 def prepare(robot: ContinuumRobot, controllers: Iterable[str] = ("pid", "flc", "smc"), *,
             progress: Callable[[str], None] | None = None) -> None:
     """Load (on the first run: compile) the closed-loop kernels for these controllers,
@@ -112,11 +130,7 @@ def run_scenario(
     """
     t0 = time.perf_counter()
     robot = robot or ContinuumRobot(scenario.robot)
-    names = list(controllers or scenario.controllers)
-    ctrls = {name: make(name, robot, **(gains or {}).get(name, {})) for name in names}
-    for ctrl in ctrls.values():
-        check_run_size(scenario, scenario.dt or ctrl.default_dt, robot.n_q,
-                       len(ctrl.state_names))
+    ctrls = check_scenario(scenario, controllers, robot=robot, gains=gains)
     reference, q0 = reference_for(scenario, robot)
     t1 = time.perf_counter()
     out = {}
