@@ -210,7 +210,7 @@ def _cmd_workspace(args) -> int:
     with _progress(chunks + 2, f"workspace ({n} samples)", False, unit="step") as bar:
         tips = workspace_samples(robot, n, progress=lambda k: bar.update(1))
         bar.set_postfix_str("drawing")
-        fig = workspace_figure(tips)
+        fig = workspace_figure(tips, robot.params.gravity)
         bar.update(1)
         bar.set_postfix_str("writing the PNG")
         path = save(fig, out / "fig04_workspace.png")

@@ -261,7 +261,8 @@ def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw
     # --- workspace -----------------------------------------------------------------------
     t0 = time.perf_counter()
     if figures:
-        draw("workspace_figure", (workspace_samples(robot, 20000),), out / "fig04_workspace.png")
+        draw("workspace_figure", (workspace_samples(robot, 20000), robot.params.gravity),
+             out / "fig04_workspace.png")
     timings["plot_s"] += time.perf_counter() - t0
     tick("workspace")
     return summary_step, step_res, step_sc, robot, step_figs, track, track_figs, scenarios

@@ -231,6 +231,19 @@ def _set_equal_3d(ax, pts: np.ndarray) -> None:
     ax.set_zlim(c[2] - r, c[2] + r)
 
 
+def _orient_3d(ax, gravity) -> None:
+    """Put gravity's axis vertical, pointing down, as the animation does."""
+    from .scene import gravity_axis
+
+    up, down = gravity_axis(gravity)
+    ax.view_init(elev=20, azim=-60, vertical_axis="xyz"[up])
+    if down:
+        get, put = (ax.get_xlim, ax.get_ylim, ax.get_zlim)[up], \
+            (ax.set_xlim, ax.set_ylim, ax.set_zlim)[up]
+        lo, hi = get()
+        put(max(lo, hi), min(lo, hi))
+
+
 def tracking_figure(results: dict, robot, title: str = ""):
     """Figs. 14/16/18: (a) the 3D path with the robot's backbone, (b) a magnified view."""
     plt = _plt()
@@ -251,6 +264,7 @@ def tracking_figure(results: dict, robot, title: str = ""):
             ax.plot(*seg.T, color=sec_colors(i + 4), lw=2.5, alpha=0.35 + 0.65 * (k == 0))
     ax.scatter([0], [0], [0], color="k", s=20)
     _set_equal_3d(ax, np.vstack([bb.reshape(-1, 3), ref, np.zeros((1, 3))]))
+    _orient_3d(ax, robot.params.gravity)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -261,16 +275,21 @@ def tracking_figure(results: dict, robot, title: str = ""):
     span = max(4 * max(float(np.max(r.tip_error)) for r in results.values()), 5e-3)
     planar = float(np.max(np.abs(np.vstack([ref] + [r.tip for r in results.values()])[:, 1])))
     if planar < 1e-9:
+        from .scene import gravity_axis
+
+        up, down = gravity_axis(robot.params.gravity)
+        h, v = (2, 0) if up == 0 else (0, 2)  # gravity's axis vertical, as in the animation
         ax2 = fig.add_subplot(1, 2, 2)
-        ax2.plot(1e3 * ref[:, 0], 1e3 * ref[:, 2], "k--", lw=1.2, label="desired")
+        ax2.plot(1e3 * ref[:, h], 1e3 * ref[:, v], "k--", lw=1.2, label="desired")
         for ctrl, r in results.items():
-            ax2.plot(1e3 * r.tip[:, 0], 1e3 * r.tip[:, 2], color=COLORS.get(ctrl), lw=1.2,
+            ax2.plot(1e3 * r.tip[:, h], 1e3 * r.tip[:, v], color=COLORS.get(ctrl), lw=1.2,
                      label=LABELS.get(ctrl, ctrl))
-        ax2.set_xlim(1e3 * (c[0] - span), 1e3 * (c[0] + span))
-        ax2.set_ylim(1e3 * (c[2] - span), 1e3 * (c[2] + span))
+        ax2.set_xlim(1e3 * (c[h] - span), 1e3 * (c[h] + span))
+        vlim = (1e3 * (c[v] - span), 1e3 * (c[v] + span))
+        ax2.set_ylim(vlim[::-1] if (down and up == v) else vlim)
         ax2.set_aspect("equal")
-        ax2.set_xlabel("x [mm]")
-        ax2.set_ylabel("z [mm]")
+        ax2.set_xlabel(f"{'xyz'[h]} [mm]")
+        ax2.set_ylabel(f"{'xyz'[v]} [mm]")
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=8)
     else:
@@ -281,6 +300,7 @@ def tracking_figure(results: dict, robot, title: str = ""):
         pts = np.vstack([ref] + [r.tip for r in results.values()])
         near = pts[np.linalg.norm(pts - c, axis=1) < span]
         _set_equal_3d(ax2, near if len(near) else pts)
+        _orient_3d(ax2, robot.params.gravity)
         ax2.set_xlabel("x [m]")
         ax2.set_ylabel("y [m]")
         ax2.set_zlabel("z [m]")
@@ -307,8 +327,12 @@ def tip_error_figure(results: dict, title: str = ""):
     return fig
 
 
-def workspace_figure(tips: np.ndarray):
-    """Fig. 4: reachable positions of each section's tip, (S, N, 3) m samples."""
+def workspace_figure(tips: np.ndarray, gravity=None):
+    """Fig. 4: reachable positions of each section's tip, (S, N, 3) m samples; gravity's
+    axis (``gravity``, m/s², default none: z) is drawn vertical, as in the animation."""
+    from .scene import gravity_axis
+
+    up, down = gravity_axis(gravity)
     plt = _plt()
     fig = plt.figure(figsize=(11, 5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -317,6 +341,7 @@ def workspace_figure(tips: np.ndarray):
     for i in range(N):
         ax.scatter(*tips[:, i].T, s=0.3, alpha=0.35, color=cm(i), label=f"section {i + 1} tip")
     _set_equal_3d(ax, tips.reshape(-1, 3))
+    _orient_3d(ax, gravity)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -325,9 +350,13 @@ def workspace_figure(tips: np.ndarray):
     ax2 = fig.add_subplot(1, 2, 2)
     for i in range(N):
         rr = np.hypot(tips[:, i, 0], tips[:, i, 1])
-        ax2.scatter(rr, tips[:, i, 2], s=0.3, alpha=0.35, color=cm(i))
-    ax2.set_xlabel("distance from the z axis [m]")
-    ax2.set_ylabel("z [m]")
+        xy = (rr, tips[:, i, 2]) if up == 2 else (tips[:, i, 2], rr)
+        ax2.scatter(*xy, s=0.3, alpha=0.35, color=cm(i))
+    labels = ("distance from the z axis [m]", "z [m]")
+    ax2.set_xlabel(labels[0] if up == 2 else labels[1])
+    ax2.set_ylabel(labels[1] if up == 2 else labels[0])
+    if down and up == 2:
+        ax2.invert_yaxis()
     ax2.set_aspect("equal")
     ax2.grid(alpha=0.3)
     ax2.set_title("section through the z axis")

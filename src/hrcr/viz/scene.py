@@ -206,10 +206,18 @@ def coordinate_panels(coordinates: list[str]) -> list[list[int]]:
 def up_axis(robot) -> int:
     """Index (0, 1, 2) of the world axis along which gravity acts (z when there is none);
     the views put this axis vertical."""
-    g = np.asarray(robot.params.gravity, dtype=np.float64)
+    return gravity_axis(robot.params.gravity)[0]
+
+
+def gravity_axis(gravity) -> tuple[int, bool]:
+    """``(axis, down)`` for a gravity vector: the axis every view draws vertical (z when
+    there is no gravity) and whether that axis points down (gravity along +axis). The
+    animation, the app and the report's figures all use it."""
+    g = np.zeros(3) if gravity is None else np.asarray(gravity, dtype=np.float64)
     if not np.any(g):
-        return 2
-    return int(np.argmax(np.abs(g)))
+        return 2, False
+    up = int(np.argmax(np.abs(g)))
+    return up, bool(g[up] > 0)
 
 
 def scene_bounds(*arrays: np.ndarray, margin: float = 0.08) -> tuple[np.ndarray, float]:
