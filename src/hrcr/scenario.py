@@ -139,12 +139,15 @@ def _shape_ok(value: Any, shape: str) -> bool:
     return shape in ("vector", "any") or (shape == "3" and len(value) == 3)
 
 
-def parse_table(table: dict, schema: dict[str, Key], where: str) -> dict[str, Any]:
+def parse_table(table: dict, schema: dict[str, Key], where: str,
+                written: dict[str, str] | None = None) -> dict[str, Any]:
     """Read one TOML table strictly against ``schema``; values in SI, unit suffixes removed.
 
     Raises ValueError naming ``where`` (file and table), the key as written, its value
     and what is allowed: unknown keys, a unit of the wrong dimension or none, a list
     where a number belongs (and the reverse), non-finite or out-of-range numbers.
+    ``written``, if given, is filled with name → the key as written (``q0`` → ``q0_deg``),
+    for later messages about the value.
     """
     out: dict[str, Any] = {}
     for key, value in table.items():
@@ -180,6 +183,8 @@ def parse_table(table: dict, schema: dict[str, Key], where: str) -> dict[str, An
                     f"{spec.range_text(None)}"
                 )
             out[name] = value
+            if written is not None:
+                written[name] = key
             continue
         if suffix is None:
             raise ValueError(
@@ -205,6 +210,8 @@ def parse_table(table: dict, schema: dict[str, Key], where: str) -> dict[str, An
                 f"{spec.range_text(suffix)}" + (" for each value" if arr.ndim else "")
             )
         out[name] = float(si) if si.ndim == 0 else si
+        if written is not None:
+            written[name] = key
     return out
 
 
@@ -300,9 +307,10 @@ def scenario_from_dict(
                 "paper_consistent"
             )
         robot = paper(n) if preset == "paper" else paper_consistent(n)
+    wk: dict[str, str] = {}  # keys as written
     parsed = {
-        "step": parse_table(tables.get("step", {}), _STEP, f"{where} [step]"),
-        "path": parse_table(tables.get("path", {}), _PATH, f"{where} [path]"),
+        "step": parse_table(tables.get("step", {}), _STEP, f"{where} [step]", wk),
+        "path": parse_table(tables.get("path", {}), _PATH, f"{where} [path]", wk),
     }
     for tab, req in _REQUIRED[kind].items():
         miss = req - set(parsed[tab])
@@ -314,13 +322,13 @@ def scenario_from_dict(
     for key in ("q0", "q_target"):
         if key in parsed["step"] and np.shape(parsed["step"][key]) != (nq,):
             raise ValueError(
-                f"{where} [step]: {key} has {np.size(parsed['step'][key])} values: the robot "
-                f"has {nq} coordinates"
+                f"{where} [step]: {wk[key]} has {np.size(parsed['step'][key])} values: the "
+                f"robot has {nq} coordinates (2 per section: theta, phi)"
             )
     if "q_guess" in parsed["path"] and np.shape(parsed["path"]["q_guess"]) != (nq,):
         raise ValueError(
-            f"{where} [path]: q_guess has {np.size(parsed['path']['q_guess'])} values: the "
-            f"robot has {nq} coordinates"
+            f"{where} [path]: {wk['q_guess']} has {np.size(parsed['path']['q_guess'])} "
+            f"values: the robot has {nq} coordinates (2 per section: theta, phi)"
         )
     tl = top.get("torque_limit")
     if tl is not None and np.ndim(tl) and np.shape(tl) != (nq,):
