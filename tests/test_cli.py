@@ -236,3 +236,15 @@ def test_os_error_backstop_is_one_line(capsys, monkeypatch):
     assert main(["model"]) == 2
     line = one_error_line(capsys.readouterr().err)
     assert line.startswith("hrcr: error: /x/y: Permission denied")
+
+
+def test_app_port_in_use(capsys):
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen()
+        port = sock.getsockname()[1]
+        assert run_main(["app", "--port", str(port)]) == 2
+    line = one_error_line(capsys.readouterr().err)
+    assert f"cannot serve on 127.0.0.1:{port}" in line and "--port" in line

@@ -308,6 +308,7 @@ def _params_from_file(path):
 
 
 def _cmd_app(args) -> int:
+    _check_port(args.host, args.port)
     try:
         import dash  # noqa: F401
         import plotly  # noqa: F401
@@ -331,6 +332,26 @@ def _cmd_app(args) -> int:
         raise ValueError(f"cannot serve on {args.host}:{args.port}: {os_error_text(exc)} "
                          "(choose another --port or --host)") from None
     return 0
+
+
+def _check_port(host: str, port: int) -> None:
+    """Refuse a host or port that cannot be served on (in use, not this machine's)."""
+    import socket
+
+    from .io import os_error_text
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise ValueError(f"--host {host} is invalid: {exc.strerror or exc}") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(addr)
+        except OSError as exc:
+            raise ValueError(f"cannot serve on {host}:{port}: {os_error_text(exc)} (choose "
+                             "another --port, or stop the program that uses it)") from None
 
 
 class _Parser(argparse.ArgumentParser):

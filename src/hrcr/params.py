@@ -305,7 +305,7 @@ class RobotParams:
     def with_sections(self, n_sections: int) -> RobotParams:
         """The same robot with ``n_sections`` copies of its first section."""
         if not isinstance(n_sections, int) or n_sections < 1:
-            raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
+            raise ValueError(f"n_sections = {show(n_sections)} is invalid: allowed range is >= 1")
         damping = self.damping if not isinstance(self.damping, tuple) else self.damping[0]
         return replace(self, sections=(self.sections[0],) * n_sections, damping=damping)
 
@@ -349,7 +349,7 @@ def paper(n_sections: int = 2) -> RobotParams:
         Number of identical Table 3 sections (the paper has 2).
     """
     if not isinstance(n_sections, int) or n_sections < 1:
-        raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
+        raise ValueError(f"n_sections = {show(n_sections)} is invalid: allowed range is >= 1")
     return RobotParams(sections=(_paper_section(_PAPER_BACKBONE),) * n_sections)
 
 
@@ -360,7 +360,7 @@ def paper_consistent(n_sections: int = 2) -> RobotParams:
     """
     bb = replace(_PAPER_BACKBONE, area=8.04e-7)
     if not isinstance(n_sections, int) or n_sections < 1:
-        raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
+        raise ValueError(f"n_sections = {show(n_sections)} is invalid: allowed range is >= 1")
     return RobotParams(sections=(_paper_section(bb),) * n_sections)
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, paper_values
+from .errors import show
 from .io import write_atomic
 from .params import robot_to_dict
 from .robot import ContinuumRobot
@@ -292,7 +293,7 @@ def reproduce(
     dict — the summary written to ``summary.json`` (plus ``timings_s``).
     """
     if not 0 < t_scale <= 1:
-        raise ValueError(f"t_scale = {t_scale!r} is invalid: allowed range is (0, 1]")
+        raise ValueError(f"t_scale = {show(t_scale)} is invalid: allowed range is (0, 1]")
     out = Path(out)
     t_start = time.perf_counter()
     timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}

@@ -91,7 +91,8 @@ def _check(name: str, value: float, lo: float = 0.0, strict: bool = True) -> flo
     ok = np.isfinite(v) and (v > lo if strict else v >= lo)
     if not ok:
         raise ValueError(
-            f"{name} = {value!r} is invalid: allowed range is {'(' if strict else '['}{lo}, inf)"
+            f"{name} = {show(value)} is invalid: allowed range is "
+            f"{'(' if strict else '['}{lo}, inf)"
         )
     return v
 
@@ -163,7 +164,9 @@ class SinePath(TaskPath):
         self.length = _check("length", length)
         self.amplitude = _check("amplitude", amplitude, strict=False)
         if not isinstance(n_waves, int | np.integer) or n_waves < 1:
-            raise ValueError(f"n_waves = {n_waves!r} is invalid: allowed range is integers >= 1")
+            raise ValueError(
+                f"n_waves = {show(n_waves)} is invalid: allowed range is integers >= 1"
+            )
         self.n_waves = int(n_waves)
         self.incline = float(incline)
         self.duration = _check("duration", duration)
