@@ -238,3 +238,35 @@ def test_cli_reports_divergence_as_an_error(tmp_path, capsys):
     rc = main(["step", "--scenario", str(p), "--json", "--controller", "pid"])
     err = capsys.readouterr().err
     assert rc != 0 and "hrcr: error:" in err and "diverged at t = " in err
+
+
+# --------------------------------------------------------------------------- issue 11
+
+
+def test_workspace_samples_in_chunks_are_the_same_samples():
+    robot = ContinuumRobot.paper(2)
+    done = []
+    a = workspace_samples(robot, 2500, chunk=1000, progress=done.append)
+    np.testing.assert_array_equal(a, workspace_samples(robot, 2500))
+    assert done == [1000, 2000, 2500]
+
+
+def test_run_too_large_for_memory_is_refused_before_it_starts():
+    from hrcr.studies import MAX_RUN_BYTES, check_scenario, run_memory
+
+    sc = load_scenario("step")
+    assert run_memory(4, 4, sc.t_final, 5e-3) < MAX_RUN_BYTES  # the paper's runs fit
+    long = sc.with_duration(1e6)
+    with pytest.raises(ValueError, match=r"t_final_s = 1e\+06 with dt_s = 0\.005 is 2e\+08 "
+                                         r"steps and would need about .* GiB of memory"):
+        check_scenario(long, ["pid"])
+    with pytest.raises(ValueError, match="GiB of memory"):
+        run_scenario(long, ["pid"])
+
+
+def test_prepare_loads_the_kernels():
+    from hrcr.studies import prepare
+
+    seen = []
+    prepare(ContinuumRobot.paper(2), ["pid", "smc", "pid"], progress=seen.append)
+    assert seen == ["pid", "smc"]

@@ -1,0 +1,31 @@
+"""The report's figure pool (issue 11: warm ``hrcr reproduce`` draws in parallel)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hrcr.report import FigurePool, default_workers
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_figure_pool_draws_every_figure_and_reraises(tmp_path, workers):
+    tips = np.random.default_rng(0).uniform(-1, 1, (200, 2, 3))
+    pool = FigurePool(workers)
+    try:
+        paths = [pool("workspace_figure", (tips, (-9.81, 0.0, 0.0)), tmp_path / f"w{k}.png")
+                 for k in range(3)]
+        pool.wait()
+    finally:
+        pool.close()
+    for p in paths:
+        assert open(p, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    pool = FigurePool(workers)
+    with pytest.raises(ValueError, match="builder = 'no_such_figure' is invalid"):
+        pool("no_such_figure", (), tmp_path / "x.png")
+        pool.wait()
+    pool.close()
+
+
+def test_default_workers_is_small():
+    assert 1 <= default_workers() <= 4
