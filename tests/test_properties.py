@@ -321,3 +321,15 @@ def test_truncated_csv_is_refused(tmp_path_factory, res, cut):
     path.write_text("".join(lines[:-cut]))
     with pytest.raises(ValueError, match=r"r\.csv has \d+ data rows, its first line records"):
         Result.load(path)
+
+
+@pytest.mark.parametrize("eps", [1e-4, 1e-6, 1e-8, 1e-9, 1e-10, 1e-12, 1e-15])
+@pytest.mark.parametrize("phi", [0.0, 0.3, -2.0])
+def test_ik_near_two_pi(eps, phi):
+    """Tips within 1e-8 rad (and closer) of θ = 2π are accepted and reconstructed."""
+    r = ContinuumRobot.paper(2)
+    q = np.array([2 * np.pi - eps, phi, 1.0, 0.2])
+    tips = r.section_tips(q)
+    back = r.inverse_kinematics(tips)
+    assert 2 * np.pi - 1e-3 < back[0] < 2 * np.pi
+    np.testing.assert_allclose(r.section_tips(back), tips, atol=1e-9)
