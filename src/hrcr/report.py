@@ -144,14 +144,20 @@ class FigurePool:
 
 
 def default_workers() -> int:
-    """Processes for the report's figures: the CPUs this process may use, 1 to 4."""
+    """Processes for the report's figures: the CPUs this process may use that are idle
+    (by the 1-minute load average), 1 to 4. On a busy machine extra processes only add
+    their start-up, so the figures are then drawn here (1)."""
     import os
 
     try:
         n = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         n = os.cpu_count() or 1
-    return max(1, min(4, n))
+    try:
+        idle = n - os.getloadavg()[0]
+    except (AttributeError, OSError):
+        idle = n
+    return max(1, min(4, n, int(idle + 0.5)))
 
 
 class Report:
