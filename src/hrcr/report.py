@@ -44,13 +44,15 @@ N_STAGES = 15
 
 
 class FigurePool:
-    """Draws figures in ``workers`` processes, or here when ``workers`` <= 1.
+    """Draws figures in ``workers`` processes: this one and ``workers − 1`` others (all
+    here when ``workers`` <= 1).
 
-    Each worker is a fresh interpreter (``python -m hrcr.viz._worker``): it re-runs no
-    caller's ``__main__`` and shares no threads with this process's compiled kernels. They
-    start at once and import matplotlib while the simulations run. Use as ``draw`` of
-    :func:`hrcr.studies.write_step_outputs`; :meth:`wait` returns once every figure is
-    written and re-raises a worker's error.
+    Each other worker is a fresh interpreter (``python -m hrcr.viz._worker``): it re-runs
+    no caller's ``__main__`` and shares no threads with this process's compiled kernels.
+    They start at once, import matplotlib while the simulations run and draw the figures
+    as they are queued; :meth:`wait` then draws what is left here too, returns once every
+    figure is written and re-raises a worker's error. Use as ``draw`` of
+    :func:`hrcr.studies.write_step_outputs`.
     """
 
     def __init__(self, workers: int) -> None:
@@ -61,7 +63,7 @@ class FigurePool:
         self.errors: list[BaseException] = []
         self.threads: list[threading.Thread] = []
         self.procs: list = []
-        for _ in range(workers if workers > 1 else 0):
+        for _ in range(max(0, workers - 1)):
             try:
                 proc = self._start()
             except OSError:
@@ -124,7 +126,21 @@ class FigurePool:
         return str(path)
 
     def wait(self) -> None:
-        """Wait for every figure; re-raise the first error of a worker."""
+        """Draw the figures still queued here, wait for the workers' last ones; re-raise
+        the first error of a worker."""
+        import queue
+
+        from .viz.figures import draw_figure
+
+        while self.threads:
+            try:
+                job = self.jobs.get_nowait()
+            except queue.Empty:
+                break
+            try:
+                draw_figure(*job)
+            except Exception as exc:
+                self.errors.append(exc)
         self.close()
         if self.errors:
             raise self.errors[0]
@@ -144,9 +160,9 @@ class FigurePool:
 
 
 def default_workers() -> int:
-    """Processes for the report's figures: the CPUs this process may use that are idle
-    (by the 1-minute load average), 1 to 4. On a busy machine extra processes only add
-    their start-up, so the figures are then drawn here (1)."""
+    """Processes for the report's figures (this one included): the CPUs this process may
+    use that are idle (by the 1-minute load average), 1 to 4. On a busy machine extra
+    processes only add their start-up, so the figures are then drawn here (1)."""
     import os
 
     try:
