@@ -315,10 +315,10 @@ def test_truncated_csv_is_refused(tmp_path_factory, res, cut):
         res.save(path)
     except ValueError:
         return
-    lines = path.read_text().splitlines(keepends=True)
+    lines = path.read_bytes().split(b"\n")[:-1]  # only \n ends a row (names may hold \x85)
     if len(lines) - 2 < cut:
         return
-    path.write_text("".join(lines[:-cut]))
+    path.write_bytes(b"\n".join(lines[:-cut]) + b"\n")
     with pytest.raises(ValueError, match=r"r\.csv has \d+ data rows, its first line records"):
         Result.load(path)
 
