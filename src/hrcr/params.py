@@ -2,7 +2,8 @@
 
 All values are SI (m, kg, s, Pa, rad). Files use the same quantities with the unit in
 each key (``length_m``, ``youngs_modulus_pa``, ...), so a value can never be read in the
-wrong unit.
+wrong unit. Every physical parameter has an allowed range (:data:`RANGES`); a value outside
+it raises ValueError naming the field (or, from a file, the file, section and key).
 
 Example
 -------

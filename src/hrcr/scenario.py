@@ -87,7 +87,6 @@ _TOP = {
     "name": _TEXT, "title": _TEXT, "kind": _TEXT, "description": _TEXT,
     "controllers": _LIST,
     "t_final": Key("s", low=0.0, open_low=True),  # the run's memory is checked before it
-
     "dt": Key("s", low=0.0, high=1.0, open_low=True),
     "torque_limit": Key("N·m", "any", low=0.0, high=1e6, open_low=True),
 }
