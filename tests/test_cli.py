@@ -248,3 +248,12 @@ def test_app_port_in_use(capsys):
         assert run_main(["app", "--port", str(port)]) == 2
     line = one_error_line(capsys.readouterr().err)
     assert f"cannot serve on 127.0.0.1:{port}" in line and "--port" in line
+
+
+def test_numpy_reprs_do_not_reach_the_error_line():
+    from hrcr.cli import error_line
+
+    exc = ValueError("q contains a non-finite value at index (np.int64(0), np.int64(3)); "
+                     "t = np.float64(0.5) s")
+    assert error_line(exc) == ("hrcr: error: q contains a non-finite value at index (0, 3); "
+                               "t = 0.5 s")

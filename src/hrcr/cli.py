@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -468,6 +469,8 @@ def error_line(exc: BaseException) -> str:
         text = where + os_error_text(exc)
     else:
         text = str(exc) or type(exc).__name__
+    # a numpy scalar's repr (np.int64(0)) that slipped into a message reads as its value
+    text = re.sub(r"\bnp\.(?:float|int|uint|complex|bool|str)\w*\(([^()]*)\)", r"\1", text)
     return "hrcr: error: " + " ".join(text.split())
 
 
