@@ -270,12 +270,14 @@ class Result:
         if unknown or missing:
             raise _NotResult(f"unknown arrays {unknown}" if unknown else
                              f"missing arrays {missing}")
-        shell = cls(t=np.zeros(rows), q=None, qd=None, q_ref=None, qd_ref=None,
-                    qdd_ref=None, tau=None, states=None, tips=None,
-                    state_names=states, coordinates=coords)
+        if rows < 0 or any(n < 0 for v in shapes.values() for n in v) or \
+                sum(int(np.prod(v, dtype=float)) for v in shapes.values()) > 10**6:
+            raise _NotResult("its layout line has impossible sizes")
+        # a shell with zero rows gives the column names of the layout
+        shell = cls(**{f.name: None for f in FIELDS}, state_names=states, coordinates=coords)
         present = [f for f in FIELDS if f.name in shapes]
         for f in present:
-            setattr(shell, f.name, np.zeros((rows, *shapes[f.name])))
+            setattr(shell, f.name, np.zeros((0, *shapes[f.name])))
         expected = [c for f in present for c in f.columns(shell)]
         if header != expected:
             raise ValueError(f"{where}: its header row does not match its layout line "
