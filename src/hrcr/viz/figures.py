@@ -58,7 +58,8 @@ def save(fig, path: str | Path, dpi: int = 110) -> Path:
     plt = _plt()
     buf = io.BytesIO()
     bbox = None if fig.get_layout_engine() is not None else "tight"
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox)
+    # zlib level 1: a third of the encoding time of the default, files ~20 % larger
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     write_atomic(Path(path), buf.getvalue())
     return Path(path)
