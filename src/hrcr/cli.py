@@ -132,7 +132,7 @@ def _out_dir(args, default: str | None) -> Path | None:
     from .io import check_output_dir
 
     out = args.out if args.out else default
-    return None if out is None else check_output_dir(out)
+    return None if out is None else check_output_dir(out, create=True)
 
 
 def _cmd_step(args) -> int:
@@ -259,7 +259,7 @@ def _animation_out(args, name: str) -> Path:
             if not parent.is_dir():
                 raise ValueError(f"--out {out}: {parent} is a file, not a folder")
             break
-    check_output_dir(out.parent)
+    check_output_dir(out.parent, create=True)
     return out
 
 

@@ -64,8 +64,11 @@ def write_atomic(path: Path, data: bytes) -> None:
         raise
 
 
-def check_output_dir(path: str | os.PathLike[str], option: str = "--out") -> Path:
-    """Check that ``path`` can be an output folder (it is one, or does not exist yet).
+def check_output_dir(path: str | os.PathLike[str], option: str = "--out", *,
+                     create: bool = False) -> Path:
+    """Check that ``path`` can be an output folder (it is one, or does not exist yet);
+    with ``create``, make it and write a temporary file there, so that a run does not
+    start for results it could not save.
 
     Raises ValueError naming the option and the path when it is an existing file, or when
     it (or its first existing parent) is not writable.
@@ -84,6 +87,14 @@ def check_output_dir(path: str | os.PathLike[str], option: str = "--out") -> Pat
     if parent.exists() and not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{option} {p}: the folder {parent} is not writable (choose a "
                          f"writable folder with {option})")
+    if create:
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryFile(dir=p):
+                pass  # a file can be written there (root ignores permission bits)
+        except OSError as exc:
+            raise ValueError(f"{option} {p}: cannot write there: {os_error_text(exc)}") \
+                from None
     return p
 
 
