@@ -29,3 +29,18 @@ def test_figure_pool_draws_every_figure_and_reraises(tmp_path, workers):
 
 def test_default_workers_is_small():
     assert 1 <= default_workers() <= 4
+
+
+def test_a_failed_worker_hands_its_figures_back(tmp_path):
+    """If a worker process dies, the figures it had are drawn here: none is lost."""
+    tips = np.random.default_rng(1).uniform(-1, 1, (100, 1, 3))
+    pool = FigurePool(2)
+    try:
+        for p in pool.procs:
+            p.kill()
+        paths = [pool("workspace_figure", (tips,), tmp_path / f"w{k}.png") for k in range(3)]
+        pool.wait()
+    finally:
+        pool.close()
+    for p in paths:
+        assert open(p, "rb").read(4) == b"\x89PNG"

@@ -87,35 +87,29 @@ class FigurePool:
                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
 
     def _serve(self, proc) -> None:
+        """Feed one worker; if it fails, put its job back for :meth:`wait` to draw here
+        (matplotlib's pyplot is not for threads, so this thread never draws)."""
         from .viz._worker import read_message, write_message
 
+        job = None
         try:
-            ready = read_message(proc.stdout)
-            if ready is None:
-                raise RuntimeError("a figure process did not start")
+            if read_message(proc.stdout) is None:
+                return  # the process did not start: its share is drawn here
             while True:
                 job = self.jobs.get()
                 if job is None:
-                    break
+                    return
                 write_message(proc.stdin, job)
                 answer = read_message(proc.stdout)
                 if answer is None:
-                    raise RuntimeError(f"a figure process ended while drawing {job[2]}")
+                    break  # the process ended: draw this one here
+                job = None
                 if answer[0] == "error":
                     self.errors.append(answer[1])
-        except BaseException as exc:
-            self.errors.append(exc)
-            # drain the queue here so that wait() does not hang
-            from .viz.figures import draw_figure
-
-            while True:
-                job = self.jobs.get()
-                if job is None:
-                    break
-                try:
-                    draw_figure(*job)
-                except Exception as e2:
-                    self.errors.append(e2)
+        except Exception:  # a broken pipe, a cut message: the job is drawn here
+            pass
+        if job is not None:
+            self.jobs.put(job)
 
     def __call__(self, builder: str, args: tuple, path: Path) -> str:
         from .viz.figures import draw_figure
@@ -125,27 +119,34 @@ class FigurePool:
         self.jobs.put((builder, args, str(path)))
         return str(path)
 
-    def wait(self) -> None:
-        """Draw the figures still queued here, wait for the workers' last ones; re-raise
-        the first error of a worker."""
+    def _drain(self) -> None:
         import queue
 
         from .viz.figures import draw_figure
 
-        while self.threads:
+        while True:
             try:
                 job = self.jobs.get_nowait()
             except queue.Empty:
-                break
+                return
+            if job is None:
+                continue
             try:
                 draw_figure(*job)
             except Exception as exc:
                 self.errors.append(exc)
+
+    def wait(self) -> None:
+        """Draw the figures still queued here too, wait for the workers' last ones (and
+        draw any a failed worker handed back); re-raise the first error."""
+        self._drain()
         self.close()
+        self._drain()
         if self.errors:
             raise self.errors[0]
 
     def close(self) -> None:
+        """Stop the workers (each finishes the figure it is drawing)."""
         for _ in self.threads:
             self.jobs.put(None)
         for t in self.threads:
