@@ -83,8 +83,12 @@ def _mutate(doc, path, op):
     return d, key
 
 
+# a change that breaks a rule between keys may be reported at the other key
+_RELATED = {"sections": ("damping_n_m_s_per_rad",)}
+
+
 def _named(msg: str, key) -> bool:
-    return str(key) in msg
+    return any(k in msg for k in (str(key), *_RELATED.get(key, ())))
 
 
 
