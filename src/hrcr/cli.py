@@ -494,6 +494,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return int(args.func(args) or 0)
+    except BrokenPipeError:  # stdout closed early (hrcr … | head): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except (*USER_ERRORS, DivergenceError) as exc:
         if getattr(args, "debug", False):
             raise

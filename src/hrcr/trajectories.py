@@ -434,10 +434,12 @@ def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: fl
     cols = np.arange(0, robot.n_q, 2) if planar else np.arange(robot.n_q)
     limit = 8 * np.pi  # beyond it a Newton step has run away (unreachable target)
     err = np.inf
+    converged = False
     for _ in range(max_iter):
         r = p - robot.tip(q)
         err = float(np.linalg.norm(r))
         if err < tol:
+            converged = True
             break
         J = robot.tip_jacobian(q)[:, cols]
         step = damped_pinv_solve(J, r, 1e-9)
@@ -446,7 +448,8 @@ def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: fl
         q[cols] += step
         if np.max(np.abs(q)) > limit:
             break
-    err = float(np.linalg.norm(p - robot.tip(q)))
+    if not converged:  # the error of the configuration returned
+        err = float(np.linalg.norm(p - robot.tip(q)))
     if accept is not None and not err <= accept:
         raise ValueError(
             f"IK found no configuration for the tip point {np.round(p, 9).tolist()} m: "
