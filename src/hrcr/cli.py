@@ -123,9 +123,10 @@ def _prepare(robot, controllers, quiet: bool) -> None:
     from the cache (a fraction of a second)."""
     from .studies import prepare
 
-    with _progress(len(controllers), "loading compiled code (compiles on the first run)",
-                   quiet, unit="controller") as bar:
-        prepare(robot, controllers, progress=lambda name: bar.update(1))
+    names = list(dict.fromkeys(controllers))
+    with _progress(len(names), "loading compiled code (compiles on the first run)", quiet,
+                   unit="controller") as bar:
+        prepare(robot, names, progress=lambda name: bar.update(1))
 
 
 def _out_dir(args, default: str | None) -> Path | None:
