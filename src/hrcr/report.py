@@ -288,7 +288,7 @@ def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw
         draw("workspace_figure", (workspace_samples(robot, 20000), robot.params.gravity),
              out / "fig04_workspace.png")
     timings["plot_s"] += time.perf_counter() - t0
-    tick("workspace")
+    tick("workspace; drawing the figures" if figures else "workspace")
     return summary_step, step_res, step_sc, robot, step_figs, track, track_figs, scenarios
 
 
@@ -330,7 +330,7 @@ def reproduce(
         timings["plot_s"] += time.perf_counter() - t0
     finally:
         pool.close()
-    tick("figures")
+    tick("figures" if figures else "report")
 
     summary = {
         "provenance": {
