@@ -106,7 +106,12 @@ def _add_robot_args(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_model(args) -> int:
-    print(model_summary(_robot_from_args(args)))
+    robot = _robot_from_args(args)
+    with _progress(1, "loading compiled code (compiles on the first run)", False,
+                   unit="model") as bar:
+        robot.mass_matrix(np.zeros(robot.n_q))
+        bar.update(1)
+    print(model_summary(robot))
     return 0
 
 
