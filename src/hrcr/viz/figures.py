@@ -16,6 +16,7 @@ from ..io import write_atomic
 
 __all__ = [
     "control_surface",
+    "draw_figure",
     "error_figure",
     "inputs_figure",
     "membership_figure",
@@ -23,7 +24,10 @@ __all__ = [
     "response_figure",
     "save",
     "sliding_surface_figure",
+    "tip_error_figure",
+    "tracking_figure",
     "validation_figure",
+    "workspace_figure",
 ]
 
 #: line colours and short labels per controller, from the registry
@@ -49,13 +53,28 @@ def coord_label(name: str) -> str:
 
 
 def save(fig, path: str | Path, dpi: int = 110) -> Path:
-    """Write a figure as PNG (atomically) and close it."""
+    """Write a figure as PNG (atomically) and close it.
+
+    A figure with a layout engine (the builders here set ``tight``) is laid out and drawn
+    once; others are cropped to their content (``bbox_inches="tight"``, a second draw).
+    """
     plt = _plt()
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    bbox = None if fig.get_layout_engine() is not None else "tight"
+    # zlib level 1: a third of the encoding time of the default, files ~20 % larger
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox, pil_kwargs={"compress_level": 1})
     plt.close(fig)
     write_atomic(Path(path), buf.getvalue())
     return Path(path)
+
+
+def draw_figure(builder: str, args: tuple, path: str | Path) -> str:
+    """``save(builder(*args), path)`` for the figure function named ``builder`` (a
+    picklable job, so that a pool of processes can draw the report's figures)."""
+    if builder not in __all__ or builder in ("save", "draw_figure"):
+        raise ValueError(f"builder = {builder!r} is invalid: allowed are the figure "
+                         "functions of hrcr.viz.figures")
+    return str(save(globals()[builder](*args), path))
 
 
 def plot_result(result, ax=None):
@@ -137,7 +156,7 @@ def response_figure(results: dict, title: str = "", order=("theta1", "theta2", "
     axes[0, 0].legend(fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -156,7 +175,7 @@ def error_figure(result, title: str = ""):
         a.legend(fontsize=8, ncol=2)
     fig.suptitle(title or f"{LABELS.get(result.meta.get('controller', {}).get('controller'), '')}"
                  " error and error rate")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -177,7 +196,7 @@ def sliding_surface_figure(result, lam: np.ndarray):
     ax.set_title("SMC sliding surface and boundary layer")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -201,7 +220,7 @@ def membership_figure(sets):
         ax.set_ylim(-0.05, 1.1)
         ax.legend(fontsize=7, ncol=5, loc="upper center")
         ax.grid(alpha=0.3)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -221,7 +240,7 @@ def control_surface(sets, n: int = 61):
     ax.set_ylabel("ė [deg/s]")
     ax.set_zlabel("q̈_f [rad/s²]")
     ax.set_title("FLC control surface")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -240,7 +259,7 @@ def validation_figure(result):
         a.set_ylabel("[deg]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -250,6 +269,19 @@ def _set_equal_3d(ax, pts: np.ndarray) -> None:
     ax.set_xlim(c[0] - r, c[0] + r)
     ax.set_ylim(c[1] - r, c[1] + r)
     ax.set_zlim(c[2] - r, c[2] + r)
+
+
+def _orient_3d(ax, gravity) -> None:
+    """Put gravity's axis vertical, pointing down, as the animation does."""
+    from .scene import gravity_axis
+
+    up, down = gravity_axis(gravity)
+    ax.view_init(elev=20, azim=-60, vertical_axis="xyz"[up])
+    if down:
+        get, put = (ax.get_xlim, ax.get_ylim, ax.get_zlim)[up], \
+            (ax.set_xlim, ax.set_ylim, ax.set_zlim)[up]
+        lo, hi = get()
+        put(max(lo, hi), min(lo, hi))
 
 
 def tracking_figure(results: dict, robot, title: str = ""):
@@ -272,6 +304,7 @@ def tracking_figure(results: dict, robot, title: str = ""):
             ax.plot(*seg.T, color=sec_colors(i + 4), lw=2.5, alpha=0.35 + 0.65 * (k == 0))
     ax.scatter([0], [0], [0], color="k", s=20)
     _set_equal_3d(ax, np.vstack([bb.reshape(-1, 3), ref, np.zeros((1, 3))]))
+    _orient_3d(ax, robot.params.gravity)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -282,16 +315,21 @@ def tracking_figure(results: dict, robot, title: str = ""):
     span = max(4 * max(float(np.max(r.tip_error)) for r in results.values()), 5e-3)
     planar = float(np.max(np.abs(np.vstack([ref] + [r.tip for r in results.values()])[:, 1])))
     if planar < 1e-9:
+        from .scene import gravity_axis
+
+        up, down = gravity_axis(robot.params.gravity)
+        h, v = (2, 0) if up == 0 else (0, 2)  # gravity's axis vertical, as in the animation
         ax2 = fig.add_subplot(1, 2, 2)
-        ax2.plot(1e3 * ref[:, 0], 1e3 * ref[:, 2], "k--", lw=1.2, label="desired")
+        ax2.plot(1e3 * ref[:, h], 1e3 * ref[:, v], "k--", lw=1.2, label="desired")
         for ctrl, r in results.items():
-            ax2.plot(1e3 * r.tip[:, 0], 1e3 * r.tip[:, 2], color=COLORS.get(ctrl), lw=1.2,
+            ax2.plot(1e3 * r.tip[:, h], 1e3 * r.tip[:, v], color=COLORS.get(ctrl), lw=1.2,
                      label=LABELS.get(ctrl, ctrl))
-        ax2.set_xlim(1e3 * (c[0] - span), 1e3 * (c[0] + span))
-        ax2.set_ylim(1e3 * (c[2] - span), 1e3 * (c[2] + span))
+        ax2.set_xlim(1e3 * (c[h] - span), 1e3 * (c[h] + span))
+        vlim = (1e3 * (c[v] - span), 1e3 * (c[v] + span))
+        ax2.set_ylim(vlim[::-1] if (down and up == v) else vlim)
         ax2.set_aspect("equal")
-        ax2.set_xlabel("x [mm]")
-        ax2.set_ylabel("z [mm]")
+        ax2.set_xlabel(f"{'xyz'[h]} [mm]")
+        ax2.set_ylabel(f"{'xyz'[v]} [mm]")
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=8)
     else:
@@ -302,13 +340,14 @@ def tracking_figure(results: dict, robot, title: str = ""):
         pts = np.vstack([ref] + [r.tip for r in results.values()])
         near = pts[np.linalg.norm(pts - c, axis=1) < span]
         _set_equal_3d(ax2, near if len(near) else pts)
+        _orient_3d(ax2, robot.params.gravity)
         ax2.set_xlabel("x [m]")
         ax2.set_ylabel("y [m]")
         ax2.set_zlabel("z [m]")
     ax2.set_title("(b) magnified around the start point")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
@@ -324,12 +363,16 @@ def tip_error_figure(results: dict, title: str = ""):
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(title or "tip tracking error")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
 
 
-def workspace_figure(tips: np.ndarray):
-    """Fig. 4: reachable positions of each section's tip, (S, N, 3) m samples."""
+def workspace_figure(tips: np.ndarray, gravity=None):
+    """Fig. 4: reachable positions of each section's tip, (S, N, 3) m samples; gravity's
+    axis (``gravity``, m/s², default none: z) is drawn vertical, as in the animation."""
+    from .scene import gravity_axis
+
+    up, down = gravity_axis(gravity)
     plt = _plt()
     fig = plt.figure(figsize=(11, 5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -338,6 +381,7 @@ def workspace_figure(tips: np.ndarray):
     for i in range(N):
         ax.scatter(*tips[:, i].T, s=0.3, alpha=0.35, color=cm(i), label=f"section {i + 1} tip")
     _set_equal_3d(ax, tips.reshape(-1, 3))
+    _orient_3d(ax, gravity)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
@@ -346,11 +390,15 @@ def workspace_figure(tips: np.ndarray):
     ax2 = fig.add_subplot(1, 2, 2)
     for i in range(N):
         rr = np.hypot(tips[:, i, 0], tips[:, i, 1])
-        ax2.scatter(rr, tips[:, i, 2], s=0.3, alpha=0.35, color=cm(i))
-    ax2.set_xlabel("distance from the z axis [m]")
-    ax2.set_ylabel("z [m]")
+        xy = (rr, tips[:, i, 2]) if up == 2 else (tips[:, i, 2], rr)
+        ax2.scatter(*xy, s=0.3, alpha=0.35, color=cm(i))
+    labels = ("distance from the z axis [m]", "z [m]")
+    ax2.set_xlabel(labels[0] if up == 2 else labels[1])
+    ax2.set_ylabel(labels[1] if up == 2 else labels[0])
+    if down and up == 2:
+        ax2.invert_yaxis()
     ax2.set_aspect("equal")
     ax2.grid(alpha=0.3)
     ax2.set_title("section through the z axis")
-    fig.tight_layout()
+    fig.set_layout_engine("tight")  # laid out once, when it is drawn
     return fig
