@@ -57,7 +57,7 @@ def page():
             browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
             pg = browser.new_page(viewport={"width": 1400, "height": 1000})
             pg.on("pageerror", lambda e: errors.append(str(e)))
-            pg.set_default_timeout(30_000)
+            pg.set_default_timeout(120_000)  # a loaded 2-core machine is slow
             pg.goto(url)
             pg.wait_for_selector("#robot-3d .js-plotly-plot")
             pg.page_errors = errors

@@ -193,15 +193,18 @@ def test_model_at_extreme_configurations(th, ph, qd, tau):
     M = r.mass_matrix(q)
     assert np.all(np.isfinite(M)) and np.array_equal(M, M.T)
     np.linalg.cholesky(M)
-    assert np.all(np.isfinite(r.coriolis_matrix(q, qd))) and np.all(np.isfinite(r.gravity(q)))
+    if np.abs(q[0::2]).max() <= 8 * np.pi:
+        assert np.all(np.isfinite(r.coriolis_matrix(q, qd)))
+    else:  # the arc-length quadrature is exact up to 8π (64 nodes): refused beyond, by name
+        with pytest.raises(ValueError, match="quadrature is exact for"):
+            r.coriolis_matrix(q, qd)
+    assert np.all(np.isfinite(r.gravity(q)))
     qdd = r.forward_dynamics(q, qd, tau)
     assert np.all(np.isfinite(qdd))
     back = r.inverse_dynamics(q, qd, qdd)
     np.testing.assert_allclose(back, tau, rtol=1e-9, atol=1e-9 * (1 + np.abs(tau).max()))
 
 
-@pytest.mark.xfail(strict=False, reason="φ is reduced mod 2π in the Coriolis evaluation by "
-                   "the issue-12 change; until then huge φ loses digits")
 @pytest.mark.parametrize("phi", [1e6, 1e12])
 def test_coriolis_periodic_in_phi_at_huge_phi(phi):
     r = ContinuumRobot.paper(2)

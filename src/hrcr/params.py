@@ -180,9 +180,11 @@ class Section:
             isinstance(b, int | float) and not isinstance(b, bool) and math.isfinite(b)
             and abs(b) <= 100.0
         ):
-            raise ValueError(
-                f"Section.hole_angle = {b!r} is invalid: allowed is an angle in [-100, 100] rad "
-                "or None"
+            raise FieldError(
+                "Section",
+                f"{{hole_angle}} = {_esc(show(b))} is invalid: allowed is an angle in "
+                "[-100, 100] rad, or none for the default",
+                ("hole_angle",),
             )
         last = self.n_disks * self.disk_spacing
         if last > self.length * (1 + 1e-12):
@@ -315,9 +317,11 @@ class RobotParams:
         object.__setattr__(self, "damping", d)
         _check_range("RobotParams", "quadrature_nodes", self.quadrature_nodes)
         if self.rotational_ke not in ("paper", "exact"):
-            raise ValueError(
-                f"RobotParams.rotational_ke = {self.rotational_ke!r} is invalid: allowed are "
-                "'paper', 'exact'"
+            raise FieldError(
+                "RobotParams",
+                f"{{rotational_ke}} = {_esc(show(self.rotational_ke))} is invalid: allowed "
+                "are 'paper', 'exact'",
+                ("rotational_ke",),
             )
 
     @property

@@ -557,7 +557,8 @@ def scenario_from_dict(
     from .controllers.registry import REGISTRY
 
     ctrls = top["controllers"]
-    if not isinstance(ctrls, list) or not ctrls or any(c not in REGISTRY for c in ctrls):
+    if not isinstance(ctrls, list) or not ctrls or any(
+            not isinstance(c, str) or c not in REGISTRY for c in ctrls):
         raise ValueError(f"{where}: controllers = {show(ctrls)} is invalid: allowed is a list "
                          f"of {', '.join(REGISTRY)}")
     loads = _parse_loads(raw_loads, where, robot, base_dir)
