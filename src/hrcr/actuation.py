@@ -123,15 +123,25 @@ class CableArrays(NamedTuple):
 
 def pack_cables(params, routing: str = "through") -> CableArrays:
     """:class:`CableArrays` of a :class:`~hrcr.params.RobotParams` for ``routing``
-    (``"through"`` or ``"paper"``)."""
+    (``"through"`` or ``"paper"``).
+
+    With arcs (:attr:`~hrcr.params.RobotParams.section_of_arc`), a physical section's
+    cables end at its last arc's tip and span all of its arcs (``paper``) or all arcs
+    from the base (``through``); arcs that end no section own no cables
+    (``start[a] == start[a + 1]``), so C counts the physical sections' cables.
+    """
     if routing not in ROUTINGS:
         raise ValueError(f"routing = {routing!r} is invalid: allowed are {', '.join(ROUTINGS)}")
     beta, sec, first, start = [], [], [], [0]
+    owner = params.section_of_arc
+    ends = set(params.arc_ends)
     for i, (s, b) in enumerate(zip(params.sections, params.hole_angles, strict=True)):
-        for j in range(s.n_cables):
-            beta.append(b + 2 * math.pi * j / s.n_cables)
-            sec.append(i)
-            first.append(0 if routing == "through" else i)
+        if i in ends:
+            a0 = owner.index(owner[i])  # first arc of this physical section
+            for j in range(s.n_cables):
+                beta.append(b + 2 * math.pi * j / s.n_cables)
+                sec.append(i)
+                first.append(0 if routing == "through" else a0)
         start.append(len(beta))
     return CableArrays(
         length=np.array([s.length for s in params.sections], dtype=np.float64),
@@ -261,6 +271,8 @@ def _psi(s, lb):
 @njit(cache=True, inline="always")
 def _section_lower(nu0, nu1, cb, sb, i0, n, lo, f):
     """Least-norm f[i0:i0+n] ≥ lo with Σ_j f_j (cos β_j, sin β_j) = (nu0, nu1)."""
+    if n == 0:  # an arc that ends no section: it has no cables of its own
+        return
     if n != 3:
         _section_lower_dual(nu0, nu1, cb, sb, i0, n, lo, f)
         return

@@ -34,6 +34,7 @@ __all__ = [
     "paper",
     "paper_consistent",
     "save_robot",
+    "split_section",
 ]
 
 
@@ -111,6 +112,11 @@ class Section:
         untwisted x axis (the angle of eq. 18); cable j sits at β + j·2π/n_cables.
         ``None`` (default): β_i = (i−1)·(2π/3)/N for section i of N, so that the holes
         of different sections do not coincide (see :attr:`RobotParams.hole_angles`).
+    disk_offset : float
+        Shift of the disks along the backbone, m: disk k sits at s = disk_offset +
+        k·disk_spacing (default 0, the paper's s = k·h). Allowed range
+        (−disk_spacing, length − n_disks·disk_spacing]; the arcs of a split section
+        (:func:`split_section`) use it where a disk does not end an arc.
     """
 
     length: float
@@ -123,9 +129,15 @@ class Section:
     disk_inertia: float
     n_cables: int = 3
     hole_angle: float | None = None
+    disk_offset: float = 0.0
 
     def __post_init__(self) -> None:
         _check_positive("Section", "length", self.length)
+        o = self.disk_offset
+        if not (isinstance(o, int | float) and not isinstance(o, bool) and math.isfinite(o)):
+            raise ValueError(
+                f"Section.disk_offset = {o!r} is invalid: allowed is a finite length (m)"
+            )
         b = self.hole_angle
         if b is not None and not (
             isinstance(b, int | float) and not isinstance(b, bool) and math.isfinite(b)
@@ -149,7 +161,13 @@ class Section:
             raise ValueError(
                 f"Section.n_cables = {self.n_cables!r} is invalid: allowed range is integers >= 3"
             )
-        last = self.n_disks * self.disk_spacing
+        if self.disk_offset <= -self.disk_spacing:
+            raise ValueError(
+                f"Section.disk_offset = {self.disk_offset!r} is invalid: allowed range is "
+                f"(-disk_spacing, length - n_disks * disk_spacing] = ({-self.disk_spacing:g}, "
+                f"{self.length - self.n_disks * self.disk_spacing:g}] m"
+            )
+        last = self.disk_offset + self.n_disks * self.disk_spacing
         if last > self.length * (1 + 1e-12):
             raise ValueError(
                 f"Section.n_disks = {self.n_disks} with disk_spacing = {self.disk_spacing} puts "
@@ -163,7 +181,8 @@ class Section:
     @property
     def disk_positions(self) -> tuple[float, ...]:
         """Arc lengths of the disks, m."""
-        return tuple(k * self.disk_spacing for k in range(1, self.n_disks + 1))
+        o = self.disk_offset
+        return tuple(o + k * self.disk_spacing for k in range(1, self.n_disks + 1))
 
     @property
     def cable_offsets(self) -> tuple[float, ...]:
@@ -210,6 +229,20 @@ class RobotParams:
         Gauss–Legendre nodes per section for the arc-length integrals of the per-point
         evaluation used by the Coriolis matrix (16–64; 16 is exact to machine precision
         for |θ| ≤ 2π). M, V q̇ and G use the exact (closed-form) integrals.
+    section_of_arc : tuple of int or None
+        Arcs per section: ``sections`` are the constant-curvature pieces of the model
+        ("arcs"), and ``section_of_arc[a]`` is the physical section (0-based) that arc a
+        belongs to: non-decreasing, from 0, in steps of 0 or 1. ``None`` (default):
+        every section is one arc, ``(0, 1, …, N−1)``. The arcs of one physical section
+        must be :func:`split_section` of it (checked); its cables end at its last arc's
+        tip (:mod:`hrcr.actuation`). Build with :meth:`with_arcs` or
+        ``paper(arcs_per_section=k)``.
+
+    Notes
+    -----
+    With arcs, ``n_sections`` and the coordinates q (2·n_sections) are those of the
+    arcs; ``n_physical_sections``, ``physical_sections`` and ``arc_ends`` describe the
+    robot as built.
     """
 
     sections: tuple[Section, ...]
@@ -217,6 +250,7 @@ class RobotParams:
     damping: float | tuple[float, ...] = 0.0
     cables_in_gravity: bool = False
     quadrature_nodes: int = 16
+    section_of_arc: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         secs = tuple(self.sections)
@@ -267,11 +301,89 @@ class RobotParams:
             raise ValueError(
                 f"RobotParams.quadrature_nodes = {q!r} is invalid: allowed range is 16..64"
             )
+        self._check_arcs()
+
+    def _check_arcs(self) -> None:
+        secs = self.sections
+        m = self.section_of_arc
+        if m is None:
+            m = tuple(range(len(secs)))
+        try:
+            m = tuple(int(v) for v in m) if all(
+                isinstance(v, int | np.integer) and not isinstance(v, bool) for v in m) else None
+        except TypeError:
+            m = None
+        ok = m is not None and len(m) == len(secs) and m[0] == 0 and all(
+            b - a in (0, 1) for a, b in zip(m, m[1:], strict=False))
+        if not ok:
+            raise ValueError(
+                f"RobotParams.section_of_arc = {self.section_of_arc!r} is invalid: allowed is "
+                f"{len(secs)} integers, non-decreasing from 0 in steps of 0 or 1 (or None)")
+        object.__setattr__(self, "section_of_arc", m)
+        for p, (a0, a1) in enumerate(self._groups()):
+            group = secs[a0:a1]
+            if len(group) == 1:
+                continue
+            ref = split_section(_merge(group), len(group))
+            if not all(_same_section(x, y) for x, y in zip(group, ref, strict=True)):
+                raise ValueError(
+                    f"RobotParams.sections[{a0}:{a1}] (the arcs of physical section {p}) are "
+                    f"not split_section(section, {len(group)}) of one section: allowed are "
+                    "arcs with the same materials, cables and disks, split at the disks")
+
+    def _groups(self) -> list[tuple[int, int]]:
+        m = self.section_of_arc
+        out, a0 = [], 0
+        for a in range(1, len(m) + 1):
+            if a == len(m) or m[a] != m[a0]:
+                out.append((a0, a))
+                a0 = a
+        return out
 
     @property
     def n_sections(self) -> int:
-        """Number of sections N."""
+        """Number of model sections (arcs) N; q has 2N coordinates."""
         return len(self.sections)
+
+    @property
+    def n_physical_sections(self) -> int:
+        """Number of physical sections (== n_sections with one arc each)."""
+        return self.section_of_arc[-1] + 1
+
+    @property
+    def arcs_per_section(self) -> tuple[int, ...]:
+        """Number of arcs of each physical section."""
+        return tuple(a1 - a0 for a0, a1 in self._groups())
+
+    @property
+    def arc_ends(self) -> tuple[int, ...]:
+        """Index of the last arc of each physical section (its tip is the section's tip)."""
+        return tuple(a1 - 1 for _, a1 in self._groups())
+
+    @property
+    def physical_sections(self) -> tuple[Section, ...]:
+        """The physical sections (each section's arcs merged back)."""
+        return tuple(self.sections[a0] if a1 - a0 == 1 else _merge(self.sections[a0:a1])
+                     for a0, a1 in self._groups())
+
+    def with_arcs(self, arcs_per_section: int | Sequence[int]) -> RobotParams:
+        """The same robot with each physical section split into k constant-curvature arcs
+        (:func:`split_section`); one int for all sections or one per section.
+
+        Damping given per coordinate is repeated over each section's arcs.
+        """
+        phys = self.physical_sections
+        ks = _arc_counts(arcs_per_section, len(phys))
+        secs, owner = [], []
+        for p, (sec, k) in enumerate(zip(phys, ks, strict=True)):
+            arcs = split_section(sec, k)
+            secs += arcs
+            owner += [p] * len(arcs)
+        d = self.damping
+        if isinstance(d, tuple):
+            pairs = [d[2 * a0:2 * a0 + 2] for a0, _ in self._groups()]
+            d = tuple(v for p, k in enumerate(ks) for _ in range(k) for v in pairs[p])
+        return replace(self, sections=tuple(secs), section_of_arc=tuple(owner), damping=d)
 
     @property
     def hole_angles(self) -> tuple[float, ...]:
@@ -282,10 +394,10 @@ class RobotParams:
         cables run through the proximal disks. Cable j of section i is at
         β_i + j·2π/n_i (see :mod:`hrcr.actuation`).
         """
-        N = self.n_sections
+        N = self.n_physical_sections
         return tuple(
-            float(s.hole_angle) if s.hole_angle is not None else i * (2 * math.pi / 3) / N
-            for i, s in enumerate(self.sections)
+            float(s.hole_angle) if s.hole_angle is not None else p * (2 * math.pi / 3) / N
+            for p, s in zip(self.section_of_arc, self.sections, strict=True)
         )
 
     @property
@@ -296,11 +408,101 @@ class RobotParams:
         return (self.damping,) * (2 * self.n_sections)
 
     def with_sections(self, n_sections: int) -> RobotParams:
-        """The same robot with ``n_sections`` copies of its first section."""
+        """The same robot with ``n_sections`` copies of its first physical section (and
+        its arcs)."""
         if not isinstance(n_sections, int) or n_sections < 1:
             raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
         damping = self.damping if not isinstance(self.damping, tuple) else self.damping[0]
-        return replace(self, sections=(self.sections[0],) * n_sections, damping=damping)
+        k = self.arcs_per_section[0]
+        out = replace(self, sections=(self.physical_sections[0],) * n_sections, damping=damping,
+                      section_of_arc=None)
+        return out.with_arcs(k) if k > 1 else out
+
+
+def _arc_counts(arcs, n: int) -> tuple[int, ...]:
+    ks = (arcs,) * n if isinstance(arcs, int | np.integer) and not isinstance(arcs, bool) \
+        else tuple(arcs)
+    if len(ks) != n or not all(isinstance(k, int | np.integer) and not isinstance(k, bool)
+                               and k >= 1 for k in ks):
+        raise ValueError(f"arcs_per_section = {arcs!r} is invalid: allowed is an integer >= 1 "
+                         f"or {n} of them (one per section)")
+    return tuple(int(k) for k in ks)
+
+
+def split_section(section: Section, k: int) -> tuple[Section, ...]:
+    """A section as k constant-curvature arcs of the model.
+
+    The arcs split the section at disk positions where k divides the disk count (k =
+    n_disks: one arc per disk interval, each ending at a disk), else into k equal
+    lengths, each arc holding the disks that lie in it (a disk on a boundary belongs to
+    the proximal arc). Each arc keeps the section's materials, cable distance, cables
+    and hole angle, so its stiffness (E_P I_P + n E_S I_S)/l_arc and mass are its share.
+
+    Parameters
+    ----------
+    section : Section
+    k : int — number of arcs, ≥ 1.
+
+    Returns
+    -------
+    tuple of k Section
+
+    Example
+    -------
+    >>> from hrcr.params import paper, split_section
+    >>> [round(a.length, 3) for a in split_section(paper().sections[0], 5)]
+    [0.1, 0.1, 0.1, 0.1, 0.1]
+    """
+    if not isinstance(k, int | np.integer) or isinstance(k, bool) or k < 1:
+        raise ValueError(f"k = {k!r} is invalid: allowed range is integers >= 1")
+    k = int(k)
+    if k == 1:
+        return (section,)
+    n, h, L = section.n_disks, section.disk_spacing, section.length
+    x = section.disk_positions
+    if n > 0 and n % k == 0:
+        b = [0.0] + [x[j * (n // k) - 1] for j in range(1, k)] + [L]
+    else:
+        b = [j * L / k for j in range(k)] + [L]
+    tol = 1e-12 * L
+    arcs, m = [], 0
+    for j in range(k):
+        a, e = b[j], b[j + 1]
+        m0 = m
+        while m < n and (x[m] <= e + tol or j == k - 1):
+            m += 1
+        nd = m - m0
+        off = (x[m0] - a - h) if nd else 0.0
+        arcs.append(replace(section, length=e - a, n_disks=nd, disk_offset=off))
+    return tuple(arcs)
+
+
+def _merge(group: Sequence[Section]) -> Section:
+    """The section whose :func:`split_section` gives ``group`` (inverse of the split)."""
+    first = group[0]
+    return replace(first, length=math.fsum(s.length for s in group),
+                   n_disks=sum(s.n_disks for s in group),
+                   disk_offset=_merged_offset(group))
+
+
+def _merged_offset(group: Sequence[Section]) -> float:
+    start = 0.0
+    for s in group:
+        if s.n_disks:
+            return start + s.disk_offset
+        start += s.length
+    return 0.0
+
+
+def _same_section(a: Section, b: Section) -> bool:
+    for f in fields(Section):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, float) and isinstance(y, float):
+            if not math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12):
+                return False
+        elif x != y:
+            return False
+    return True
 
 
 # --- presets -----------------------------------------------------------------------------
@@ -327,7 +529,7 @@ def _paper_section(backbone: Material) -> Section:
     )
 
 
-def paper(n_sections: int = 2) -> RobotParams:
+def paper(n_sections: int = 2, arcs_per_section: int = 1) -> RobotParams:
     """Table 3 of the paper, exactly, with the ERRATA choices.
 
     * E_S (cable modulus) is not given: E_S = E_P = 65 GPa.
@@ -344,21 +546,27 @@ def paper(n_sections: int = 2) -> RobotParams:
     ----------
     n_sections : int
         Number of identical Table 3 sections (the paper has 2).
+    arcs_per_section : int
+        Constant-curvature arcs per section (default 1, the paper's PCC model); see
+        :meth:`RobotParams.with_arcs`. k = 5 is one arc per disk interval.
     """
     if not isinstance(n_sections, int) or n_sections < 1:
         raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
-    return RobotParams(sections=(_paper_section(_PAPER_BACKBONE),) * n_sections)
+    p = RobotParams(sections=(_paper_section(_PAPER_BACKBONE),) * n_sections)
+    return p.with_arcs(arcs_per_section) if arcs_per_section != 1 else p
 
 
-def paper_consistent(n_sections: int = 2) -> RobotParams:
+def paper_consistent(n_sections: int = 2, arcs_per_section: int = 1) -> RobotParams:
     """:func:`paper` with the backbone area made consistent with I_P.
 
     A_P = 8.04e-7 m² (a 1.01 mm rod, the diameter implied by I_P = 5.15e-14 m⁴).
+    ``arcs_per_section`` as in :func:`paper`.
     """
     bb = replace(_PAPER_BACKBONE, area=8.04e-7)
     if not isinstance(n_sections, int) or n_sections < 1:
         raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
-    return RobotParams(sections=(_paper_section(bb),) * n_sections)
+    p = RobotParams(sections=(_paper_section(bb),) * n_sections)
+    return p.with_arcs(arcs_per_section) if arcs_per_section != 1 else p
 
 
 # --- TOML I/O ----------------------------------------------------------------------------
@@ -378,7 +586,10 @@ _SECTION_KEYS = {
     "disk_inertia": "disk_inertia_kg_m2",
     "n_cables": "n_cables",
     "hole_angle": "hole_angle_rad",
+    "disk_offset": "disk_offset_m",
 }
+#: section keys written only when they differ from these defaults
+_SECTION_DEFAULTS = {"disk_offset": 0.0}
 _ROBOT_KEYS = {
     "gravity": "gravity_m_s2",
     "damping": "damping_n_m_s_per_rad",
@@ -397,10 +608,14 @@ def robot_to_dict(p: RobotParams) -> dict[str, Any]:
     for name, key in _ROBOT_KEYS.items():
         v = getattr(p, name)
         out[key] = list(v) if isinstance(v, tuple) else v
+    out.pop("section_of_arc", None)
     out["sections"] = []
-    for s in p.sections:
+    for s, k in zip(p.physical_sections, p.arcs_per_section, strict=True):
         d = {key: getattr(s, name) for name, key in _SECTION_KEYS.items()
-             if getattr(s, name) is not None}
+             if getattr(s, name) is not None
+             and not (name in _SECTION_DEFAULTS and getattr(s, name) == _SECTION_DEFAULTS[name])}
+        if k != 1:
+            d["arcs"] = k
         d["backbone"] = _material_to_dict(s.backbone)
         d["cable"] = _material_to_dict(s.cable)
         out["sections"].append(d)
@@ -433,10 +648,13 @@ def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
     raw = d.get("sections")
     if not isinstance(raw, list) or not raw:
         raise ValueError("robot.sections is missing: allowed is a list of >= 1 [[sections]] tables")
-    sections = []
+    sections, owner = [], []
     for i, sd in enumerate(raw):
         where = f"robot.sections[{i}]"
-        kw = _take(sd, _SECTION_KEYS, where, {"backbone", "cable"})
+        kw = _take(sd, _SECTION_KEYS, where, {"backbone", "cable", "arcs"})
+        k = sd.get("arcs", 1)
+        if not isinstance(k, int) or isinstance(k, bool) or k < 1:
+            raise ValueError(f"{where}.arcs = {k!r} is invalid: allowed range is integers >= 1")
         for part in ("backbone", "cable"):
             if part not in sd:
                 raise ValueError(f"{where}.{part} is missing")
@@ -447,11 +665,14 @@ def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
                     f"{where}.{part}: missing key(s) {sorted(_MATERIAL_KEYS[m] for m in missing)}"
                 )
             kw[part] = Material(**mk)
-        missing = {n for n in _SECTION_KEYS if n not in ("n_cables", "hole_angle")} - set(kw)
+        optional = ("n_cables", "hole_angle", "disk_offset")
+        missing = {n for n in _SECTION_KEYS if n not in optional} - set(kw)
         if missing:
             raise ValueError(f"{where}: missing key(s) {sorted(_SECTION_KEYS[m] for m in missing)}")
-        sections.append(Section(**kw))
-    return RobotParams(sections=tuple(sections), **top)
+        arcs = split_section(Section(**kw), k)
+        sections += arcs
+        owner += [i] * len(arcs)
+    return RobotParams(sections=tuple(sections), section_of_arc=tuple(owner), **top)
 
 
 def load_robot(path: str | os.PathLike[str]) -> RobotParams:

@@ -57,22 +57,33 @@ class ContinuumRobot:
 
     # --- construction ---------------------------------------------------------------
     @classmethod
-    def paper(cls, n_sections: int = 2) -> ContinuumRobot:
-        """Table 3 robot (:func:`hrcr.params.paper`) with ``n_sections`` sections."""
-        return cls(paper(n_sections))
+    def paper(cls, n_sections: int = 2, arcs_per_section: int = 1) -> ContinuumRobot:
+        """Table 3 robot (:func:`hrcr.params.paper`) with ``n_sections`` sections, each
+        modelled by ``arcs_per_section`` constant-curvature arcs."""
+        return cls(paper(n_sections, arcs_per_section))
 
     @classmethod
-    def paper_consistent(cls, n_sections: int = 2) -> ContinuumRobot:
+    def paper_consistent(cls, n_sections: int = 2, arcs_per_section: int = 1) -> ContinuumRobot:
         """Table 3 robot with A_P consistent with I_P (:func:`hrcr.params.paper_consistent`)."""
-        return cls(paper_consistent(n_sections))
+        return cls(paper_consistent(n_sections, arcs_per_section))
 
     def __repr__(self) -> str:
         return f"ContinuumRobot(n_sections={self.n_sections}, mass={self.mass:.4g} kg)"
 
     @property
     def n_sections(self) -> int:
-        """Number of sections N."""
+        """Number of model sections N (arcs; the physical sections when each is one arc)."""
         return self.params.n_sections
+
+    @property
+    def n_physical_sections(self) -> int:
+        """Number of physical sections (:attr:`hrcr.params.RobotParams.section_of_arc`)."""
+        return self.params.n_physical_sections
+
+    @property
+    def section_of_arc(self) -> tuple[int, ...]:
+        """Physical section (0-based) of each of the N model sections (arcs)."""
+        return self.params.section_of_arc
 
     @property
     def n_q(self) -> int:
@@ -93,6 +104,11 @@ class ContinuumRobot:
     def section_tips(self, q: np.ndarray) -> np.ndarray:
         """Tip positions O_i of all sections in frame 0, (..., N, 3) m."""
         return kin.section_tips(q, self._L)
+
+    def physical_section_tips(self, q: np.ndarray) -> np.ndarray:
+        """Tip positions of the physical sections (the last arc of each), (..., P, 3) m;
+        equal to :meth:`section_tips` when every section is one arc."""
+        return self.section_tips(q)[..., list(self.params.arc_ends), :]
 
     def tip(self, q: np.ndarray) -> np.ndarray:
         """End-effector (last section tip) position, (..., 3) m."""
@@ -130,8 +146,8 @@ class ContinuumRobot:
     # --- cables (hrcr.actuation) -------------------------------------------------------
     @property
     def n_cables(self) -> int:
-        """Number of cables C = Σ n_i (all sections)."""
-        return sum(s.n_cables for s in self.params.sections)
+        """Number of cables C = Σ n_i (all physical sections)."""
+        return sum(s.n_cables for s in self.params.physical_sections)
 
     def cable_arrays(self, routing: str = "through") -> act.CableArrays:
         """The cables as arrays for the compiled kernels (:func:`hrcr.actuation.pack_cables`)."""
