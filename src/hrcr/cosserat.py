@@ -75,7 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["CosseratError", "CosseratShape", "static_shape"]
+__all__ = ["CosseratError", "CosseratShape", "PCCComparison", "compare_pcc", "static_shape"]
 
 
 class CosseratError(ValueError):
@@ -529,4 +529,122 @@ def static_shape(
         continuation_steps=steps,
         integrations=count[0] + 1,
         torsional_stiffness=rod.GJ.copy(),
+    )
+
+
+# --- how good is PCC ---------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PCCComparison:
+    """Result of :func:`compare_pcc`: PCC tips with k arcs per section against the
+    Cosserat rod's.
+
+    Attributes
+    ----------
+    arcs : tuple of int — the k compared (arcs per physical section).
+    pcc_tips : (K, 3) array, m — PCC equilibrium tip for each k.
+    cosserat_tip : (3,) array, m
+    errors : (K,) array, m — |PCC tip − Cosserat tip|.
+    length : float, m — total backbone length (for the % figures).
+    pcc_backbones : list of (P_k, 3) arrays, m — PCC backbone of each k.
+    cosserat : CosseratShape
+    pcc_stable : (K,) bool array — the PCC equilibria's stability flags.
+    """
+
+    arcs: tuple[int, ...]
+    pcc_tips: np.ndarray
+    cosserat_tip: np.ndarray
+    errors: np.ndarray
+    length: float
+    pcc_backbones: list
+    cosserat: CosseratShape
+    pcc_stable: np.ndarray
+
+    @property
+    def errors_percent(self) -> np.ndarray:
+        """Tip errors in % of the backbone length, (K,)."""
+        return 100.0 * self.errors / self.length
+
+    def to_dict(self) -> dict:
+        """Plain-JSON summary (what ``hrcr validate --json`` prints)."""
+        return {
+            "length_m": self.length,
+            "cosserat_tip_m": self.cosserat_tip.tolist(),
+            "cosserat_relative_residual": self.cosserat.relative_residual,
+            "rows": [
+                {"arcs_per_section": k, "pcc_tip_m": t.tolist(), "error_mm": 1e3 * e,
+                 "error_percent_of_length": ep, "pcc_stable": bool(st)}
+                for k, t, e, ep, st in zip(self.arcs, self.pcc_tips, self.errors,
+                                           self.errors_percent, self.pcc_stable, strict=True)
+            ],
+        }
+
+    def table(self) -> str:
+        """The convergence table as text (mm and % of length)."""
+        lines = [f"{'arcs/section':>12} {'tip error (mm)':>15} {'% of length':>12}"]
+        for k, e, ep in zip(self.arcs, self.errors, self.errors_percent, strict=True):
+            lines.append(f"{k:>12d} {1e3 * e:>15.3f} {ep:>12.3f}")
+        return "\n".join(lines)
+
+
+def compare_pcc(
+    params,
+    tensions: Sequence[float] | np.ndarray | float = 0.0,
+    tip_force: Sequence[float] | np.ndarray | None = None,
+    *,
+    arcs: Sequence[int] = (1, 2, 5, 10),
+    routing: str = "through",
+    **cosserat_options,
+) -> PCCComparison:
+    """How far the PCC statics are from the Cosserat rod, for k arcs per section.
+
+    Parameters
+    ----------
+    params : RobotParams — the robot (its arcs, if any, are replaced by each k).
+    tensions : (C,) array or float, N; tip_force : (3,) array, N, optional.
+    arcs : sequence of int — the arcs per section to compare (default 1, 2, 5, 10).
+    routing : ``"through"`` or ``"paper"``.
+    **cosserat_options : passed to :func:`static_shape`.
+
+    Returns
+    -------
+    PCCComparison
+
+    Example
+    -------
+    >>> from dataclasses import replace
+    >>> from hrcr.params import paper_consistent
+    >>> from hrcr.cosserat import compare_pcc
+    >>> p = replace(paper_consistent(1), gravity=(0.0, 0.0, 0.0))
+    >>> c = compare_pcc(p, [2.0, 0.5, 0.5], arcs=(1,))
+    >>> bool(c.errors[0] < 1e-9)  # cables alone: PCC is exact
+    True
+    """
+    from .robot import ContinuumRobot
+    from .statics import equilibrium
+
+    ks = tuple(int(k) for k in arcs)
+    if not ks or any(k < 1 for k in ks):
+        raise ValueError(f"arcs = {arcs!r} is invalid: allowed are integers >= 1")
+    base = params.with_arcs(1)
+    shape = static_shape(ContinuumRobot(base), tensions, tip_force, routing=routing,
+                         **cosserat_options)
+    tips, bbs, stab = [], [], []
+    for k in ks:
+        rob = ContinuumRobot(base.with_arcs(k))
+        eq = equilibrium(rob, tensions, tip_force=tip_force, routing=routing)
+        tips.append(eq.tip)
+        bbs.append(rob.backbone(eq.q, max(2, 40 // k)))
+        stab.append(eq.stable)
+    tips = np.array(tips)
+    return PCCComparison(
+        arcs=ks,
+        pcc_tips=tips,
+        cosserat_tip=shape.tip,
+        errors=np.linalg.norm(tips - shape.tip, axis=1),
+        length=float(sum(s.length for s in base.sections)),
+        pcc_backbones=bbs,
+        cosserat=shape,
+        pcc_stable=np.array(stab),
     )
