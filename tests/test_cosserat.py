@@ -156,3 +156,21 @@ def test_heavy_cantilever_converges_with_arcs():
     # the curvature falls from the base to the free tip
     kappa = np.hypot(c.cosserat.curvature[:, 0], c.cosserat.curvature[:, 1])
     assert kappa[0] > 8.0 and kappa[-1] < 1e-6
+
+
+# --- for users -------------------------------------------------------------------------------
+
+
+def test_cli_validate_json(capsys, tmp_path):
+    import json
+
+    from hrcr.cli import main
+
+    assert main(["validate", "--sections", "1", "--tensions-N", "1.0,0,0", "--table", "1,5",
+                 "--json", "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["arcs_per_section"] for r in out["rows"]] == [1, 5]
+    assert out["rows"][1]["error_mm"] < out["rows"][0]["error_mm"]
+    assert (tmp_path / "validate.png").stat().st_size > 0
+    assert main(["validate", "--sections", "1", "--tensions-N", "1,2", "--no-figures"]) == 2
+    assert "--tensions-N has 2 values" in capsys.readouterr().err

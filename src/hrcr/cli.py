@@ -310,6 +310,91 @@ def _add_statics_parser(sub) -> None:
     p.set_defaults(func=_cmd_statics)
 
 
+# --- hrcr validate (issue 13) ---------------------------------------------------------------
+
+
+def _cmd_validate(args) -> int:
+    """PCC with 1 and k arcs per section against the Cosserat rod (hrcr.cosserat)."""
+    import json
+    from pathlib import Path
+
+    from .cosserat import compare_pcc
+    from .params import load_robot, paper, paper_consistent
+
+    if args.robot:
+        params = load_robot(args.robot)
+        label = str(args.robot)
+    else:
+        if not isinstance(args.sections, int) or args.sections < 1:
+            raise ValueError(f"--sections = {args.sections!r} is invalid: allowed range is >= 1")
+        params = (paper_consistent if args.preset == "paper_consistent" else paper)(args.sections)
+        label = f"{args.preset}({args.sections})"
+    k = args.arcs if args.arcs is not None else max(s.n_disks for s in params.physical_sections)
+    if k < 1:
+        raise ValueError(f"--arcs = {k} is invalid: allowed range is integers >= 1")
+    table = tuple(int(v) for v in _floats(args.table, "--table")) if args.table else (1, 2, 5, 10)
+    if any(v < 1 for v in table):
+        raise ValueError(f"--table = {args.table!r} is invalid: allowed are integers >= 1")
+    ks = tuple(sorted(set(table) | {1, k}))
+    C = sum(s.n_cables for s in params.physical_sections)
+    f = _floats(args.tensions_N, "--tensions-N") if args.tensions_N else [0.0]
+    if len(f) == 1:
+        f = f * C
+    if len(f) != C:
+        raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
+                         "cable, ordered by section then hole)")
+    F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
+    cmp = compare_pcc(params, f, F, arcs=ks, routing=args.routing)
+    i1, ik = ks.index(1), ks.index(k)
+    out = {"robot": label, "arcs": k, "tensions_N": f, "tip_load_N": F,
+           "routing": args.routing, **cmp.to_dict()}
+    if not args.no_figures:
+        from .viz.figures import pcc_validation_figure, save
+
+        png = Path(args.out) / "validate.png"
+        save(pcc_validation_figure(cmp, (1, k), title=f"How good is PCC: {label}"), png)
+        out["figure"] = str(png)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    L = cmp.length
+    print(f"How good is PCC for {label} ({args.routing} routing, tensions {f} N"
+          + (f", tip load {F} N" if F else "") + f"), length {L:g} m")
+    print("  Cosserat rod tip [m] = [" + ", ".join(f"{v:.6f}" for v in cmp.cosserat_tip)
+          + f"]  (relative residual {cmp.cosserat.relative_residual:.2g})")
+    for name, j in (("PCC, 1 arc/section ", i1), (f"PCC, {k} arcs/section", ik)):
+        print(f"  {name} tip [m] = [" + ", ".join(f"{v:.6f}" for v in cmp.pcc_tips[j])
+              + f"]  off by {1e3 * cmp.errors[j]:.3f} mm ({cmp.errors_percent[j]:.3f} % of "
+              "length)")
+    print(f"  1 arc vs {k} arcs: {1e3 * np.linalg.norm(cmp.pcc_tips[i1] - cmp.pcc_tips[ik]):.3f}"
+          " mm")
+    print("convergence (PCC tip against the Cosserat tip):")
+    print("\n".join("  " + line for line in cmp.table().splitlines()))
+    if "figure" in out:
+        print(f"wrote {out['figure']}")
+    return 0
+
+
+def _add_validate_parser(sub) -> None:
+    p = sub.add_parser("validate", help="how far PCC is from a Cosserat rod (tip errors)")
+    p.add_argument("--robot", help="robot parameter file (TOML); default: a preset")
+    p.add_argument("--preset", choices=["paper", "paper_consistent"], default="paper_consistent",
+                   help="robot preset (default paper_consistent: A_P consistent with I_P)")
+    p.add_argument("--sections", type=int, default=2, help="number of sections of the preset")
+    p.add_argument("--tensions-N", help="cable tensions in N: one value for all, or C "
+                                        "comma-separated values (default 0)")
+    p.add_argument("--tip-load-N", help="tip force fx,fy,fz in N (frame 0)")
+    p.add_argument("--arcs", type=int, help="arcs per section of the finer PCC model "
+                                            "(default: the disk count, one arc per interval)")
+    p.add_argument("--table", help="arcs per section of the convergence table "
+                                   "(default 1,2,5,10)")
+    p.add_argument("--routing", choices=["through", "paper"], default="through")
+    p.add_argument("--out", default="hrcr-out/validate", help="folder of the figure")
+    p.add_argument("--no-figures", action="store_true", help="no figure")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_validate)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     from .controllers import controller_names
@@ -367,6 +452,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_animate)
 
     _add_statics_parser(sub)
+    _add_validate_parser(sub)
 
     p = sub.add_parser("app", help="the interactive web app (local)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")

@@ -317,3 +317,32 @@ def workspace_figure(tips: np.ndarray):
     ax2.set_title("section through the z axis")
     fig.tight_layout()
     return fig
+
+
+def pcc_validation_figure(comparison, arcs: tuple[int, ...] | None = None, title: str = ""):
+    """The backbones of PCC with k arcs per section and of the Cosserat rod
+    (:func:`hrcr.cosserat.compare_pcc`), in 3D; returns a matplotlib Figure.
+
+    ``arcs``: which of the comparison's k to draw (default all)."""
+    plt = _plt()
+    ks = comparison.arcs if arcs is None else tuple(arcs)
+    fig = plt.figure(figsize=(7, 7))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    cos = comparison.cosserat.points
+    ax.plot(*cos.T, color="k", lw=2.5, label="Cosserat rod")
+    pts = [cos]
+    for j, k in enumerate(comparison.arcs):
+        if k not in ks:
+            continue
+        bb = comparison.pcc_backbones[j]
+        e = comparison.errors[j]
+        ax.plot(*bb.T, lw=1.5, ls="--", color=f"C{j}",
+                label=f"PCC, {k} arc{'s' if k > 1 else ''}/section (tip off by {1e3 * e:.1f} mm)")
+        pts.append(bb)
+    _set_equal_3d(ax, np.concatenate(pts))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(title or "How good is PCC: backbones at the static equilibrium")
+    return fig
