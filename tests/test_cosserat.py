@@ -174,3 +174,16 @@ def test_cli_validate_json(capsys, tmp_path):
     assert (tmp_path / "validate.png").stat().st_size > 0
     assert main(["validate", "--sections", "1", "--tensions-N", "1,2", "--no-figures"]) == 2
     assert "--tensions-N has 2 values" in capsys.readouterr().err
+
+
+def test_report_section_says_which_preset_and_shows_the_table():
+    from hrcr.report import Report, _pcc_accuracy_section
+
+    d = {"preset": "paper_consistent(2)", "length_m": 1.0, "base_curvature_rad_m": 12.4,
+         "rows": [{"arcs_per_section": 1, "error_mm": 100.6, "error_percent_of_length": 10.06},
+                  {"arcs_per_section": 5, "error_mm": 5.42, "error_percent_of_length": 0.54}]}
+    rep = Report("t")
+    _pcc_accuracy_section(rep, d)
+    md = rep.markdown()
+    assert "How good is PCC for this robot" in md and "paper_consistent(2)" in md
+    assert "100.60" in md and "0.54" in md

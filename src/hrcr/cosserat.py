@@ -68,6 +68,7 @@ Example
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -76,6 +77,12 @@ import numpy as np
 from numba import njit
 
 __all__ = ["CosseratError", "CosseratShape", "PCCComparison", "compare_pcc", "static_shape"]
+
+
+#: load continuation: first and largest step of the load scale, Newton iterations per step
+_DS_FIRST = 1 / 32
+_DS_MAX = 1 / 8
+_NEWTON_MAX = 6
 
 
 class CosseratError(ValueError):
@@ -275,7 +282,7 @@ class _Rod:
         self.breaks = np.array(bps)
         self.masses = np.array([pts[b] for b in bps])
         self.intervals = []
-        for a, b in zip(bps[:-1], bps[1:], strict=True):
+        for a, b in itertools.pairwise(bps):
             mid = 0.5 * (a + b)
             k = int(np.searchsorted(ends, mid) - 1)
             act = [c for c in range(cab.beta.shape[0]) if cab.first[c] <= k <= cab.sec[c]]
@@ -441,7 +448,7 @@ def static_shape(
         x = np.asarray(m0, dtype=np.float64).copy()
         r, J = shoot_jac(x, lam)
         r_first = float(np.linalg.norm(r))
-        for it in range(10):
+        for it in range(_NEWTON_MAX):
             rn = float(np.linalg.norm(r))
             if rn <= tol_ * sc:
                 return x, True
@@ -468,8 +475,8 @@ def static_shape(
         return sol.x, bool(np.linalg.norm(r) <= tol_ * sc)
 
     def backbone(m0, lam):
-        _, (S, Y) = rod.integrate(np.asarray(m0)[None], lam, acc["rtol"], acc["rtol"] * 1e-3,
-                                  n_points=2)
+        _, (_s, Y) = rod.integrate(np.asarray(m0)[None], lam, acc["rtol"], acc["rtol"] * 1e-3,
+                                   n_points=2)
         return Y[:, :3]
 
     loaded = bool(np.any(rod.total_weight != 0) or (F is not None and np.any(F != 0)))
@@ -477,7 +484,7 @@ def static_shape(
     steps = 0
     if loaded:
         acc.update(rtol=max(rtol, 1e-7), tol=max(tol, 1e-6))
-        lam, ds = 0.0, 0.25  # steps halved while a solve fails or jumps
+        lam, ds = 0.0, _DS_FIRST  # steps halved while a solve fails or jumps
         hist = [(0.0, m0.copy(), backbone(m0, 0.0))]
         while lam < 1.0:
             lam_n = min(1.0, lam + ds)
@@ -499,7 +506,7 @@ def static_shape(
                 lam, m0 = lam_n, x
                 hist.append((lam, x.copy(), pts))
                 steps += 1
-                ds = min(0.25, 2.0 * ds)
+                ds = min(_DS_MAX, 2.0 * ds)
             else:
                 ds *= 0.5
                 if ds < 1e-4:

@@ -14,6 +14,7 @@ Example
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import tomllib
@@ -314,7 +315,7 @@ class RobotParams:
         except TypeError:
             m = None
         ok = m is not None and len(m) == len(secs) and m[0] == 0 and all(
-            b - a in (0, 1) for a, b in zip(m, m[1:], strict=False))
+            b - a in (0, 1) for a, b in itertools.pairwise(m))
         if not ok:
             raise ValueError(
                 f"RobotParams.section_of_arc = {self.section_of_arc!r} is invalid: allowed is "

@@ -177,6 +177,8 @@ def reproduce(
         save(workspace_figure(workspace_samples(robot, 20000)), out / "fig04_workspace.png")
     timings["plot_s"] += time.perf_counter() - t0
     tick("workspace")
+    pcc = pcc_accuracy(out if figures else None)
+    tick("pcc-accuracy")
 
     summary = {
         "provenance": {
@@ -194,6 +196,7 @@ def reproduce(
         "controllers": {name: res.meta["controller"] for name, res in step_res.items()},
         "pid_linear_theory": pid_linear_theory(),
         "tracking": track,
+        "pcc_accuracy": pcc,
         "paper_values": {
             "table4": paper_values.TABLE4,
             "sine_smc_max_error_mm": paper_values.SINE_SMC_MAX_ERROR_MM,
@@ -356,9 +359,61 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
                 if key in figs:
                     rep.img(_rel(figs[key], out), f"{name}: {cap}")
         rep.img("fig04_workspace.png", "Fig. 4: workspace of each section's tip")
+    if "pcc_accuracy" in summary:
+        _pcc_accuracy_section(rep, summary["pcc_accuracy"])
     # --- timing -----------------------------------------------------------------------------
     t = summary["timings_s"]
     rep.h(1, "Run time")
     rep.p(f"model build and references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, "
           f"figures {t['plot_s']:.2f} s, total {t['total_s']:.2f} s.")
     return rep
+
+
+# --- how good is PCC for this robot (issue 13) ----------------------------------------------
+
+
+def pcc_accuracy(out: Path | None = None, arcs: tuple[int, ...] = (1, 2, 5, 10)) -> dict:
+    """The PCC statics against the Cosserat rod for the paper's robot with a consistent
+    backbone (``paper_consistent(2)``: the literal preset cannot hold its own weight),
+    hanging as a horizontal cantilever under its own weight with slack cables
+    (:func:`hrcr.cosserat.compare_pcc`). Writes ``fig_pcc_validation.png`` into ``out``
+    when given. A few seconds."""
+    from .cosserat import compare_pcc
+    from .params import paper_consistent
+
+    t0 = time.perf_counter()
+    cmp = compare_pcc(paper_consistent(2), 0.0, arcs=arcs)
+    kappa = np.hypot(cmp.cosserat.curvature[:, 0], cmp.cosserat.curvature[:, 1])
+    d = {"preset": "paper_consistent(2)", "tensions_N": 0.0,
+         "base_curvature_rad_m": float(kappa[0]), **cmp.to_dict()}
+    if out is not None:
+        from .viz.figures import pcc_validation_figure, save
+
+        k = 5 if 5 in arcs else arcs[-1]
+        save(pcc_validation_figure(cmp, (1, k)), Path(out) / "fig_pcc_validation.png")
+        d["figure"] = "fig_pcc_validation.png"
+    d["time_s"] = time.perf_counter() - t0
+    return d
+
+
+def _pcc_accuracy_section(rep: Report, d: dict) -> None:
+    rep.h(1, "How good is PCC for this robot")
+    rows = d["rows"]
+    L = d["length_m"]
+    rep.p(
+        f"Robot: the {d['preset']} preset (Table 3 with A_P consistent with I_P; the "
+        "literal paper() backbone weighs 7 kg per section and cannot hold itself up), a "
+        f"horizontal cantilever of length {L:g} m under its own weight, cables slack. The "
+        "reference is a Cosserat (Kirchhoff) rod with the same stiffness, weights and disks "
+        "(hrcr.cosserat; `hrcr validate` for other loads). With cables alone and no gravity "
+        "PCC is exact; under gravity the curvature falls from "
+        f"{d.get('base_curvature_rad_m', float('nan')):.3g} rad/m at the base to 0 at the tip, "
+        "which one constant-curvature arc per section cannot follow."
+    )
+    rep.table(["arcs per section", "PCC tip error mm", "% of length"],
+              [[str(r["arcs_per_section"]), f"{r['error_mm']:.2f}",
+                f"{r['error_percent_of_length']:.2f}"] for r in rows])
+    rep.p("The paper's model (1 arc per section) is the first row; one arc per disk interval "
+          "(5 per section) is `paper_consistent(arcs_per_section=5)`.")
+    if "figure" in d:
+        rep.img(d["figure"], "PCC backbones (1 and 5 arcs per section) and the Cosserat rod")
