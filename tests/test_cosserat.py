@@ -187,3 +187,21 @@ def test_report_section_says_which_preset_and_shows_the_table():
     md = rep.markdown()
     assert "How good is PCC for this robot" in md and "paper_consistent(2)" in md
     assert "100.60" in md and "0.54" in md
+
+
+def test_readme_block_on_pcc_runs(capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = next(b for b in re.findall(r"```python\n(.*?)```", text, flags=re.S)
+                 if "compare_pcc" in b)
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    assert ns["cmp"].errors_percent[0] > 10 and "arcs/section" in capsys.readouterr().out
+
+
+def test_equilibrium_knows_its_arcs():
+    robot = hrcr.ContinuumRobot(paper_consistent(1, arcs_per_section=5))
+    eq = equilibrium(robot, [1.0, 0.0, 0.0])
+    assert eq.section_of_arc == (0,) * 5 and eq.to_dict()["section_of_arc"] == [0] * 5

@@ -511,6 +511,8 @@ class Equilibrium:
     hessian_eigenvalues : (2N,) array, N·m/rad — ascending.
     iterations : int — Newton iterations (all continuation steps together).
     tensions : (C,) array, N.
+    section_of_arc : tuple of int — physical section of each model section (arc), from
+        :attr:`hrcr.params.RobotParams.section_of_arc` (``(0, 1, …)`` without arcs).
     """
 
     q: np.ndarray
@@ -521,6 +523,7 @@ class Equilibrium:
     hessian_eigenvalues: np.ndarray
     iterations: int
     tensions: np.ndarray
+    section_of_arc: tuple[int, ...] = ()
 
     def to_dict(self) -> dict:
         """Plain-JSON summary (angles also in degrees): what ``hrcr statics`` prints."""
@@ -534,6 +537,7 @@ class Equilibrium:
             "hessian_eigenvalues_N_m_per_rad": self.hessian_eigenvalues.tolist(),
             "iterations": int(self.iterations),
             "tensions_N": self.tensions.tolist(),
+            "section_of_arc": list(self.section_of_arc),
         }
 
 
@@ -714,6 +718,7 @@ def equilibrium(
         hessian_eigenvalues=w[0],
         iterations=total,
         tensions=f,
+        section_of_arc=tuple(robot.params.section_of_arc),
     )
 
 
