@@ -58,8 +58,11 @@ def test_arcs_mapping_cables_and_file_round_trip():
     cab = robot.cable_arrays("paper")
     assert cab.sec.tolist() == [4] * 3 + [9] * 3 and cab.first.tolist() == [0] * 3 + [5] * 3
     assert robot.cable_arrays("through").first.tolist() == [0] * 6
-    with pytest.raises(ValueError, match="section_of_arc"):
-        replace(p, section_of_arc=(0, 1) * 5)
+    with pytest.raises(ValueError, match="arc_map"):
+        replace(p, arc_map=(0, 1) * 5)
+    # without arcs the map is not stored: replacing the sections stays valid
+    one = paper_consistent(2)
+    assert one.arc_map is None and replace(one, sections=one.sections[:1]).section_of_arc == (0,)
     with pytest.raises(ValueError, match="not split_section"):
         replace(p, sections=(replace(p.sections[0], cable_distance=0.03),) + p.sections[1:])
 
@@ -112,6 +115,31 @@ def test_arcs_do_not_change_the_rod():
     a = static_shape(robot_of(1, gravity=(-2.0, 0.0, 0.0)), f)
     b = static_shape(robot_of(1, gravity=(-2.0, 0.0, 0.0), arcs=5), f)
     assert np.linalg.norm(a.tip - b.tip) < 1e-10
+
+
+def test_tip_compliance_is_symmetric_and_above_pcc():
+    """Finite differences of the rod's tip under small tip forces, at a 3D cable-only
+    equilibrium where PCC is exact: the compliance is symmetric (the tendon loads are
+    conservative, V = U + Σ f_c l_c − F·x) and, PCC being the rod restricted to
+    constant-curvature shapes (a Ritz subspace of the same energy), C_rod − C_PCC is
+    positive semi-definite."""
+    from hrcr.statics import compliance
+
+    robot = robot_of(2, hole_angle=None)
+    f = [2.0, 0.3, 1.0, 0.5, 1.5, 0.2]
+    eq = equilibrium(robot, f)
+    h = 1e-5  # central differences: the asymmetry they leave is O(h²), 1e-6 m/N here
+    C = np.empty((3, 3))
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h
+        C[:, j] = (static_shape(robot, f, tip_force=e).tip
+                   - static_shape(robot, f, tip_force=-e).tip) / (2 * h)
+    scale = np.abs(C).max()
+    np.testing.assert_allclose(C, C.T, atol=1e-6 * scale)
+    gap = np.linalg.eigvalsh(0.5 * (C + C.T) - compliance(robot, eq.q, f))
+    assert gap.min() > -1e-6 * scale
+    assert gap.max() > 1e-3 * scale  # the rod is softer than PCC under a tip load
 
 
 @pytest.mark.parametrize("load", ["uniform", "tip"])

@@ -484,7 +484,12 @@ def static_shape(
     steps = 0
     if loaded:
         acc.update(rtol=max(rtol, 1e-7), tol=max(tol, 1e-6))
-        lam, ds = 0.0, _DS_FIRST  # steps halved while a solve fails or jumps
+        # steps halved while a solve fails or jumps; a small load (the straight rod's tip
+        # turned by ≲ 0.5 rad, by the beam estimate (|weight| + |F|) L²/EI) in one step
+        EI_min = min(iv[2] for iv in rod.intervals)
+        eta = (float(np.linalg.norm(rod.total_weight)) + float(np.linalg.norm(rod.tip_force))
+               ) * Ltot**2 / EI_min
+        lam, ds = 0.0, (1.0 if eta <= 0.5 else _DS_FIRST)
         hist = [(0.0, m0.copy(), backbone(m0, 0.0))]
         while lam < 1.0:
             lam_n = min(1.0, lam + ds)

@@ -230,13 +230,15 @@ class RobotParams:
         Gauss–Legendre nodes per section for the arc-length integrals of the per-point
         evaluation used by the Coriolis matrix (16–64; 16 is exact to machine precision
         for |θ| ≤ 2π). M, V q̇ and G use the exact (closed-form) integrals.
-    section_of_arc : tuple of int or None
+    arc_map : tuple of int or None
         Arcs per section: ``sections`` are the constant-curvature pieces of the model
-        ("arcs"), and ``section_of_arc[a]`` is the physical section (0-based) that arc a
-        belongs to: non-decreasing, from 0, in steps of 0 or 1. ``None`` (default):
-        every section is one arc, ``(0, 1, …, N−1)``. The arcs of one physical section
-        must be :func:`split_section` of it (checked); its cables end at its last arc's
-        tip (:mod:`hrcr.actuation`). Build with :meth:`with_arcs` or
+        ("arcs"), and ``arc_map[a]`` is the physical section (0-based) that arc a
+        belongs to (read it as :attr:`section_of_arc`): non-decreasing, from 0, in steps
+        of 0 or 1. ``None`` (default): every section is one arc, ``(0, 1, …, N−1)``
+        (stored as None, so that ``replace(params, sections=…)`` of a robot without arcs
+        stays valid). The arcs of one physical section must be :func:`split_section` of
+        it (checked); its cables end at its last arc's tip (:mod:`hrcr.actuation`).
+        Build with :meth:`with_arcs` or
         ``paper(arcs_per_section=k)``.
 
     Notes
@@ -251,7 +253,7 @@ class RobotParams:
     damping: float | tuple[float, ...] = 0.0
     cables_in_gravity: bool = False
     quadrature_nodes: int = 16
-    section_of_arc: tuple[int, ...] | None = None
+    arc_map: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         secs = tuple(self.sections)
@@ -306,7 +308,7 @@ class RobotParams:
 
     def _check_arcs(self) -> None:
         secs = self.sections
-        m = self.section_of_arc
+        m = self.arc_map
         if m is None:
             m = tuple(range(len(secs)))
         try:
@@ -318,9 +320,10 @@ class RobotParams:
             b - a in (0, 1) for a, b in itertools.pairwise(m))
         if not ok:
             raise ValueError(
-                f"RobotParams.section_of_arc = {self.section_of_arc!r} is invalid: allowed is "
+                f"RobotParams.arc_map = {self.arc_map!r} is invalid: allowed is "
                 f"{len(secs)} integers, non-decreasing from 0 in steps of 0 or 1 (or None)")
-        object.__setattr__(self, "section_of_arc", m)
+        object.__setattr__(self, "arc_map", None if m == tuple(range(len(secs))) else m)
+        object.__setattr__(self, "_owner", m)
         for p, (a0, a1) in enumerate(self._groups()):
             group = secs[a0:a1]
             if len(group) == 1:
@@ -331,6 +334,11 @@ class RobotParams:
                     f"RobotParams.sections[{a0}:{a1}] (the arcs of physical section {p}) are "
                     f"not split_section(section, {len(group)}) of one section: allowed are "
                     "arcs with the same materials, cables and disks, split at the disks")
+
+    @property
+    def section_of_arc(self) -> tuple[int, ...]:
+        """Physical section (0-based) of each of the N model sections (arcs)."""
+        return self._owner
 
     def _groups(self) -> list[tuple[int, int]]:
         m = self.section_of_arc
@@ -384,7 +392,7 @@ class RobotParams:
         if isinstance(d, tuple):
             pairs = [d[2 * a0:2 * a0 + 2] for a0, _ in self._groups()]
             d = tuple(v for p, k in enumerate(ks) for _ in range(k) for v in pairs[p])
-        return replace(self, sections=tuple(secs), section_of_arc=tuple(owner), damping=d)
+        return replace(self, sections=tuple(secs), arc_map=tuple(owner), damping=d)
 
     @property
     def hole_angles(self) -> tuple[float, ...]:
@@ -416,7 +424,7 @@ class RobotParams:
         damping = self.damping if not isinstance(self.damping, tuple) else self.damping[0]
         k = self.arcs_per_section[0]
         out = replace(self, sections=(self.physical_sections[0],) * n_sections, damping=damping,
-                      section_of_arc=None)
+                      arc_map=None)
         return out.with_arcs(k) if k > 1 else out
 
 
@@ -609,7 +617,6 @@ def robot_to_dict(p: RobotParams) -> dict[str, Any]:
     for name, key in _ROBOT_KEYS.items():
         v = getattr(p, name)
         out[key] = list(v) if isinstance(v, tuple) else v
-    out.pop("section_of_arc", None)
     out["sections"] = []
     for s, k in zip(p.physical_sections, p.arcs_per_section, strict=True):
         d = {key: getattr(s, name) for name, key in _SECTION_KEYS.items()
@@ -673,7 +680,7 @@ def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
         arcs = split_section(Section(**kw), k)
         sections += arcs
         owner += [i] * len(arcs)
-    return RobotParams(sections=tuple(sections), section_of_arc=tuple(owner), **top)
+    return RobotParams(sections=tuple(sections), arc_map=tuple(owner), **top)
 
 
 def load_robot(path: str | os.PathLike[str]) -> RobotParams:
