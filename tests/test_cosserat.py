@@ -233,3 +233,10 @@ def test_equilibrium_knows_its_arcs():
     robot = hrcr.ContinuumRobot(paper_consistent(1, arcs_per_section=5))
     eq = equilibrium(robot, [1.0, 0.0, 0.0])
     assert eq.section_of_arc == (0,) * 5 and eq.to_dict()["section_of_arc"] == [0] * 5
+
+
+def test_fine_arcs_equilibrium_is_stable():
+    """Ten arcs per section: the distal arcs are nearly straight and their φ stiffness
+    (~θ²) is small but positive; the equilibrium is still a minimum of the potential."""
+    eq = equilibrium(hrcr.ContinuumRobot(paper_consistent(2, arcs_per_section=10)), 0.0)
+    assert eq.hessian_eigenvalues[0] > 0 and eq.stable

@@ -565,8 +565,11 @@ def _residual_and_hessian(robot, q, mu, gscale, L3, want_H=True):
 def _stable(robot, q, H, eig=None) -> bool:
     """H positive definite, allowing zero modes that do not move any backbone point."""
     w, V = np.linalg.eigh(H) if eig is None else eig
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(w))))
-    if w[0] > tol:
+    top = max(1.0, float(np.max(np.abs(w))))
+    tol = 1e-9 * top
+    # H is exact, so its eigenvalues are good to ~1e-16·top: a small positive one (the φ
+    # stiffness of a nearly straight arc, ~θ²) is positive, not a zero mode
+    if w[0] > 1e-12 * top:
         return True
     if w[0] < -tol:
         return False
