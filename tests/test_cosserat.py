@@ -240,3 +240,35 @@ def test_fine_arcs_equilibrium_is_stable():
     (~θ²) is small but positive; the equilibrium is still a minimum of the potential."""
     eq = equilibrium(hrcr.ContinuumRobot(paper_consistent(2, arcs_per_section=10)), 0.0)
     assert eq.hessian_eigenvalues[0] > 0 and eq.stable
+
+
+# --- a plant finer than the controller's model -----------------------------------------------
+
+
+def test_fine_plant_and_one_arc_model_maps():
+    """The k-arc plant in the model's shape: the tips, cable lengths and virtual work of
+    the cables agree, so a one-arc controller's command reaches the plant unchanged."""
+    from hrcr.fidelity import (
+        model_configuration,
+        model_velocity,
+        plant_configuration,
+        plant_torque,
+    )
+
+    plant = hrcr.ContinuumRobot(paper_consistent(2, arcs_per_section=5))
+    model = hrcr.ContinuumRobot(paper_consistent(2))
+    rng = np.random.default_rng(3)
+    qm = np.deg2rad([40.0, 30.0, 60.0, -45.0])
+    qp = plant_configuration(plant, model, qm)
+    np.testing.assert_allclose(plant.physical_section_tips(qp), model.section_tips(qm),
+                               atol=1e-14)
+    np.testing.assert_allclose(plant.cable_lengths(qp), model.cable_lengths(qm), atol=1e-14)
+    np.testing.assert_allclose(model_configuration(plant, model, qp), qm, atol=1e-12)
+    qdm = rng.normal(size=4)
+    E = plant_configuration(plant, model, np.eye(4)).T  # the linear split map, (20, 4)
+    np.testing.assert_allclose(model_velocity(plant, model, qp, E @ qdm), qdm, atol=1e-10)
+    f = np.array([4.0, 1.0, 1.0, 3.0, 1.0, 2.0])
+    tau_m = model.cable_torque(qm, f)
+    tau_p, fa = plant_torque(plant, model, qp, qm, tau_m)
+    np.testing.assert_allclose(model.cable_torque(qm, fa), tau_m, atol=1e-12)
+    np.testing.assert_allclose(E.T @ tau_p, tau_m, atol=1e-12)  # same virtual work

@@ -178,7 +178,6 @@ def reproduce(
     timings["plot_s"] += time.perf_counter() - t0
     tick("workspace")
     pcc = pcc_accuracy(out if figures else None)
-    tick("pcc-accuracy")
 
     summary = {
         "provenance": {
