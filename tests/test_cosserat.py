@@ -272,3 +272,16 @@ def test_fine_plant_and_one_arc_model_maps():
     tau_p, fa = plant_torque(plant, model, qp, qm, tau_m)
     np.testing.assert_allclose(model.cable_torque(qm, fa), tau_m, atol=1e-12)
     np.testing.assert_allclose(E.T @ tau_p, tau_m, atol=1e-12)  # same virtual work
+
+
+def test_twist_is_what_arcs_cannot_follow():
+    """A lateral tip force on a bent, heavy section twists the rod; PCC arcs do not
+    twist, so they converge to the torsionally stiff rod, not to the default one."""
+    params = paper_consistent(1)
+    f, F = [2.0, 0.2, 0.2], [0.0, 0.05, 0.0]
+    soft = compare_pcc(params, f, F, arcs=(1, 10))
+    stiff = compare_pcc(params, f, F, arcs=(1, 10), torsion=1e3 * params.sections[0].stiffness
+                        * params.sections[0].length)
+    assert soft.max_twist > 100 * stiff.max_twist > 0
+    assert stiff.errors[1] < 0.2 * stiff.errors[0]
+    assert stiff.errors[1] < soft.errors[1]

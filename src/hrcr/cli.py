@@ -344,7 +344,8 @@ def _cmd_validate(args) -> int:
         raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
                          "cable, ordered by section then hole)")
     F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
-    cmp = compare_pcc(params, f, F, arcs=ks, routing=args.routing)
+    extra = {} if args.torsion_N_m2 is None else {"torsion": args.torsion_N_m2}
+    cmp = compare_pcc(params, f, F, arcs=ks, routing=args.routing, **extra)
     i1, ik = ks.index(1), ks.index(k)
     out = {"robot": label, "arcs": k, "tensions_N": f, "tip_load_N": F,
            "routing": args.routing, **cmp.to_dict()}
@@ -361,7 +362,8 @@ def _cmd_validate(args) -> int:
     print(f"How good is PCC for {label} ({args.routing} routing, tensions {f} N"
           + (f", tip load {F} N" if F else "") + f"), length {L:g} m")
     print("  Cosserat rod tip [m] = [" + ", ".join(f"{v:.6f}" for v in cmp.cosserat_tip)
-          + f"]  (relative residual {cmp.cosserat.relative_residual:.2g})")
+          + f"]  (relative residual {cmp.cosserat.relative_residual:.2g}, twist up to "
+          f"{cmp.max_twist:.3g} rad/m)")
     for name, j in (("PCC, 1 arc/section ", i1), (f"PCC, {k} arcs/section", ik)):
         print(f"  {name} tip [m] = [" + ", ".join(f"{v:.6f}" for v in cmp.pcc_tips[j])
               + f"]  off by {1e3 * cmp.errors[j]:.3f} mm ({cmp.errors_percent[j]:.3f} % of "
@@ -389,6 +391,9 @@ def _add_validate_parser(sub) -> None:
     p.add_argument("--table", help="arcs per section of the convergence table "
                                    "(default 1,2,5,10)")
     p.add_argument("--routing", choices=["through", "paper"], default="through")
+    p.add_argument("--torsion-N-m2", type=float, help="torsional stiffness GJ of the rod in "
+                                                       "N·m² (default EI/1.3; PCC arcs do not "
+                                                       "twist)")
     p.add_argument("--out", default="hrcr-out/validate", help="folder of the figure")
     p.add_argument("--no-figures", action="store_true", help="no figure")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -514,11 +514,13 @@ def static_shape(
                 ds = min(_DS_MAX, 2.0 * ds)
             else:
                 ds *= 0.5
-                if ds < 1e-4:
+                if ds < 1e-3:
                     raise CosseratError(
                         f"no Cosserat equilibrium found: the load continuation stalled at "
-                        f"scale {lam:.4g} (step {ds:.2g}); try smaller loads or a larger "
-                        "max_jump")
+                        f"scale {lam:.4g} (step {ds:.2g}). The load is (|weight| + |F|)·L²/EI "
+                        f"= {eta:.3g}; single shooting from the base grows ill-conditioned "
+                        "beyond about 100 (the literal paper() backbone: 10³ to 10⁴): try "
+                        "smaller loads, paper_consistent(), or a larger max_jump")
         acc.update(rtol=rtol, tol=tol)  # polish at full accuracy
         m0, ok = solve(m0, 1.0)
         if not ok:
@@ -578,12 +580,20 @@ class PCCComparison:
         """Tip errors in % of the backbone length, (K,)."""
         return 100.0 * self.errors / self.length
 
+    @property
+    def max_twist(self) -> float:
+        """Largest |u_z| of the rod, rad/m: PCC arcs cannot twist, so under loads that
+        twist the rod (out-of-plane forces on a bent robot) refining the arcs converges to
+        the rod with GJ → ∞, not to this one (:func:`static_shape`'s ``torsion``)."""
+        return float(np.max(np.abs(self.cosserat.curvature[:, 2])))
+
     def to_dict(self) -> dict:
         """Plain-JSON summary (what ``hrcr validate --json`` prints)."""
         return {
             "length_m": self.length,
             "cosserat_tip_m": self.cosserat_tip.tolist(),
             "cosserat_relative_residual": self.cosserat.relative_residual,
+            "cosserat_max_twist_rad_m": self.max_twist,
             "rows": [
                 {"arcs_per_section": k, "pcc_tip_m": t.tolist(), "error_mm": 1e3 * e,
                  "error_percent_of_length": ep, "pcc_stable": bool(st)}
@@ -617,11 +627,20 @@ def compare_pcc(
     tensions : (C,) array or float, N; tip_force : (3,) array, N, optional.
     arcs : sequence of int — the arcs per section to compare (default 1, 2, 5, 10).
     routing : ``"through"`` or ``"paper"``.
-    **cosserat_options : passed to :func:`static_shape`.
+    **cosserat_options : passed to :func:`static_shape` (e.g. ``torsion``, GJ in N·m²).
 
     Returns
     -------
     PCCComparison
+
+    Notes
+    -----
+    PCC arcs bend without twisting. Where the loads twist the rod (a tip force out of the
+    plane of a bent robot, say), the error of k arcs does not vanish as k grows unless
+    the rod is torsionally stiff: for ``paper_consistent(2)`` with tensions
+    (3, ½, ½, ½, 2, ½) N and a 0.05 N lateral tip force, 10 arcs per section are 49 mm
+    from the rod with the default GJ = EI/1.3 (twist up to 4 rad/m) and 1.5 mm from one
+    with GJ = 100 EI. :attr:`PCCComparison.max_twist` reports the twist.
 
     Example
     -------
