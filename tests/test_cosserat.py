@@ -285,3 +285,10 @@ def test_twist_is_what_arcs_cannot_follow():
     assert soft.max_twist > 100 * stiff.max_twist > 0
     assert stiff.errors[1] < 0.2 * stiff.errors[0]
     assert stiff.errors[1] < soft.errors[1]
+
+
+def test_literal_paper_backbone_is_refused_with_a_reason():
+    from hrcr.cosserat import CosseratError
+
+    with pytest.raises(CosseratError, match="ill-conditioned"):
+        static_shape(hrcr.ContinuumRobot.paper(1), 0.0)

@@ -83,6 +83,8 @@ __all__ = ["CosseratError", "CosseratShape", "PCCComparison", "compare_pcc", "st
 _DS_FIRST = 1 / 32
 _DS_MAX = 1 / 8
 _NEWTON_MAX = 6
+#: largest load (|weight| + |F|)·L²/EI attempted (the continuation stalls near 600)
+_ETA_MAX = 1000.0
 
 
 class CosseratError(ValueError):
@@ -296,6 +298,18 @@ class _Rod:
         self.tip_force = np.zeros(3) if tip_force is None else tip_force
         self.moment_scale = float(np.max(np.hypot(*_moments(cab, f).T))) if f.size else 0.0
 
+    def load_moment(self, S, pts):
+        """Moment about the base (N·m, frame 0) of the full loads placed on a backbone
+        sampled as (S, pts) (arc lengths, points): the first continuation step's guess
+        (the line weight lumped at each interval's chord midpoint)."""
+        P = np.array([np.interp(self.breaks, S, pts[:, i]) for i in range(3)]).T
+        m = np.cross(P[-1], self.tip_force)
+        for x, md in zip(P, self.masses, strict=True):
+            m += np.cross(x, md * self.g)
+        for (a, b, _, _, w, _, _), xa, xb in zip(self.intervals, P[:-1], P[1:], strict=True):
+            m += np.cross(0.5 * (xa + xb), w * (b - a))
+        return m
+
     def base_force(self, lam):
         return lam * (self.tip_force + self.total_weight)
 
@@ -474,10 +488,10 @@ def static_shape(
         r = shoot(sol.x, lam)
         return sol.x, bool(np.linalg.norm(r) <= tol_ * sc)
 
-    def backbone(m0, lam):
-        _, (_s, Y) = rod.integrate(np.asarray(m0)[None], lam, acc["rtol"], acc["rtol"] * 1e-3,
-                                   n_points=2)
-        return Y[:, :3]
+    def backbone(m0, lam, with_s=False):
+        _, (S, Y) = rod.integrate(np.asarray(m0)[None], lam, acc["rtol"], acc["rtol"] * 1e-3,
+                                  n_points=2)
+        return (S, Y[:, :3]) if with_s else Y[:, :3]
 
     loaded = bool(np.any(rod.total_weight != 0) or (F is not None and np.any(F != 0)))
     m0 = np.zeros(3)
@@ -489,12 +503,22 @@ def static_shape(
         EI_min = min(iv[2] for iv in rod.intervals)
         eta = (float(np.linalg.norm(rod.total_weight)) + float(np.linalg.norm(rod.tip_force))
                ) * Ltot**2 / EI_min
+        if eta > _ETA_MAX:
+            raise CosseratError(
+                f"the load is (|weight| + |F|)·L²/EI = {eta:.3g}: single shooting from the base "
+                f"is ill-conditioned beyond about {_ETA_MAX:g} (the literal paper() backbone: "
+                "10³ to 10⁴; the load continuation stalls near 600); use paper_consistent() "
+                "or smaller loads")
         lam, ds = 0.0, (1.0 if eta <= 0.5 else _DS_FIRST)
-        hist = [(0.0, m0.copy(), backbone(m0, 0.0))]
+        S0, P0 = backbone(m0, 0.0, with_s=True)
+        m_lin = rod.load_moment(S0, P0)
+        hist = [(0.0, m0.copy(), P0)]
+        attempts = 0  # failed steps
         while lam < 1.0:
             lam_n = min(1.0, lam + ds)
             l2, x2, p2 = hist[-1]
-            guess, pred = x2, p2
+            # first step: the loads' moment about the base of the unloaded rod, scaled
+            guess, pred = (x2 + lam_n * m_lin, p2) if len(hist) == 1 else (x2, p2)
             if len(hist) >= 2:  # secant predictor, for m0 and for the backbone
                 l1, x1, p1 = hist[-2]
                 c = (lam_n - l2) / (l2 - l1)
@@ -514,7 +538,8 @@ def static_shape(
                 ds = min(_DS_MAX, 2.0 * ds)
             else:
                 ds *= 0.5
-                if ds < 1e-3:
+                attempts += 1
+                if ds < 2.5e-4 or attempts > 100:
                     raise CosseratError(
                         f"no Cosserat equilibrium found: the load continuation stalled at "
                         f"scale {lam:.4g} (step {ds:.2g}). The load is (|weight| + |F|)·L²/EI "
