@@ -40,9 +40,9 @@ from .studies import (
 __all__ = ["Report", "reproduce"]
 
 PATHS = ("circle", "sine", "helix")
-#: progress ticks of :func:`reproduce`: 4 step runs, 3 × 3 path runs, the workspace and
-#: the figures (waiting for the drawing processes)
-N_STAGES = 15
+#: progress ticks of :func:`reproduce`: 4 step runs, 3 × 3 path runs, the cable study,
+#: the workspace, the figures (waiting for the drawing processes) and the PCC accuracy
+N_STAGES = 17
 
 
 class FigurePool:
@@ -346,6 +346,8 @@ def reproduce(
     finally:
         pool.close()
     tick("figures" if figures else "report")
+    pcc = pcc_accuracy(out if figures else None)
+    tick("how good is PCC")
 
     summary = {
         "provenance": {
@@ -364,6 +366,7 @@ def reproduce(
         "pid_linear_theory": pid_linear_theory(),
         "tracking": track,
         "cables": cables,
+        "pcc_accuracy": pcc,
         "paper_values": {
             "table4": paper_values.TABLE4,
             "sine_smc_max_error_mm": paper_values.SINE_SMC_MAX_ERROR_MM,
@@ -557,9 +560,61 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
                     rep.img(_rel(figs[key], out), f"{name}: {cap}")
         rep.img("fig04_workspace.png", "Fig. 4: workspace of each section's tip")
     _cable_section(rep, summary)
+    if "pcc_accuracy" in summary:
+        _pcc_accuracy_section(rep, summary["pcc_accuracy"])
     # --- timing -----------------------------------------------------------------------------
     t = summary["timings_s"]
     rep.h(1, "Run time")
     rep.p(f"model build and references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, "
           f"figures {t['plot_s']:.2f} s, total {t['total_s']:.2f} s.")
     return rep
+
+
+# --- how good is PCC for this robot (issue 13) ----------------------------------------------
+
+
+def pcc_accuracy(out: Path | None = None, arcs: tuple[int, ...] = (1, 2, 5, 10)) -> dict:
+    """The PCC statics against the Cosserat rod for the paper's robot with a consistent
+    backbone (``paper_consistent(2)``: the literal preset cannot hold its own weight),
+    hanging as a horizontal cantilever under its own weight with slack cables
+    (:func:`hrcr.cosserat.compare_pcc`). Writes ``fig_pcc_validation.png`` into ``out``
+    when given. A few seconds."""
+    from .cosserat import compare_pcc
+    from .params import paper_consistent
+
+    t0 = time.perf_counter()
+    cmp = compare_pcc(paper_consistent(2), 0.0, arcs=arcs)
+    kappa = np.hypot(cmp.cosserat.curvature[:, 0], cmp.cosserat.curvature[:, 1])
+    d = {"preset": "paper_consistent(2)", "tensions_N": 0.0,
+         "base_curvature_rad_m": float(kappa[0]), **cmp.to_dict()}
+    if out is not None:
+        from .viz.figures import pcc_validation_figure, save
+
+        k = 5 if 5 in arcs else arcs[-1]
+        save(pcc_validation_figure(cmp, (1, k)), Path(out) / "fig_pcc_validation.png")
+        d["figure"] = "fig_pcc_validation.png"
+    d["time_s"] = time.perf_counter() - t0
+    return d
+
+
+def _pcc_accuracy_section(rep: Report, d: dict) -> None:
+    rep.h(1, "How good is PCC for this robot")
+    rows = d["rows"]
+    L = d["length_m"]
+    rep.p(
+        f"Robot: the {d['preset']} preset (Table 3 with A_P consistent with I_P; the "
+        "literal paper() backbone weighs 7 kg per section and cannot hold itself up), a "
+        f"horizontal cantilever of length {L:g} m under its own weight, cables slack. The "
+        "reference is a Cosserat (Kirchhoff) rod with the same stiffness, weights and disks "
+        "(hrcr.cosserat; `hrcr validate` for other loads). With cables alone and no gravity "
+        "PCC is exact; under gravity the curvature falls from "
+        f"{d.get('base_curvature_rad_m', float('nan')):.3g} rad/m at the base to 0 at the tip, "
+        "which one constant-curvature arc per section cannot follow."
+    )
+    rep.table(["arcs per section", "PCC tip error mm", "% of length"],
+              [[str(r["arcs_per_section"]), f"{r['error_mm']:.2f}",
+                f"{r['error_percent_of_length']:.2f}"] for r in rows])
+    rep.p("The paper's model (1 arc per section) is the first row; one arc per disk interval "
+          "(5 per section) is `paper_consistent(arcs_per_section=5)`.")
+    if "figure" in d:
+        rep.img(d["figure"], "PCC backbones (1 and 5 arcs per section) and the Cosserat rod")
