@@ -126,3 +126,101 @@ def test_plotly_layers_match_the_geometry():
     assert [t["name"] for t in traces][-4:] == ["backbone", "disks and cables",
                                                "travelled tip path", "tip / desired tip"]
     assert traces[-4]["x"][9] is None  # the gap between the sections
+
+
+@pytest.mark.parametrize("n_sections", [1, 2, 3])
+def test_drawn_cables_are_the_through_routed_cables(rng, n_sections):
+    """Each drawn cable of section i runs from the base to section i's tip through the
+    holes: at α_k from the backbone in every section k it spans, and its polyline length
+    is the cable length of ``robot.cable_lengths`` (through routing)."""
+    robot = ContinuumRobot.paper(n_sections)
+    q = rng.uniform(-2.0, 2.0, (3, 2 * n_sections))
+    q[:, 0::2] = np.abs(q[:, 0::2])
+    n = 400
+    g = S.robot_geometry(robot, q, n=n, ring_points=8)
+    lengths = robot.cable_lengths(q)  # (F, C), through routing
+    c = 0
+    for i, sec in enumerate(robot.params.sections):
+        P = (i + 1) * n + 1
+        for j in range(sec.n_cables):
+            pts = g.cables[i][:, j * (P + 1): j * (P + 1) + P]
+            d = np.linalg.norm(pts - g.backbone[:, :P], axis=-1)
+            alpha = np.repeat([s.cable_distance for s in robot.params.sections[: i + 1]], n)
+            np.testing.assert_allclose(d[:, 1:], np.broadcast_to(alpha, d[:, 1:].shape),
+                                       rtol=1e-12)
+            seg = np.linalg.norm(np.diff(pts, axis=1), axis=-1).sum(-1)
+            np.testing.assert_allclose(seg, lengths[:, c], rtol=1e-5)
+            c += 1
+    assert c == lengths.shape[1]
+
+
+def test_tension_layer_colours_each_cable_by_its_tension():
+    robot = ContinuumRobot.paper(2)
+    q = np.deg2rad([[40, 0, 60, 45], [10, 20, 30, 40]])
+    g = S.robot_geometry(robot, q, n=6, ring_points=8)
+    f = np.array([[1.0, 2, 3, 4, 5, 6], [7.0, 8, 9, 10, 11, 12]])
+    L = S.plotly_layers(g, robot.tip(q), f)
+    assert L.cables.shape[:2] == L.cables_c.shape
+    assert L.tension_range == (1.0, 12.0)
+    # the joined cables: section 1 (3 cables of 7 points), a gap, section 2 (3 of 13)
+    assert L.cables_c.shape == (2, (3 * 8 - 1) + 1 + (3 * 14 - 1))
+    np.testing.assert_array_equal(L.cables_c[:, 0], f[:, 0])
+    np.testing.assert_array_equal(L.cables_c[:, 8], f[:, 1])
+    np.testing.assert_array_equal(L.cables_c[:, 24], f[:, 3])
+    np.testing.assert_array_equal(L.cables_c[:, -1], f[:, 5])
+    # rings only in the thin layer; the cable trace follows the four moving ones
+    assert L.thin.shape[1] < S.plotly_layers(g).thin.shape[1]
+    tr = S.moving_traces(L, 1)
+    assert len(tr) == S.CABLES + 1 and tr[S.CABLES]["name"] == "cables (tension)"
+    line = tr[S.CABLES]["line"]
+    assert (line["cmin"], line["cmax"]) == (1.0, 12.0)
+    assert min(line["color"]) >= 1.0 and max(line["color"]) <= 12.0
+    with pytest.raises(ValueError, match="cables"):
+        S.cable_tension_values(g, f[:, :5])
+    assert S.tension_range(np.full((3, 2), 5.0)) == (4.5, 5.5)
+
+
+def test_animation_draws_cables_coloured_by_tension(tmp_path):
+    from dataclasses import replace
+
+    from PIL import Image
+
+    from hrcr.actuation import Actuation
+    from hrcr.viz.animation import AnimationFigure
+
+    sc = load_scenario("step").with_duration(0.5)
+    sc = replace(sc, actuation=Actuation("tension", f_min=1.0))
+    res = run_scenario(sc, ["pid"])["pid"]
+    robot = ContinuumRobot.paper(2)
+    assert res.tensions is not None
+    times = np.array([0.1, 0.5])
+    anim = AnimationFigure(robot, res, times, size=(6, 3.2), dpi=30, cables=True)
+    assert len(anim._cables) == robot.n_cables
+    anim.update(0)
+    c0 = [line.get_color() for line, _, _ in anim._cables]
+    anim.update(1)
+    c1 = [line.get_color() for line, _, _ in anim._cables]
+    assert c0 != c1  # the colours follow the tensions
+    line, pts, _f = anim._cables[0]
+    np.testing.assert_allclose(np.asarray(line.get_data_3d()).T, pts[1])
+    assert not anim._lines[2].get_visible()  # the plain cable lines are hidden
+    out = render_animation(robot, res, tmp_path / "t.gif", fps=4, dpi=30, size=(6, 3.2),
+                           progress=False, cables=True)
+    with Image.open(out) as im:
+        assert im.n_frames == 2
+    # a torque-mode run: the cables in their sections' colours
+    torque = run_scenario(load_scenario("step").with_duration(0.2), ["pid"])["pid"]
+    anim = AnimationFigure(robot, torque, times[:1], size=(6, 3.2), dpi=30, cables=True)
+    anim.update(0)
+    assert anim._cables[0][0].get_color() == S.section_color(0)
+
+
+def test_cli_animate_with_cables(step_run, tmp_path):
+    from hrcr.cli import main
+
+    _, res = step_run
+    npz = res.save(tmp_path / "r.npz")
+    out = tmp_path / "c.gif"
+    assert main(["animate", "--result", str(npz), "--out", str(out), "--fps", "2", "--dpi",
+                 "30", "--quiet", "--cables"]) == 0
+    assert out.exists()

@@ -233,3 +233,88 @@ def test_server_keeps_serving_after_bad_input():
     body["inputs"][3]["value"] = 0.5
     r = client.post("/_dash-update-component", json=body)
     assert r.status_code == 200 and "tip position" in r.get_data(as_text=True)
+
+
+# --- actuation (cable tensions) --------------------------------------------------------------
+
+
+def test_actuation_fields_parse_with_named_errors():
+    import math
+
+    from hrcr.actuation import Actuation
+    from hrcr.app.inputs import InputError, actuation_for
+
+    assert actuation_for("torque", "junk", "junk") is None  # bounds unused in torque mode
+    assert actuation_for("tension", 2.0, 50.0) == Actuation("tension", f_min=2.0, f_max=50.0)
+    assert actuation_for("tension", 0, None).f_max == math.inf
+    assert actuation_for("tension", 1.0, "").f_max == math.inf
+    for args, words in [(("air", 1.0, None), ("actuation", "allowed are torque, tension")),
+                        (("tension", -1.0, None), ("f_min", "-1", "invalid")),
+                        (("tension", None, None), ("f_min", "enter a number")),
+                        (("tension", 5.0, 2.0), ("f_max", "f_min = 5")),
+                        (("tension", 1.0, 0.0), ("f_max", "invalid")),
+                        (("tension", 1.0, float("inf")), ("f_max", "finite"))]:
+        with pytest.raises(InputError) as e:
+            actuation_for(*args)
+        for w in words:
+            assert w in str(e.value), str(e.value)
+
+
+def test_invalid_actuation_is_a_message():
+    assert_message_only(A.on_run(1, "step", "pid", *ROBOT, *gains("pid"), "tension", -2.0, None),
+                        "f_min", "invalid")
+
+
+@pytest.fixture(scope="module")
+def tension_run():
+    out = A.on_run(1, "step", "pid", *ROBOT, *gains("pid"), "tension", 1.0, None)
+    return out, A.get_run(out[5])
+
+
+def test_tension_run_colours_the_cables_and_plots_the_tensions(tension_run):
+    from hrcr.viz import scene as S
+
+    (fig, _resp, payload, _m, msg, run_id, _fmax, _marks), r = tension_run
+    assert "tension actuation" in text_of(msg)
+    res = r.result
+    C = r.robot.n_cables
+    assert res.tensions.shape == (len(res.t), C) and np.all(res.tensions >= 1.0 - 1e-9)
+    F, col = payload["n_frames"], payload["colors"]
+    cab = fig["data"][col["trace"]]
+    assert cab["name"] == "cables (tension)" and col["trace"] in payload["traces"]
+    assert len(cab["x"]) == col["size"] == len(cab["line"]["color"])
+    # the colour scale spans the run's tensions; every value is within it
+    lo, hi = cab["line"]["cmin"], cab["line"]["cmax"]
+    assert (lo, hi) == pytest.approx(S.tension_range(res.tensions))
+    blob = np.frombuffer(r.frames, dtype="<f4")
+    assert blob.size == col["offset"] + F * col["size"]
+    vals = blob[col["offset"]:].reshape(F, col["size"]).astype(float)
+    assert vals.min() >= lo * (1 - 1e-6) and vals.max() <= hi * (1 + 1e-6)
+    # the cable points carry the tension of their cable at the frame's time
+    times = np.asarray(payload["times"])
+    f = S.interpolate_result(res, times, "tensions")
+    first = [0]  # the first point of each cable in the joined trace
+    n = 12  # ANIM_N
+    for i, s in enumerate(r.robot.params.sections):
+        P = (i + 1) * n + 1
+        start = first[-1]
+        first += [start + (j + 1) * (P + 1) for j in range(s.n_cables)]
+    for c in range(C):
+        np.testing.assert_allclose(vals[:, first[c]], f[:, c], rtol=1e-5)
+    # the tension plot: one line per cable, shown for this run
+    tf, style = A.on_tensions(run_id)
+    assert style == {"display": "block"}
+    lines = [d for d in tf["data"] if d["name"].startswith("cable ")]
+    assert len(lines) == C and lines[0]["name"] == "cable 1.1" and lines[-1]["name"] == "cable 2.3"
+    assert max(max(d["y"]) for d in lines) == pytest.approx(res.tensions.max(), rel=1e-4)
+    json.dumps(tf)
+    json.dumps(payload)
+
+
+def test_torque_run_hides_the_tension_plot():
+    *_, run_id, _, _ = run("step", "pid")
+    assert A.get_run(run_id).result.tensions is None
+    assert A.on_tensions(run_id)[1] == {"display": "none"}
+    assert A.on_tensions("nope")[1] == {"display": "none"}
+    assert A.on_actuation("tension") == {"display": "block"}
+    assert A.on_actuation("torque") == {"display": "none"}

@@ -205,7 +205,7 @@ def _cmd_animate(args) -> int:
         name = f"{sc.name}_{args.controller}"
     out = Path(args.out or f"hrcr-out/{name}.mp4")
     render_animation(robot, res, out, fps=args.fps, speed=args.speed, dpi=args.dpi,
-                     progress=not args.quiet)
+                     progress=not args.quiet, cables=args.cables)
     print(f"wrote {out}")
     return 0
 
@@ -363,6 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="playback speed factor (default 1: real time)")
     p.add_argument("--dpi", type=int, default=100, help="resolution (default 100: 1200x640)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--cables", action="store_true", help="draw every cable (by tension)")
     p.set_defaults(func=_cmd_animate)
 
     _add_statics_parser(sub)

@@ -10,29 +10,40 @@ import time
 
 import numpy as np
 
-from .figures import figures_zip, kinematics_view, metrics_table, response_figure
+from .figures import (
+    figures_zip,
+    kinematics_view,
+    metrics_table,
+    response_figure,
+    tension_figure,
+)
 from .frames import animation_payload
 from .inputs import (
+    ACTUATION_DEFAULTS,
+    ACTUATION_IDS,
     CONTROLLERS,
     GAIN_IDS,
     GAINS,
     ROBOT_IDS,
     InputError,
+    actuation_for,
     number,
     robot_params,
 )
 from .layout import html_table, kinematics_sliders, message
-from .state import get_run, simulate_run
+from .state import find_run, get_run, simulate_run
 
 __all__ = [
     "RUN_OUTPUTS",
     "kinematics_sliders",
+    "on_actuation",
     "on_controller",
     "on_download_csv",
     "on_download_figures",
     "on_kinematics",
     "on_mode",
     "on_run",
+    "on_tensions",
 ]
 
 log = logging.getLogger("hrcr.app")
@@ -61,21 +72,25 @@ RUN_OUTPUTS = 8
 
 
 def on_run(n_clicks, scenario, controller, *values):
-    """Run callback. ``values``: the robot fields (:data:`ROBOT_IDS`), then the gain
-    fields (:data:`GAIN_IDS`). Returns (3D figure, response figure, animation payload,
+    """Run callback. ``values``: the robot fields (:data:`ROBOT_IDS`), the gain fields
+    (:data:`GAIN_IDS`), then the actuation fields (:data:`ACTUATION_IDS`; default torque
+    mode when left out). Returns (3D figure, response figure, animation payload,
     metrics, message, run id, frame slider max, frame slider marks)."""
     nu = _no_update()
     if not n_clicks:
         return (nu,) * RUN_OUTPUTS
-    robot_vals = values[: len(ROBOT_IDS)]
-    gain_vals = values[len(ROBOT_IDS):]
+    nr, ng = len(ROBOT_IDS), len(GAIN_IDS)
+    robot_vals = values[:nr]
+    gain_vals = values[nr:nr + ng]
+    act_vals = values[nr + ng:] or [ACTUATION_DEFAULTS[k] for k in ACTUATION_IDS]
     try:
         params = robot_params(*robot_vals)
         prefix = f"gain-{controller}-"
         gains = {gid[len(prefix):]: v for gid, v in zip(GAIN_IDS, gain_vals, strict=True)
                  if gid.startswith(prefix)}
+        actuation = actuation_for(*act_vals)
         t0 = time.perf_counter()
-        run_ = simulate_run(scenario, controller, gains, params)
+        run_ = simulate_run(scenario, controller, gains, params, actuation)
         fig3d, payload = animation_payload(run_)
         resp = response_figure(run_)
         header, rows, caption = metrics_table(run_)
@@ -87,7 +102,8 @@ def on_run(n_clicks, scenario, controller, *values):
     F = payload["n_frames"]
     step = max(1, int(round(F / 6)))
     marks = {k: f"{payload['times'][k]:.3g} s" for k in range(0, F, step)}
-    msg = message(f"{run_.scenario.name} with {dict(CONTROLLERS)[controller]}: "
+    mode = "" if actuation is None else ", tension actuation"
+    msg = message(f"{run_.scenario.name} with {dict(CONTROLLERS)[controller]}{mode}: "
                    f"{run_.result.t[-1]:g} s simulated in {run_.simulate_s:.2f} s "
                    f"(page data ready in {t_all:.2f} s).", "ok")
     return (fig3d, resp, payload, html_table(header, rows, "metrics-table", caption), msg,
@@ -154,3 +170,21 @@ def on_mode(mode):
     show, hide = {"display": "block"}, {"display": "none"}
     return (show, hide) if mode == "sim" else (hide, show)
 
+
+
+def on_actuation(mode):
+    """Show the tension bounds in tension mode only."""
+    return {"display": "block" if mode == "tension" else "none"}
+
+
+def on_tensions(run_id):
+    """The tension plot of the run ``run_id`` and the style of its box: shown for a run
+    with cable tensions, hidden otherwise."""
+    r = find_run(run_id)
+    if r is None or getattr(r.result, "tensions", None) is None:
+        return _no_update(), {"display": "none"}
+    try:
+        return tension_figure(r), {"display": "block"}
+    except Exception:  # the plot is an extra: the rest of the page stands
+        log.exception("tension plot failed")
+        return _no_update(), {"display": "none"}

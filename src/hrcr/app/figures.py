@@ -23,6 +23,7 @@ __all__ = [
     "response_figure",
     "response_placeholder",
     "scene_placeholder",
+    "tension_figure",
 ]
 
 
@@ -162,7 +163,8 @@ def figures_zip(run_: Run) -> bytes:
             fig.savefig(fb, format="png", dpi=110, bbox_inches="tight")
             F._plt().close(fig)
             z.writestr(fname, fb.getvalue())
-        z.writestr("robot_final.png", snapshot_png(run_.robot, res))
+        z.writestr("robot_final.png", snapshot_png(
+            run_.robot, res, cables=getattr(res, "tensions", None) is not None))
     return buf.getvalue()
 
 
@@ -179,3 +181,40 @@ def kinematics_view(params: RobotParams, q: np.ndarray) -> tuple[dict, np.ndarra
     return fig, robot.section_cable_lengths(q), geom.tips[0, -1]
 
 
+
+def tension_figure(run_: Run) -> dict:
+    """Tension of every cable over time (N), one line per cable in its section's colour
+    (holes told apart by the dash), with the bounds f_min, f_max as grey lines; an empty
+    figure with a note when the run has no tensions (torque mode)."""
+    res = run_.result
+    f = getattr(res, "tensions", None)
+    layout = {"height": 260, "margin": {"l": 60, "r": 10, "t": 10, "b": 40},
+              "xaxis": {"title": {"text": "t [s]"}},
+              "yaxis": {"title": {"text": "cable tension [N]"}},
+              "legend": {"orientation": "h", "y": 1.02, "yanchor": "bottom", "x": 0},
+              "meta": {"run": run_.id}}
+    if f is None or not len(f):
+        layout["annotations"] = [{"text": "torque mode: no cable tensions", "showarrow": False,
+                                  "xref": "paper", "yref": "paper", "x": 0.5, "y": 0.5}]
+        return {"data": [], "layout": layout}
+    sl = downsample(len(res.t))
+    t = np.round(res.t[sl], 4).tolist()
+    cab = run_.robot.cable_arrays((res.meta or {}).get("actuation", {}).get("routing", "through"))
+    dashes = ("solid", "dash", "dot", "dashdot", "longdash", "longdashdot")
+    data, hole = [], 0
+    for c in range(f.shape[1]):
+        i = int(cab.sec[c])
+        hole = 0 if c == 0 or int(cab.sec[c - 1]) != i else hole + 1
+        data.append({"type": "scatter", "mode": "lines", "x": t,
+                     "name": f"cable {i + 1}.{hole + 1}", "y": np.round(f[sl, c], 4).tolist(),
+                     "line": {"color": S.section_color(i), "dash": dashes[hole % len(dashes)],
+                              "width": 1.5}})
+    act = (res.meta or {}).get("actuation", {})
+    for name in ("f_min_N", "f_max_N"):
+        v = act.get(name)
+        if v is not None and np.isfinite(v) and len(t):
+            data.append({"type": "scatter", "mode": "lines", "x": [t[0], t[-1]], "y": [v, v],
+                         "name": name.removesuffix("_N"), "showlegend": False,
+                         "hoverinfo": "name+y", "line": {"color": "#999999", "width": 1,
+                                                          "dash": "dot"}})
+    return {"data": data, "layout": layout}

@@ -34,8 +34,9 @@ def animation_payload(run_, fps: float = APP_FPS) -> tuple[dict, dict]:
     figure indices of the moving traces with fixed point counts, and the URL of the
     geometry, which is stored in ``run_.frames`` as little-endian float32: the points of
     each moving trace for every frame (trace → coordinate → frame → point; ``n_data``
-    values), then the tip of every frame (coordinate → frame) for the travelled path.
-    The page fetches it once, as binary.
+    values), then the tip of every frame (coordinate → frame) for the travelled path,
+    then, for a run with cable tensions, the colour value (tension, N) of every cable
+    point (frame → point; ``payload["colors"]``). The page fetches it once, as binary.
     """
     robot, res = run_.robot, run_.result
     T = float(res.t[-1])
@@ -45,17 +46,27 @@ def animation_payload(run_, fps: float = APP_FPS) -> tuple[dict, dict]:
                             ring_points=RING_POINTS)
     desired_full = S.desired_tip_path(robot, res)
     targets = robot.tip(S.interpolate_result(res, times, "q_ref"))
-    layers = S.plotly_layers(geom, targets)
+    f = getattr(res, "tensions", None)
+    tensions = None
+    if f is not None and len(f):
+        tensions = S.interpolate_result(res, times, "tensions")
+        layers = S.plotly_layers(geom, targets, tensions, S.tension_range(f))
+    else:
+        layers = S.plotly_layers(geom, targets)
     static = S.static_traces(robot, base_radius=geom.base_radius,
                              desired=desired_full[downsample(len(desired_full), 800)])
     base = len(static)
-    fixed = [("robot", layers.robot), ("thin", layers.thin), ("markers", layers.markers)]
+    fixed = [(base + S.MOVING.index("robot"), layers.robot),
+             (base + S.MOVING.index("thin"), layers.thin),
+             (base + S.MOVING.index("markers"), layers.markers)]
+    if tensions is not None:
+        fixed.append((base + S.CABLES, layers.cables))
     blocks, sizes, offsets, idx, off = [], [], [], [], 0
-    for name, arr in fixed:
+    for trace, arr in fixed:
         blocks.append(np.transpose(arr, (2, 0, 1)).reshape(-1))
         sizes.append(arr.shape[1])
         offsets.append(off)
-        idx.append(base + S.MOVING.index(name))
+        idx.append(trace)
         off += arr.size
     centre, half = S.scene_bounds(geom.backbone, desired_full, geom.rings[0], res.tips)
     layout = S.scene_layout(robot, centre, half)
@@ -73,6 +84,12 @@ def animation_payload(run_, fps: float = APP_FPS) -> tuple[dict, dict]:
         "travelled": base + S.MOVING.index("travelled"),
         "n_data": int(off),
         "url": FRAMES_URL + run_.id,
+        "colors": None,
     }
-    run_.frames = np.concatenate(blocks + [layers.travelled.T.reshape(-1)]).astype("<f4").tobytes()
+    blocks.append(layers.travelled.T.reshape(-1))
+    if tensions is not None:  # the cables' colour values, frame → point, after the tips
+        payload["colors"] = {"trace": base + S.CABLES, "size": int(layers.cables_c.shape[1]),
+                             "offset": int(off + 3 * F)}
+        blocks.append(layers.cables_c.reshape(-1))
+    run_.frames = np.concatenate(blocks).astype("<f4").tobytes()
     return figure, payload

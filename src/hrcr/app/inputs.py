@@ -52,7 +52,7 @@ ROBOT_DEFAULTS = {"robot-n": 2, "robot-preset": "paper", "robot-length": 0.5,
 #: the actuation fields: mode (torque / tension), f_min [N], f_max [N] (empty: no bound)
 ACTUATION_IDS = ["act-mode", "act-fmin", "act-fmax"]
 ACTUATION_MODES = ("torque", "tension")
-ACTUATION_DEFAULTS = {"act-mode": "torque", "act-fmin": 1.0, "act-fmax": 60.0}
+ACTUATION_DEFAULTS = {"act-mode": "torque", "act-fmin": 1.0, "act-fmax": None}
 
 
 class InputError(ValueError):

@@ -12,6 +12,7 @@ from pathlib import Path
 from ..viz import scene as S
 from .figures import response_placeholder, scene_placeholder
 from .inputs import (
+    ACTUATION_DEFAULTS,
     CONTROLLERS,
     GAINS,
     ROBOT_DEFAULTS,
@@ -91,6 +92,18 @@ def layout():
             id="controller", value=ctrl, clearable=False, style={"width": "170px"},
             options=[{"label": lab, "value": v} for v, lab in CONTROLLERS])),
         *gain_groups,
+        html.Div([
+            _field("actuation", dcc.RadioItems(
+                id="act-mode", value=ACTUATION_DEFAULTS["act-mode"], inline=True,
+                options=[{"label": " torque ", "value": "torque"},
+                         {"label": " tension ", "value": "tension"}])),
+            html.Div([
+                _field("f_min [N]", _num("act-fmin", ACTUATION_DEFAULTS["act-fmin"], step="any")),
+                _field("f_max [N] (empty: none)", _num("act-fmax", ACTUATION_DEFAULTS["act-fmax"],
+                                                       step="any")),
+            ], id="act-fields", style={"display": "none"}),
+        ], id="act-card", style={"borderTop": "1px solid #eee", "marginTop": "6px",
+                                 "paddingTop": "4px"}),
         html.Div([html.Button("Run", id="run-btn", n_clicks=0,
                               style={"fontWeight": "bold", "marginTop": "8px"})]),
     ], className="card", id="sim-card")
@@ -138,6 +151,10 @@ def layout():
                 "borderLeft": "1px solid #888", "pointerEvents": "none", "top": "0px",
                 "left": "0px", "height": "0px"}),
         ], style={"position": "relative"}),
+        html.Div([
+            html.H3("Cable tensions", style={"margin": "4px 0", "fontSize": "15px"}),
+            dcc.Graph(id="tension-graph", config={"displaylogo": False}),
+        ], id="tension-box", className="card", style={"display": "none"}),
     ], id="sim-view")
     kin_view = html.Div([
         html.Div([

@@ -39,12 +39,14 @@ import threading
 from .callbacks import (
     RUN_OUTPUTS,
     _error_text,
+    on_actuation,
     on_controller,
     on_download_csv,
     on_download_figures,
     on_kinematics,
     on_mode,
     on_run,
+    on_tensions,
 )
 from .figures import (
     figures_zip,
@@ -53,9 +55,11 @@ from .figures import (
     response_figure,
     response_placeholder,
     scene_placeholder,
+    tension_figure,
 )
 from .frames import ANIM_N, APP_FPS, FRAMES_URL, KIN_N, RING_POINTS, animation_payload
 from .inputs import (
+    ACTUATION_IDS,
     CONTROLLERS,
     GAIN_IDS,
     GAINS,
@@ -63,6 +67,7 @@ from .inputs import (
     ROBOT_DEFAULTS,
     ROBOT_IDS,
     InputError,
+    actuation_for,
     controller_gains,
     default_q,
     default_scenario,
@@ -74,6 +79,7 @@ from .layout import ASSETS, INDEX, kinematics_sliders, layout, message
 from .state import Run, find_run, get_run, robot_for, simulate_run, warm_up
 
 __all__ = [
+    "ACTUATION_IDS",
     "ANIM_N",
     "APP_FPS",
     "CONTROLLERS",
@@ -88,6 +94,7 @@ __all__ = [
     "RUN_OUTPUTS",
     "InputError",
     "Run",
+    "actuation_for",
     "animation_payload",
     "controller_gains",
     "create_app",
@@ -98,12 +105,14 @@ __all__ = [
     "kinematics_sliders",
     "kinematics_view",
     "metrics_table",
+    "on_actuation",
     "on_controller",
     "on_download_csv",
     "on_download_figures",
     "on_kinematics",
     "on_mode",
     "on_run",
+    "on_tensions",
     "response_figure",
     "response_placeholder",
     "robot_for",
@@ -114,6 +123,7 @@ __all__ = [
     "scene_placeholder",
     "serve_in_thread",
     "simulate_run",
+    "tension_figure",
     "warm_up",
 ]
 
@@ -153,8 +163,12 @@ def create_app(*, warm: bool = True):
         Output("frame-slider", "max"), Output("frame-slider", "marks"),
         Input("run-btn", "n_clicks"), State("scenario", "value"), State("controller", "value"),
         *robot_states, *[State(g, "value") for g in GAIN_IDS],
+        *[State(a, "value") for a in ACTUATION_IDS],
         prevent_initial_call=True,
     )(on_run)
+    app.callback(Output("tension-graph", "figure"), Output("tension-box", "style"),
+                 Input("run-id", "data"), prevent_initial_call=True)(on_tensions)
+    app.callback(Output("act-fields", "style"), Input("act-mode", "value"))(on_actuation)
     app.callback([Output(f"gains-{c}", "style") for c in GAINS],
                  Input("controller", "value"))(on_controller)
     app.callback(Output("sim-view", "style"), Output("kin-view", "style"),

@@ -1,7 +1,8 @@
 """3D animation of a run, exported as MP4 or GIF (matplotlib, frame by frame).
 
 Each frame shows the whole robot — each section's backbone as a thick line in its own
-colour, the disks as rings, the cables, the base frame, the desired tip path and the
+colour, the disks as rings, the cables (with ``cables=True`` each cable on its own,
+coloured by its tension when the run has tensions), the base frame, the desired tip path and the
 path travelled so far — beside time plots of the coordinates (θ_i, φ_i with their
 references, dashed) and of the tip error, with a cursor at the frame's time.
 
@@ -58,10 +59,14 @@ class AnimationFigure:
     dpi : int
     n : int — backbone points per section
     title : str, optional
+    cables : bool — draw each cable as its own line (routed through the holes from the
+        base to its section's tip; only over its own section for ``paper`` routing),
+        coloured by tension with a colour bar when the result has tensions, else in its
+        section's colour. Without it the cables are thin light lines.
     """
 
     def __init__(self, robot, result, times: np.ndarray, *, size=(12.0, 6.4), dpi: int = 100,
-                 n: int = 16, title: str | None = None) -> None:
+                 n: int = 16, title: str | None = None, cables: bool = False) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
@@ -118,8 +123,10 @@ class AnimationFigure:
             bb, = ax3.plot([], [], [], color=c, lw=5, solid_capstyle="round",
                            label=f"section {i + 1}")
             rg, = ax3.plot([], [], [], color=c, lw=1.3)
-            cb, = ax3.plot([], [], [], color=S._lighter(c), lw=0.8)
+            cb, = ax3.plot([], [], [], color=S._lighter(c), lw=0.8, visible=not cables)
             self._lines += [bb, rg, cb]
+        self.cables = bool(cables)
+        self._cables = self._cable_lines(ax3, fig, n) if cables else []
         self._trav, = ax3.plot([], [], [], color=S.TRAVELLED_COLOR, lw=1.2, label="travelled")
         self._tip, = ax3.plot([], [], [], "o", color="k", ms=3)
         self._target, = ax3.plot([], [], [], "x", color=S.DESIRED_COLOR, ms=6)
@@ -161,6 +168,35 @@ class AnimationFigure:
         self._title = fig.suptitle(head, fontsize=10)
         self._head = head
 
+    def _cable_lines(self, ax3, fig, n: int) -> list:
+        """One line per cable, (line, points (F, P, 3), tension (F,) or None)."""
+        from matplotlib import colormaps
+        from matplotlib.cm import ScalarMappable
+        from matplotlib.colors import Normalize
+
+        res, g = self.result, self.geom
+        meta = res.meta or {}
+        paper_routing = (meta.get("actuation") or {}).get("routing") == "paper"
+        f = getattr(res, "tensions", None)
+        f = None if f is None or not len(f) else S.interpolate_result(res, self.times, "tensions")
+        self._cmap = colormaps["viridis"]
+        self._norm = None
+        if f is not None:
+            self._norm = Normalize(*S.tension_range(res.tensions))
+            sm = ScalarMappable(norm=self._norm, cmap=self._cmap)
+            fig.colorbar(sm, ax=ax3, shrink=0.5, pad=0.02, label="cable tension [N]")
+        out, c = [], 0
+        for i, sec in enumerate(self.robot.params.sections):
+            P = g.section_points[i].stop
+            for j in range(sec.n_cables):
+                pts = g.cables[i][:, j * (P + 1): j * (P + 1) + P]
+                if paper_routing:
+                    pts = pts[:, i * n:]
+                line, = ax3.plot([], [], [], lw=1.6, color=S.section_color(i))
+                out.append((line, pts, None if f is None else f[:, c]))
+                c += 1
+        return out
+
     @property
     def n_frames(self) -> int:
         return len(self.times)
@@ -169,8 +205,14 @@ class AnimationFigure:
         """Move every artist to frame k."""
         g = self.geom
         arrays = S.frame_arrays(g, k)
-        for line, pts in zip(self._lines, arrays, strict=True):
-            line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        for m, (line, pts) in enumerate(zip(self._lines, arrays, strict=True)):
+            if not (self.cables and m % 3 == 2):  # each section: backbone, rings, cables
+                line.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+        for line, pts, f in self._cables:
+            p = pts[k]
+            line.set_data_3d(p[:, 0], p[:, 1], p[:, 2])
+            if f is not None:
+                line.set_color(self._cmap(self._norm(f[k])))
         tr = self._tip_full[: max(1, self._cut[k])]
         self._trav.set_data_3d(tr[:, 0], tr[:, 1], tr[:, 2])
         tip = g.tips[k, -1]
@@ -221,6 +263,7 @@ def render_animation(
     progress: bool = True,
     title: str | None = None,
     on_frame: Callable[[int, int], None] | None = None,
+    cables: bool = False,
 ) -> Path:
     """Write the animation of ``result`` to ``out`` (``.mp4`` or ``.gif``).
 
@@ -236,6 +279,8 @@ def render_animation(
     progress : bool — show a progress bar (tqdm, stderr)
     title : str, optional — figure title
     on_frame : callable(k, total), optional — called after each frame
+    cables : bool — draw every cable, coloured by tension when the result has tensions
+        (see :class:`AnimationFigure`)
 
     Returns
     -------
@@ -249,7 +294,8 @@ def render_animation(
     T = float(result.t[-1] - result.t[0])
     total = n_frames_for(T, fps, speed)
     times = float(result.t[0]) + S.frame_times(T, total)
-    anim = AnimationFigure(robot, result, times, size=size, dpi=dpi, n=n, title=title)
+    anim = AnimationFigure(robot, result, times, size=size, dpi=dpi, n=n, title=title,
+                           cables=cables)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.stem}.{os.getpid()}.part{suffix}")
     bar = _bar(total, progress)
@@ -348,12 +394,12 @@ def robot_for_result(result, tol: float = 1e-6):
 
 
 def snapshot_png(robot, result, t: float | None = None, *, dpi: int = 110,
-                 size: tuple[float, float] = (12.0, 6.4)) -> bytes:
+                 size: tuple[float, float] = (12.0, 6.4), cables: bool = False) -> bytes:
     """PNG bytes of the animation frame at time ``t`` (default: the end of the run)."""
     import io
 
     t = float(result.t[-1]) if t is None else float(t)
-    anim = AnimationFigure(robot, result, np.array([t]), size=size, dpi=dpi)
+    anim = AnimationFigure(robot, result, np.array([t]), size=size, dpi=dpi, cables=cables)
     anim.update(0)
     buf = io.BytesIO()
     anim.fig.savefig(buf, format="png", dpi=dpi)

@@ -27,8 +27,11 @@ from .. import kinematics as kin
 __all__ = [
     "MOVING",
     "SECTION_COLORS",
+    "TENSION_COLORSCALE",
     "PlotlyLayers",
     "RobotGeometry",
+    "cable_tension_values",
+    "cable_trace",
     "colorscale",
     "coordinate_panels",
     "desired_tip_path",
@@ -43,6 +46,7 @@ __all__ = [
     "scene_bounds",
     "scene_layout",
     "section_color",
+    "tension_range",
     "tip_error_mm",
     "up_axis",
 ]
@@ -263,6 +267,11 @@ class PlotlyLayers:
     cables; ``markers`` (F, 2, 3): the tip and the desired tip; ``travelled`` (F, 3): the
     tip of every frame. ``robot_c``, ``thin_c``: per-vertex colour values for
     :func:`colorscale` (section i: i; its cables: N + i).
+
+    With tensions (:func:`plotly_layers`), the cables are a layer of their own:
+    ``cables`` (F, P, 3), coloured per frame by ``cables_c`` (F, P) N, the tension of the
+    cable each vertex belongs to, on the scale ``tension_range`` (N); ``thin`` then holds
+    the rings only.
     """
 
     robot: np.ndarray
@@ -272,27 +281,81 @@ class PlotlyLayers:
     robot_c: np.ndarray
     thin_c: np.ndarray
     n_sections: int
+    cables: np.ndarray | None = None
+    cables_c: np.ndarray | None = None
+    tension_range: tuple[float, float] | None = None
 
 
-def plotly_layers(geom: RobotGeometry, targets: np.ndarray | None = None) -> PlotlyLayers:
-    """Merge the geometry into the few moving traces of the Plotly scene."""
+def plotly_layers(geom: RobotGeometry, targets: np.ndarray | None = None,
+                  tensions: np.ndarray | None = None,
+                  f_range: tuple[float, float] | None = None) -> PlotlyLayers:
+    """Merge the geometry into the few moving traces of the Plotly scene.
+
+    ``tensions`` (F, C) N, optional — the tension of each cable (ordered as
+    ``robot.cable_lengths``: by section, then hole) at each frame: the cables become a
+    layer coloured by tension (:func:`cable_tension_values`) on ``f_range`` (N; default
+    :func:`tension_range` of the tensions).
+    """
     N = geom.n_sections
     bb = [geom.section_backbone(i) for i in range(N)]
     thin = []
     vals = []
     for i in range(N):
-        thin += [geom.rings[i], geom.cables[i]]
-        vals += [i, N + i]
+        thin += [geom.rings[i]] if tensions is not None else [geom.rings[i], geom.cables[i]]
+        vals += [i] if tensions is not None else [i, N + i]
     F = geom.n_frames
     tgt = np.full((F, 1, 3), np.nan) if targets is None else np.asarray(targets)[:, None, :]
+    extra = {}
+    if tensions is not None:
+        f = np.asarray(tensions, dtype=np.float64)
+        extra = {"cables": _join(geom.cables), "cables_c": cable_tension_values(geom, f),
+                 "tension_range": f_range or tension_range(f)}
     return PlotlyLayers(
         robot=_join(bb), thin=_join(thin),
         markers=np.concatenate([geom.tips[:, -1:], tgt], axis=1),
         travelled=geom.tips[:, -1],
         robot_c=_join_values([b.shape[1] for b in bb], list(range(N))),
         thin_c=_join_values([t.shape[1] for t in thin], vals),
-        n_sections=N,
+        n_sections=N, **extra,
     )
+
+
+def cable_tension_values(geom: RobotGeometry, tensions: np.ndarray) -> np.ndarray:
+    """Per-vertex colour values of the joined cables (``_join(geom.cables)``), (F, P) N:
+    each vertex (and the gap after it) carries the tension of its cable at that frame.
+
+    tensions : (F, C) N — cables ordered by section, then hole (as ``geom.cables``)."""
+    f = np.asarray(tensions, dtype=np.float64)
+    F = geom.n_frames
+    if f.ndim != 2 or f.shape[0] != F:
+        raise ValueError(f"tensions has shape {f.shape}: expected ({F}, C)")
+    cols, c = [], 0
+    for i, cab in enumerate(geom.cables):
+        P = geom.section_points[i].stop  # points of each cable of section i (base to tip i)
+        n_c = (cab.shape[1] + 1) // (P + 1)
+        if c + n_c > f.shape[1]:
+            raise ValueError(f"tensions has {f.shape[1]} cables: the geometry has more")
+        if i:
+            cols.append(f[:, c:c + 1])  # the gap between the sections
+        per = np.repeat(f[:, c:c + n_c], P + 1, axis=1)[:, :-1]
+        cols.append(per)
+        c += n_c
+    if c != f.shape[1]:
+        raise ValueError(f"tensions has {f.shape[1]} cables: the geometry has {c}")
+    return np.concatenate(cols, axis=1)
+
+
+def tension_range(tensions: np.ndarray) -> tuple[float, float]:
+    """(lowest, highest) finite tension, N, widened to at least 1 N (the colour scale)."""
+    f = np.asarray(tensions, dtype=np.float64)
+    f = f[np.isfinite(f)]
+    if f.size == 0:
+        return 0.0, 1.0
+    lo, hi = float(f.min()), float(f.max())
+    if hi - lo < 1.0:
+        mid = 0.5 * (lo + hi)
+        lo, hi = max(0.0, mid - 0.5), max(0.0, mid - 0.5) + 1.0
+    return lo, hi
 
 
 def colorscale(n_sections: int) -> tuple[list, float]:
@@ -351,14 +414,16 @@ def static_traces(robot, axis_length: float | None = None, base_radius: float = 
 
 def moving_traces(layers: PlotlyLayers, k: int = 0) -> list[dict]:
     """The moving traces at frame k: robot (backbones), thin (rings, cables), travelled
-    tip path, tip markers — in this order (see :data:`MOVING`)."""
+    tip path, tip markers — in this order (see :data:`MOVING`); with tensions, then the
+    cables coloured by tension (:func:`cable_trace`, at index :data:`CABLES`)."""
     scale, cmax = colorscale(layers.n_sections)
     line = {"colorscale": scale, "cmin": 0, "cmax": cmax}
     return [
         {"type": "scatter3d", "mode": "lines", "name": "backbone", **_xyz(layers.robot[k]),
          "line": {**line, "color": layers.robot_c.tolist(), "width": 12},
          "hoverinfo": "skip", "showlegend": False},
-        {"type": "scatter3d", "mode": "lines", "name": "disks and cables",
+        {"type": "scatter3d", "mode": "lines",
+         "name": "disks and cables" if layers.cables is None else "disks",
          **_xyz(layers.thin[k]), "line": {**line, "color": layers.thin_c.tolist(), "width": 3},
          "hoverinfo": "skip", "showlegend": False},
         {"type": "scatter3d", "mode": "lines", "name": "travelled tip path",
@@ -368,11 +433,30 @@ def moving_traces(layers: PlotlyLayers, k: int = 0) -> list[dict]:
          **_xyz(layers.markers[k]), "hoverinfo": "x+y+z", "showlegend": False,
          "marker": {"size": [4, 5], "color": ["#000000", DESIRED_COLOR],
                     "symbol": ["circle", "x"]}},
-    ]
+    ] + ([] if layers.cables is None else [cable_trace(layers, k)])
 
 
-#: names of the moving traces, in order
+#: the colour scale of cable tensions
+TENSION_COLORSCALE = "Viridis"
+
+
+def cable_trace(layers: PlotlyLayers, k: int = 0) -> dict:
+    """The cables at frame k coloured by tension (a colour bar in N), after
+    :data:`MOVING`'s traces when the layers have tensions."""
+    lo, hi = layers.tension_range
+    return {"type": "scatter3d", "mode": "lines", "name": "cables (tension)",
+            **_xyz(layers.cables[k]),
+            "line": {"color": np.round(layers.cables_c[k], 3).tolist(),
+                     "colorscale": TENSION_COLORSCALE, "cmin": lo, "cmax": hi, "width": 4,
+                     "showscale": True,
+                     "colorbar": {"title": {"text": "tension [N]"}, "len": 0.5, "x": 0.98,
+                                  "thickness": 12}},
+            "hoverinfo": "skip", "showlegend": False}
+
+
+#: names of the moving traces, in order (``cables`` only with tensions)
 MOVING = ("robot", "thin", "travelled", "markers")
+CABLES = len(MOVING)  # index of the cable trace among the moving ones
 
 
 def plotly_traces(robot, geom: RobotGeometry, k: int = 0, desired: np.ndarray | None = None,

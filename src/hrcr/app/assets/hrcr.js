@@ -14,7 +14,7 @@ window.hrcr = (function () {
   }
   function load(p) {
     S.payload = p; S.run = p ? p.run : null; S.frame = -1; S.ready = false;
-    S.drawn = 0; S.firstPlayAt = null; S.loadedAt = null; S.buf = null; S.tips = null;
+    S.drawn = 0; S.firstPlayAt = null; S.loadedAt = null; S.buf = null; S.tips = null; S.colors = null;
     S.playing = !!p; anchor(0);
     if (!p) return;
     fetch(p.url).then(function (r) {
@@ -24,6 +24,8 @@ window.hrcr = (function () {
       if (S.run !== p.run) return;
       S.buf = new Float32Array(b, 0, p.n_data);
       S.tips = new Float32Array(b, 4 * p.n_data, 3 * p.n_frames);
+      S.colors = p.colors ? new Float32Array(b, 4 * p.colors.offset,
+                                             p.colors.size * p.n_frames) : null;
       S.loadedAt = performance.now();
       if (draw(0)) { S.ready = true; anchor(0); }  // else the next tick draws it
     }).catch(function (e) { console.error(e); });
@@ -62,7 +64,16 @@ window.hrcr = (function () {
     xs.push(S.tips.subarray(0, k + 1));
     ys.push(S.tips.subarray(F, F + k + 1));
     zs.push(S.tips.subarray(2 * F, 2 * F + k + 1));
-    window.Plotly.restyle(g, {x: xs, y: ys, z: zs}, p.traces.concat([p.travelled]));
+    const idx = p.traces.concat([p.travelled]);
+    const upd = {x: xs, y: ys, z: zs};
+    if (S.colors) {  // cable colours (tension) of this frame; the other traces keep theirs
+      const P = p.colors.size;
+      upd['line.color'] = idx.map(function (i) {
+        if (i === p.colors.trace) return Array.from(S.colors.subarray(k * P, (k + 1) * P));
+        return g.data[i].line ? g.data[i].line.color : undefined;
+      });
+    }
+    window.Plotly.restyle(g, upd, idx);
     cursor(p.times[k]);
     S.frame = k; S.drawn++;
     if (S.firstPlayAt === null && k > 0 && S.playing) S.firstPlayAt = performance.now();
@@ -116,6 +127,6 @@ window.hrcr = (function () {
   return {control: control, draw: draw, state: function () {
     return {run: S.run, frame: S.frame, playing: S.playing, drawn: S.drawn,
             n_frames: S.payload ? S.payload.n_frames : 0, firstPlayAt: S.firstPlayAt,
-            loadedAt: S.loadedAt};
+            loadedAt: S.loadedAt, tension: !!S.colors};
   }};
 })();
