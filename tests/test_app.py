@@ -205,7 +205,7 @@ def test_app_builds_and_lists_the_scenarios():
     assert A.default_scenario() in builtin_scenarios()
     outputs = " ".join(app.callback_map)
     for prop in ("robot-3d.figure", "kin-graph.figure", "frame-slider.value",
-                 "download-csv.data"):
+                 "download-csv.data", "tension-graph.figure", "act-fields.style"):
         assert prop in outputs
 
 
@@ -302,7 +302,8 @@ def test_tension_run_colours_the_cables_and_plots_the_tensions(tension_run):
     for c in range(C):
         np.testing.assert_allclose(vals[:, first[c]], f[:, c], rtol=1e-5)
     # the tension plot: one line per cable, shown for this run
-    tf, style = A.on_tensions(run_id)
+    tf, style, summary = A.on_tensions(run_id)
+    assert "peak" in summary and f"{res.tensions.max():.4g} N" in summary
     assert style == {"display": "block"}
     lines = [d for d in tf["data"] if d["name"].startswith("cable ")]
     assert len(lines) == C and lines[0]["name"] == "cable 1.1" and lines[-1]["name"] == "cable 2.3"
@@ -314,7 +315,7 @@ def test_tension_run_colours_the_cables_and_plots_the_tensions(tension_run):
 def test_torque_run_hides_the_tension_plot():
     *_, run_id, _, _ = run("step", "pid")
     assert A.get_run(run_id).result.tensions is None
-    assert A.on_tensions(run_id)[1] == {"display": "none"}
+    assert A.on_tensions(run_id)[1:] == ({"display": "none"}, "")
     assert A.on_tensions("nope")[1] == {"display": "none"}
     assert A.on_actuation("tension") == {"display": "block"}
     assert A.on_actuation("torque") == {"display": "none"}

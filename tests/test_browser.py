@@ -136,6 +136,57 @@ def test_invalid_input_shows_a_message_and_the_server_keeps_serving(page):
     assert "simulated" in page.inner_text("#message")
 
 
+def test_tension_mode_colours_the_cables_and_plots_the_tensions(page):
+    page.locator("#act-mode input[value=tension]").check()
+    page.wait_for_selector("#act-fields", state="visible")
+    page.fill("#act-fmin", "1")
+    page.keyboard.press("Enter")
+    _choose(page, "scenario", "step")
+    _choose(page, "controller", "PID (inverse dynamics)")
+    old = page.evaluate("window.hrcr.state().run")
+    page.click("#run-btn")
+    page.wait_for_function(
+        "(old) => { const s = window.hrcr.state(); return s.run && s.run !== old && "
+        "s.tension && s.frame >= 1; }", arg=old, timeout=120_000)
+    assert "tension actuation" in page.inner_text("#message")
+    page.wait_for_selector("#tension-box", state="visible")
+    page.wait_for_selector("#tension-graph .js-plotly-plot")
+    names = page.evaluate("Array.from(document.querySelector('#tension-graph .js-plotly-plot')"
+                          ".data, (d) => d.name)")
+    assert "cable 1.1" in names and "cable 2.3" in names
+    # the cable colours follow the tensions frame by frame (clientside)
+    page.click("#play-btn")
+    page.wait_for_function("!window.hrcr.state().playing")
+    colours = """() => { const g = document.querySelector('#robot-3d .js-plotly-plot');
+        const t = g.data.find((d) => d.name === 'cables (tension)');
+        return Array.from(t.line.color); }"""
+    thumb = page.locator("#frame-slider [role=slider]")
+    thumb.focus()
+    page.keyboard.press("Home")
+    page.wait_for_function("window.hrcr.state().frame === 0")
+    c0 = page.evaluate(colours)
+    page.keyboard.press("End")
+    page.wait_for_function("(F) => window.hrcr.state().frame === F - 1",
+                           arg=page.evaluate("window.hrcr.state().n_frames"))
+    c1 = page.evaluate(colours)
+    assert len(c0) == len(c1) > 0 and c0 != c1
+    assert "peak" in page.inner_text("#tension-summary")
+    assert page.locator("#tension-cursor").is_visible()  # the time cursor over the tensions
+    _not_blank(page.locator("#robot-3d").screenshot())
+    shots = os.environ.get("HRCR_SHOTS")
+    if shots:
+        page.screenshot(path=os.path.join(shots, "tension_mode.png"), full_page=True)
+    # back to torque mode: no tensions, the plot is hidden
+    page.locator("#act-mode input[value=torque]").check()
+    page.wait_for_selector("#act-fields", state="hidden")
+    old = page.evaluate("window.hrcr.state().run")
+    page.click("#run-btn")
+    page.wait_for_function("(old) => window.hrcr.state().run !== old", arg=old)
+    page.wait_for_selector("#tension-box", state="hidden")
+    assert not page.evaluate("window.hrcr.state().tension")
+    assert not page.page_errors
+
+
 def test_kinematics_slider_moves_the_tip(page):
     page.get_by_label("Kinematics").check()
     tip = page.locator("#kin-tip")

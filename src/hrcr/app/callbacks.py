@@ -16,6 +16,7 @@ from .figures import (
     metrics_table,
     response_figure,
     tension_figure,
+    tension_summary,
 )
 from .frames import animation_payload
 from .inputs import (
@@ -178,13 +179,14 @@ def on_actuation(mode):
 
 
 def on_tensions(run_id):
-    """The tension plot of the run ``run_id`` and the style of its box: shown for a run
-    with cable tensions, hidden otherwise."""
+    """The tension plot of the run ``run_id``, the style of its box and a line of tension
+    metrics: shown for a run with cable tensions, hidden otherwise."""
+    nu = _no_update()
     r = find_run(run_id)
     if r is None or getattr(r.result, "tensions", None) is None:
-        return _no_update(), {"display": "none"}
+        return nu, {"display": "none"}, ""
     try:
-        return tension_figure(r), {"display": "block"}
+        return tension_figure(r), {"display": "block"}, tension_summary(r)
     except Exception:  # the plot is an extra: the rest of the page stands
         log.exception("tension plot failed")
-        return _no_update(), {"display": "none"}
+        return nu, {"display": "none"}, ""

@@ -24,6 +24,7 @@ __all__ = [
     "response_placeholder",
     "scene_placeholder",
     "tension_figure",
+    "tension_summary",
 ]
 
 
@@ -218,3 +219,12 @@ def tension_figure(run_: Run) -> dict:
                          "hoverinfo": "name+y", "line": {"color": "#999999", "width": 1,
                                                           "dash": "dot"}})
     return {"data": data, "layout": layout}
+
+
+def tension_summary(run_: Run) -> str:
+    """One line of tension metrics (:meth:`~hrcr.result.Result.tension_metrics`) of a
+    run with tensions."""
+    m = run_.result.tension_metrics()
+    return (f"peak {m['peak_N']:.4g} N, rms {m['rms_N']:.4g} N; at f_max "
+            f"{m['time_at_max_s']:.3g} s, at f_min {m['time_at_min_s']:.3g} s "
+            "(at least one cable)")

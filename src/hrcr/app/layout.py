@@ -45,6 +45,12 @@ INDEX = """<!DOCTYPE html>
 
 
 
+#: the time cursor over a time plot (a plain div moved by assets/hrcr.js)
+_CURSOR = {"position": "absolute", "display": "none", "width": "0px",
+           "borderLeft": "1px solid #888", "pointerEvents": "none", "top": "0px",
+           "left": "0px", "height": "0px"}
+
+
 def _field(label, component):
     from dash import html
 
@@ -146,14 +152,15 @@ def layout():
         html.Div([
             dcc.Graph(id="response-graph", config={"displaylogo": False},
                       figure=response_placeholder()),
-            html.Div(id="response-cursor", style={
-                "position": "absolute", "display": "none", "width": "0px",
-                "borderLeft": "1px solid #888", "pointerEvents": "none", "top": "0px",
-                "left": "0px", "height": "0px"}),
+            html.Div(id="response-cursor", style=_CURSOR),
         ], style={"position": "relative"}),
         html.Div([
             html.H3("Cable tensions", style={"margin": "4px 0", "fontSize": "15px"}),
-            dcc.Graph(id="tension-graph", config={"displaylogo": False}),
+            html.Div("", id="tension-summary", style={"fontSize": "13px", "color": "#555"}),
+            html.Div([
+                dcc.Graph(id="tension-graph", config={"displaylogo": False}),
+                html.Div(id="tension-cursor", style=_CURSOR),
+            ], style={"position": "relative"}),
         ], id="tension-box", className="card", style={"display": "none"}),
     ], id="sim-view")
     kin_view = html.Div([

@@ -167,6 +167,7 @@ def create_app(*, warm: bool = True):
         prevent_initial_call=True,
     )(on_run)
     app.callback(Output("tension-graph", "figure"), Output("tension-box", "style"),
+                 Output("tension-summary", "children"),
                  Input("run-id", "data"), prevent_initial_call=True)(on_tensions)
     app.callback(Output("act-fields", "style"), Input("act-mode", "value"))(on_actuation)
     app.callback([Output(f"gains-{c}", "style") for c in GAINS],

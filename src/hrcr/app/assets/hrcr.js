@@ -31,10 +31,10 @@ window.hrcr = (function () {
     }).catch(function (e) { console.error(e); });
   }
   function anchor(k) { S.anchorF = k; S.anchorT = performance.now(); }
-  // the time cursor over the response plots: a plain div moved in pixels (a Plotly
-  // relayout per frame would redraw the plots)
-  function cursor(t) {
-    const r = gd('response-graph'), c = document.getElementById('response-cursor');
+  // the time cursors over the response and tension plots: plain divs moved in pixels (a
+  // Plotly relayout per frame would redraw the plots)
+  function cursorOn(graphId, cursorId, t) {
+    const r = gd(graphId), c = document.getElementById(cursorId);
     const p = S.payload;
     if (!c) return;
     if (!r || !r._fullLayout || !r._fullLayout.xaxis || !r.layout.meta ||
@@ -44,6 +44,10 @@ window.hrcr = (function () {
     c.style.top = fl._size.t + 'px';
     c.style.height = fl._size.h + 'px';
     c.style.display = 'block';
+  }
+  function cursor(t) {
+    cursorOn('response-graph', 'response-cursor', t);
+    cursorOn('tension-graph', 'tension-cursor', t);
   }
   function draw(k) {
     const p = S.payload;
