@@ -319,3 +319,29 @@ def test_torque_run_hides_the_tension_plot():
     assert A.on_tensions("nope")[1] == {"display": "none"}
     assert A.on_actuation("tension") == {"display": "block"}
     assert A.on_actuation("torque") == {"display": "none"}
+
+
+def test_page_serves_the_player_and_style_as_assets():
+    """The JavaScript and CSS are files in app/assets, served by Dash and shipped as package
+    data (a non-editable install has them)."""
+    import shutil
+    import subprocess
+    import tomllib
+    from pathlib import Path
+
+    from hrcr.app.layout import ASSETS
+
+    client = A.create_app(warm=False).server.test_client()
+    html = client.get("/").get_data(as_text=True)
+    for name in ("hrcr.js", "style.css"):
+        assert (ASSETS / name).is_file() and f"assets/{name}" in html
+        r = client.get(f"/assets/{name}")
+        assert r.status_code == 200 and r.data == (ASSETS / name).read_bytes()
+    assert b"window.hrcr" in client.get("/assets/hrcr.js").data
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    if pyproject.is_file():
+        data = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["package-data"]
+        assert {"app/assets/*.js", "app/assets/*.css"} <= set(data["hrcr"])
+    node = shutil.which("node")
+    if node:  # the player parses as JavaScript
+        subprocess.run([node, "--check", str(ASSETS / "hrcr.js")], check=True)
