@@ -77,9 +77,6 @@ def number(label: str, value, *, lo: float | None = None, lo_open: bool = False,
     return int(v) if integer else v
 
 
-_number = number  # the name used before the split
-
-
 def section_count(value) -> int:
     """The number of sections field, 1…:data:`MAX_SECTIONS`."""
     n = number("number of sections", value, lo=1, integer=True)

@@ -9,6 +9,9 @@ cable distance, damping):
   binary float32 blob (``FRAMES_URL``); play / pause / scrub and the time cursor then
   run in the browser (clientside callbacks, no round trip to Python). The response
   plots, the metrics table and downloads (CSV data, PNG figures) follow each run.
+  Actuation is torque (the paper) or tension: τ allocated to cable tensions within
+  f_min … f_max (:class:`hrcr.actuation.Actuation`); a tension run draws the cables
+  coloured by their tension in the 3D view and adds a plot of every cable's tension.
 * **Kinematics** — sliders for every θ_i, φ_i move the robot live and show the cable
   lengths (eq. 18) and the tip position; each update computes only the backbone,
   disks, cables and tips of one configuration.
