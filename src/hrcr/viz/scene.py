@@ -25,6 +25,7 @@ import numpy as np
 from .. import kinematics as kin
 
 __all__ = [
+    "CABLES",
     "MOVING",
     "SECTION_COLORS",
     "TENSION_COLORSCALE",
