@@ -301,7 +301,7 @@ def _cmd_animate(args) -> int:
             res = run_scenario(sc, [args.controller], robot=robot,
                                progress=lambda n: bar.update(1))[args.controller]
     render_animation(robot, res, out, fps=args.fps, speed=args.speed, dpi=args.dpi,
-                     progress=not args.quiet)
+                     progress=not args.quiet, cables=args.cables)
     print(f"wrote {out}")
     return 0
 
@@ -610,6 +610,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dpi", type=_int_in(10, 600, "integers"), default=100,
                    help="resolution (10..600, default 100: 1200x640)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--cables", action="store_true", help="draw every cable (by tension)")
     p.set_defaults(func=_cmd_animate)
 
     _add_statics_parser(sub)
