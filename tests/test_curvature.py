@@ -533,3 +533,28 @@ def test_christoffel_matrix_transforms_with_the_coordinates(n_sections, rng, mak
     ref = J.T @ rk.coriolis_matrix(k, kd) @ J + J.T @ rk.mass_matrix(k) @ Jd
     Ca = ra.coriolis_matrix(q, qd)
     np.testing.assert_allclose(Ca, ref, rtol=0, atol=1e-9 * np.abs(ref).max())
+
+
+def test_cable_map_is_regular_at_straight_in_curvature_coordinates():
+    """l = l_i − α(κx cos β + κy sin β) is linear in κ: its Jacobian is constant, the
+    allocation at κ = 0 is exact (in angles it is 'singular'), and τ = −Jᵀf there."""
+    from dataclasses import replace
+
+    from hrcr.actuation import allocate
+
+    p = replace(hrcr.params.paper_consistent(2), rotational_ke="exact")
+    rk = hrcr.ContinuumRobot(p, coordinates="curvature")
+    ra = hrcr.ContinuumRobot(p)
+    rng = np.random.default_rng(5)
+    J0 = rk.cable_jacobian(np.zeros(4))
+    np.testing.assert_array_equal(J0, rk.cable_jacobian(rng.normal(0, 0.5, 4)))
+    tau = rng.normal(0, 0.05, 4)
+    a = allocate(rk, np.zeros(4), tau, f_min=1.0)
+    assert a.status == "exact" and np.all(a.tensions >= 1.0 - 1e-12)
+    np.testing.assert_allclose(rk.cable_torque(np.zeros(4), a.tensions), tau, atol=1e-12)
+    np.testing.assert_allclose(-J0.T @ a.tensions, tau, atol=1e-12)
+    assert allocate(ra, np.zeros(4), tau, f_min=1.0).status == "singular"
+    # the same cables in both coordinates: lengths agree through the conversion
+    q = np.array([0.4, 0.3, 0.7, -0.9])
+    np.testing.assert_allclose(rk.cable_lengths(ra.to_curvature(q)), ra.cable_lengths(q),
+                               atol=1e-14)

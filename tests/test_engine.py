@@ -656,3 +656,13 @@ def test_payload_conserves_the_energy_of_robot_plus_point_mass():
                     q0=q0, qd0=qd0,
                     loads=[PointForce(section=1, s=float(robot.lengths[1]), force=tuple(m * g))])
     assert np.abs(res2.q[-1] - res.q[-1]).max() > 1e-3
+
+
+def test_a_result_knows_which_arcs_form_which_section():
+    plant = hrcr.ContinuumRobot.paper_consistent(2, arcs_per_section=5)
+    ref = StepReference(np.full(plant.n_q, 0.05))
+    r = simulate(plant, PID(plant), ref, t_final=0.01, dt=1e-3, q0=np.full(plant.n_q, 0.05))
+    assert r.meta["section_of_arc"] == [0] * 5 + [1] * 5
+    one = simulate(hrcr.ContinuumRobot.paper(), PID(hrcr.ContinuumRobot.paper()),
+                   StepReference(QT), t_final=0.01, q0=QT)
+    assert "section_of_arc" not in one.meta

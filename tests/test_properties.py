@@ -340,3 +340,39 @@ def test_ik_near_two_pi(eps, phi):
     back = r.inverse_kinematics(tips)
     assert 2 * np.pi - 1e-3 < back[0] < 2 * np.pi
     np.testing.assert_allclose(r.section_tips(back), tips, atol=1e-9)
+
+
+# --------------------------------------------------------------------------- simulation
+
+
+@settings(derandomize=True, deadline=None, max_examples=12, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(name=st.sampled_from(["pid", "smc", "flc"]),
+       scale=st.floats(1e-3, 1e4),
+       dt=st.sampled_from([1e-3, 5e-3, 2e-2, 0.1]),
+       t_final=st.sampled_from([0.1, 0.5, 1.0]),
+       method=st.sampled_from(["rk4", "rk4", "adaptive"]))
+def test_simulation_with_random_gains_finishes_or_says_why(name, scale, dt, t_final, method):
+    """Random valid gains, steps and horizons: a finite result, or ValueError /
+    DivergenceError with a message — never a hang (the adaptive method has a budget)."""
+    import time
+
+    from hrcr.controllers import REGISTRY, make
+    from hrcr.simulate import DivergenceError, simulate
+    from hrcr.trajectories import StepReference
+
+    r = ContinuumRobot.paper(2)
+    gains = {g.name: g.default * scale for g in REGISTRY[name].gains}
+    ctrl = make(name, r, **gains)
+    ref = StepReference(np.deg2rad([80.0, 90.0, 110.0, 180.0]))
+    t0 = time.perf_counter()
+    try:
+        res = simulate(r, ctrl, ref, t_final=t_final, dt=dt, q0=np.deg2rad([30.0, 40, 50, 60]),
+                       method=method, max_evaluations=5_000, time_budget_s=10.0)
+    except DivergenceError as exc:
+        assert "diverged at t =" in str(exc) and 0 <= exc.t <= t_final
+    except ValueError as exc:
+        assert "invalid" in str(exc) or "multiple" in str(exc)
+    else:
+        assert np.all(np.isfinite(res.q)) and np.all(np.isfinite(res.tau))
+    assert time.perf_counter() - t0 < 60.0  # generous: a loaded 2-core machine

@@ -942,6 +942,9 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
         desc["sensor"] = sensor.describe()
     if actuation.tension:
         desc["actuation"] = actuation.describe()
+    arcs = robot.params.section_of_arc
+    if tuple(arcs) != tuple(range(robot.n_sections)):
+        desc["section_of_arc"] = list(arcs)  # which arcs (model sections) form which section
     desc.update(meta or {})
     desc["reference"] = reference.describe()
     path = getattr(reference, "path", None)
