@@ -37,10 +37,10 @@ except ImportError:  # running from a clone without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
     import hrcr
 
+from _bench import best, eval_loop, fd_loop
 from scipy.optimize import lsq_linear, root
 
 from hrcr.actuation import allocate_ws, make_allocate_workspace
-from hrcr.dynamics.model import eval_fast_ws, forward_dynamics_ws, make_fast_workspace
 from hrcr.statics import default_start, equilibrium, static_hessian
 
 
@@ -51,43 +51,6 @@ def _alloc_loop(Q, TAU, cab, lo, hi, F, T):
     for k in range(Q.shape[0]):
         s |= allocate_ws(Q[k], TAU[k], cab, lo, hi, 1e-9, F[k], T[k], work)
     return s
-
-
-@njit(cache=True)
-def _eval_loop(Q, QD, A):
-    n = Q.shape[1]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    ws = make_fast_workspace(n)
-    acc = 0.0
-    for k in range(Q.shape[0]):
-        acc += eval_fast_ws(Q[k], QD[k], A, M, h, G, ws)
-    return acc
-
-
-@njit(cache=True)
-def _fd_loop(Q, QD, TAU, A):
-    n = Q.shape[1]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    qdd = np.empty(n)
-    ws = make_fast_workspace(n)
-    acc = 0.0
-    for k in range(Q.shape[0]):
-        forward_dynamics_ws(Q[k], QD[k], TAU[k], A, M, h, G, qdd, ws)
-        acc += qdd[0]
-    return acc
-
-
-def _best(fn, repeat=5) -> float:
-    best = np.inf
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def bench_allocation(n: int, rng, K: int = 20000) -> None:
@@ -103,11 +66,11 @@ def bench_allocation(n: int, rng, K: int = 20000) -> None:
     F = np.empty((K, C))
     T = np.empty_like(Q)
     _alloc_loop(Q[:2], TAU[:2], cab, lo, hi, F[:2], T[:2])
-    _eval_loop(Q[:2], QD[:2], robot.arrays)
-    _fd_loop(Q[:2], QD[:2], TAU[:2], robot.arrays)
-    t_a = _best(lambda: _alloc_loop(Q, TAU, cab, lo, hi, F, T)) / K
-    t_e = _best(lambda: _eval_loop(Q, QD, robot.arrays)) / K
-    t_f = _best(lambda: _fd_loop(Q, QD, TAU, robot.arrays)) / K
+    eval_loop(Q[:2], QD[:2], robot.arrays)
+    fd_loop(Q[:2], QD[:2], TAU[:2], robot.arrays)
+    t_a = best(lambda: _alloc_loop(Q, TAU, cab, lo, hi, F, T))[0] / K
+    t_e = best(lambda: eval_loop(Q, QD, robot.arrays))[0] / K
+    t_f = best(lambda: fd_loop(Q, QD, TAU, robot.arrays))[0] / K
     # baseline: lsq_linear on a few configurations
     m = 50
     t0 = time.perf_counter()

@@ -17,13 +17,10 @@ horizontal cantilever under its own weight with slack cables:
 
 from __future__ import annotations
 
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
-from numba import njit
 
 try:
     import hrcr
@@ -31,36 +28,13 @@ except ImportError:  # running from a clone without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
     import hrcr
 
+from _bench import best, fd_loop
+
 from hrcr.controllers import PID
 from hrcr.cosserat import static_shape
-from hrcr.dynamics.model import forward_dynamics_ws, make_fast_workspace
 from hrcr.simulate import simulate
 from hrcr.statics import equilibrium
 from hrcr.trajectories import StepReference
-
-
-def best(fn, repeat=5):
-    out = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return min(out), statistics.median(out)
-
-
-@njit(cache=True)
-def _fd_loop(q, qd, tau, A, k):
-    n = q.shape[0]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    qdd = np.empty(n)
-    ws = make_fast_workspace(n)
-    acc = 0.0
-    for _ in range(k):
-        forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws)
-        acc += qdd[0]
-    return acc
 
 
 def main() -> None:
@@ -97,8 +71,9 @@ def main() -> None:
             q[2 * k * i + 1] = sc_q[2 * i + 1]
         qd = np.full(rob.n_q, 0.1)
         tau = np.zeros(rob.n_q)
-        _fd_loop(q, qd, tau, rob.arrays, 10)
-        w, _ = best(lambda rob=rob, q=q, qd=qd, tau=tau: _fd_loop(q, qd, tau, rob.arrays, n))
+        fd_loop(q[None], qd[None], tau[None], rob.arrays, 10)
+        w, _ = best(lambda rob=rob, q=q, qd=qd, tau=tau:
+                    fd_loop(q[None], qd[None], tau[None], rob.arrays, n))
         ref = StepReference(q)
         ctrl = PID(rob)
         simulate(rob, ctrl, ref, t_final=0.1, q0=np.zeros(rob.n_q))

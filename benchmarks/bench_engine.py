@@ -10,6 +10,8 @@ a subprocess, a few minutes more). Nothing is asserted; PASS/FAIL is printed.
    (4 RK4 stages × steps × one ``eval_fast_ws``, timed here) — the loop's own overhead.
    The floor evaluates the model at the run's own states (near θ = 0 the exact moments
    use their series, which cost more than at the 80° target).
+2b. Tension actuation: the same step with ``Actuation("tension")`` against torque mode
+   (the allocation's share of a closed-loop run; target ≤ 10 %).
 2. A batch of ``--runs`` step runs with random gains (±30 %) on numba's threads (target
    1000 runs ≤ 8 s on 2 threads): runs/s and the speed-up over single ``simulate`` calls
    (200 of them timed, scaled).
@@ -25,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -41,51 +42,15 @@ except ImportError:  # running from a clone without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
     import hrcr
 
+from _bench import best, eval_loop
+
 from hrcr.controllers import PID, PythonController, make
-from hrcr.dynamics.model import eval_fast_ws, make_fast_workspace
 from hrcr.scenario import load_scenario
 from hrcr.sensors import Sensor
 from hrcr.simulate import simulate, simulate_batch
 from hrcr.trajectories import StepReference
 
 RT_TARGET = {"pid": 1000.0, "smc": 1000.0, "flc": 300.0}
-
-
-@numba.njit(cache=True)
-def _evals_at(Q, QD, A, reps):
-    """``reps`` model evaluations at each row of (Q, QD): the run's own states."""
-    n = Q.shape[1]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    ws = make_fast_workspace(n)
-    acc = 0.0
-    for i in range(Q.shape[0]):
-        for _ in range(reps):
-            acc += eval_fast_ws(Q[i], QD[i], A, M, h, G, ws)
-    return acc
-
-
-@numba.njit(cache=True)
-def _evals(q, qd, A, k):
-    n = q.shape[0]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    ws = make_fast_workspace(n)
-    acc = 0.0
-    for _ in range(k):
-        acc += eval_fast_ws(q, qd, A, M, h, G, ws)
-    return acc
-
-
-def best(fn, repeat=5):
-    out = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return min(out), statistics.median(out)
 
 
 def verdict(ok: bool) -> str:
@@ -107,8 +72,6 @@ def main(argv=None) -> None:
 
     # 1. single runs
     q = sc.step["q_target"]
-    qd = np.full(4, 0.1)
-    _evals(q, qd, robot.arrays, 10)
     print("\n1. one 10 s step, default settings (best / median of 5)")
     print(f"{'ctrl':<5}{'wall ms':>9}{'x real time':>13}{'target':>9}{'floor ms':>10}"
           f"{'loop/floor':>12}")
@@ -119,8 +82,8 @@ def main(argv=None) -> None:
         # step, 32 more per refined step), nothing else
         reps = 4 + round(32 * res.meta["integrator"]["refined_steps"] / len(res.t))
         Qs, QDs = np.ascontiguousarray(res.q), np.ascontiguousarray(res.qd)
-        _evals_at(Qs[:2], QDs[:2], robot.arrays, 1)
-        floor, _ = best(lambda Qs=Qs, QDs=QDs, reps=reps: _evals_at(Qs, QDs, robot.arrays, reps))
+        eval_loop(Qs[:2], QDs[:2], robot.arrays, 1)
+        floor, _ = best(lambda Qs=Qs, QDs=QDs, reps=reps: eval_loop(Qs, QDs, robot.arrays, reps))
         w, wmed = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0))
         print(f"{name:<5}{w * 1e3:9.2f}{T / w:13.0f}{RT_TARGET[name]:9.0f}{floor * 1e3:10.2f}"
               f"{w / floor:12.2f}  {verdict(T / w >= RT_TARGET[name])} (median "
@@ -147,6 +110,20 @@ def main(argv=None) -> None:
           f"{k} timed) {ws:.2f} s: speed-up {ws / wb:.2f}x; scaled to 1000 runs "
           f"{scaled:.2f} s vs target 8 s: {verdict(scaled <= 8.0)}")
 
+    # 2b. tension actuation: the allocation inside the loop
+    from hrcr.actuation import Actuation
+
+    act = Actuation("tension", f_min=1.0)
+    for name in ("pid", "smc"):
+        ctrl = make(name, robot)
+        simulate(robot, ctrl, ref, t_final=T, q0=q0, actuation=act)
+        wt, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
+                                                actuation=act))
+        w0, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0))
+        print(f"\n2b. {name} in tension mode {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms: "
+              f"allocation costs {100 * (wt / w0 - 1):.1f} % of the run (target <= 10 %: "
+              f"{verdict(wt / w0 - 1 <= 0.10)})")
+
     # 3. Python controller
     dt = 5e-3
 
@@ -171,7 +148,7 @@ def main(argv=None) -> None:
     n = 20000
     one, _ = best(lambda: [robot.forward_dynamics(q, z4, z4) for _ in range(n)])
     one /= n
-    kern, _ = best(lambda: _evals(q, z4, robot.arrays, n))
+    kern, _ = best(lambda: eval_loop(q[None], z4[None], robot.arrays, n))
     kern /= n
     Qb = rng.uniform(-2, 2, (20000, 4))
     Zb = np.zeros_like(Qb)

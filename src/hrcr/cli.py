@@ -355,6 +355,18 @@ def _floats(text: str, name: str, count: int | None = None) -> list[float]:
     return vals
 
 
+def _tensions_and_tip_load(args, C: int) -> tuple[list[float], list[float] | None]:
+    """--tensions-N (one value for all C cables, or C values; default 0) and --tip-load-N."""
+    f = _floats(args.tensions_N, "--tensions-N") if args.tensions_N else [0.0]
+    if len(f) == 1:
+        f = f * C
+    if len(f) != C:
+        raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
+                         "cable, ordered by section then hole)")
+    F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
+    return f, F
+
+
 def _cmd_statics(args) -> int:
     import json
 
@@ -362,13 +374,7 @@ def _cmd_statics(args) -> int:
 
     robot = _robot_from_args(args)
     C = robot.n_cables
-    f = _floats(args.tensions_N, "--tensions-N")
-    if len(f) == 1:
-        f = f * C
-    if len(f) != C:
-        raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
-                         "cable, ordered by section then hole)")
-    F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
+    f, F = _tensions_and_tip_load(args, C)
     q0 = np.deg2rad(_floats(args.q0_deg, "--q0-deg", robot.n_q)) if args.q0_deg else None
     eq = equilibrium(robot, f, tip_force=F, routing=args.routing, q0=q0)
     out = eq.to_dict()
@@ -468,13 +474,7 @@ def _cmd_validate(args) -> int:
         raise ValueError(f"--table = {args.table!r} is invalid: allowed are integers >= 1")
     ks = tuple(sorted(set(table) | {1, k}))
     C = sum(s.n_cables for s in params.physical_sections)
-    f = _floats(args.tensions_N, "--tensions-N") if args.tensions_N else [0.0]
-    if len(f) == 1:
-        f = f * C
-    if len(f) != C:
-        raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
-                         "cable, ordered by section then hole)")
-    F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
+    f, F = _tensions_and_tip_load(args, C)
     extra = {} if args.torsion_N_m2 is None else {"torsion": args.torsion_N_m2}
     cmp = compare_pcc(params, f, F, arcs=ks, routing=args.routing, **extra)
     i1, ik = ks.index(1), ks.index(k)

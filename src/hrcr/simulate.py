@@ -428,6 +428,22 @@ def _sample(law, g, Ac, SA, AA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hol
 
 
 @njit(cache=True)
+def _save_row(si, q, qd, z, W, ybuf, use, Q, QD, Z, TAU, QM, FT):
+    """Write the saved row ``si`` (state, applied τ, tensions, measurement); returns si + 1."""
+    n = q.shape[0]
+    Q[si] = q
+    QD[si] = qd
+    Z[si] = z
+    TAU[si] = W.tau_save
+    if FT.shape[0]:
+        FT[si] = W.f_save
+    if QM.shape[0]:
+        QM[si, :n] = ybuf[use, 0]
+        QM[si, n:] = ybuf[use, 1]
+    return si + 1
+
+
+@njit(cache=True)
 def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
          save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0):
     """Integrate from global step k0 for ``nsteps`` steps (the run ends at step k_end);
@@ -475,32 +491,14 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k
                     return st & 15, k, st >> 4, refined, si, js
                 _keep(W, tau, AA, sampled)
                 if k % save_every == 0:
-                    Q[si] = q
-                    QD[si] = qd
-                    Z[si] = z
-                    TAU[si] = W.tau_save
-                    if FT.shape[0]:
-                        FT[si] = W.f_save
-                    if QM.shape[0]:
-                        QM[si, :n] = ybuf[use, 0]
-                        QM[si, n:] = ybuf[use, 1]
-                    si += 1
+                    si = _save_row(si, q, qd, z, W, ybuf, use, Q, QD, Z, TAU, QM, FT)
             break
         st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, m,
                                 dt, lim, W, K, out, tau)
         if st:
             return st & 15, k, st >> 4, refined, si, js
         if k % save_every == 0:
-            Q[si] = q
-            QD[si] = qd
-            Z[si] = z
-            TAU[si] = W.tau_save
-            if FT.shape[0]:
-                FT[si] = W.f_save
-            if QM.shape[0]:
-                QM[si, :n] = ybuf[use, 0]
-                QM[si, n:] = ybuf[use, 1]
-            si += 1
+            si = _save_row(si, q, qd, z, W, ybuf, use, Q, QD, Z, TAU, QM, FT)
         if changed and m > 1:
             refined += 1
             qs, qds, zs = sub
