@@ -90,7 +90,9 @@ _DISTURBANCE = {"torque": "N·m", "profile": "text", "t0": "s", "t1": "s", "freq
                 "phase": "rad", "file": "text"}
 _SENSOR = {"noise_q": "rad", "noise_qd": "rad/s", "rate": "Hz", "delay_samples": "int",
            "seed": "int"}
-_TABLES = ("robot", "step", "path", "controller", "disturbance", "sensor")
+_DOB = {"bandwidth": "Hz", "enabled": "bool"}
+_PLANT = {"mass_scale": "float", "stiffness_scale": "float"}
+_TABLES = ("robot", "plant", "step", "path", "controller", "disturbance", "sensor", "dob")
 
 
 def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, Any]:
@@ -109,7 +111,7 @@ def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, A
                 f"{sorted(_key_hint(k, d) for k, d in schema.items())}"
             )
         dim = schema[name]
-        if dim in ("text", "list", "int", "float"):
+        if dim in ("text", "list", "int", "float", "bool"):
             if factor is not None:
                 raise ValueError(f"{where}: key {key!r}: {name!r} takes no unit")
             if not _TYPE_OK[dim](value):
@@ -147,8 +149,10 @@ _TYPE_OK = {
     "list": lambda v: isinstance(v, list),
     "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
     "float": _is_number,
+    "bool": lambda v: isinstance(v, bool),
 }
-_TYPE_NAME = {"text": "a string", "list": "a list", "int": "an integer", "float": "a number"}
+_TYPE_NAME = {"text": "a string", "list": "a list", "int": "an integer", "float": "a number",
+              "bool": "true or false"}
 
 
 def _key_hint(name: str, dim: str) -> str:
@@ -306,6 +310,12 @@ class Scenario:
     loads : tuple — :mod:`hrcr.loads` objects from ``[[loads]]`` and ``[disturbance]``
     sensor : Sensor or None — from ``[sensor]``
     gains : {controller: {gain: value}} — from ``[controller.NAME]`` tables
+    plant : RobotParams or None — the plant when it differs from the controllers' model
+        ``robot`` (``[plant]``: ``mass_scale``, ``stiffness_scale``, see
+        :func:`scale_robot`); None: the plant is ``robot``
+    dob : DisturbanceObserver or None — from ``[dob]`` (``bandwidth_hz``, default
+        :data:`hrcr.controllers.dob.DEFAULT_BANDWIDTH_HZ`; ``enabled = false`` turns it
+        off), added to every controller
     """
 
     name: str
@@ -323,6 +333,8 @@ class Scenario:
     loads: tuple = ()
     sensor: Any = None
     gains: dict[str, dict[str, Any]] = field(default_factory=dict)
+    plant: RobotParams | None = None
+    dob: Any = None
 
     def with_duration(self, t_final: float) -> Scenario:
         """A copy with another duration (for shortened studies)."""
@@ -396,6 +408,24 @@ def scenario_from_dict(
         loads.append(_parse_disturbance(tables["disturbance"], where, nq, base_dir))
     sensor = _parse_sensor(tables["sensor"], where, nq) if "sensor" in tables else None
     gains = _parse_gains(tables.get("controller", {}), where, nq)
+    plant = None
+    if "plant" in tables:
+        pt = _parse_table(tables["plant"], _PLANT, f"{where} [plant]")
+        for key, v in pt.items():
+            if not v > 0:
+                raise ValueError(f"{where} [plant]: {key} = {v!r} is invalid: allowed range "
+                                 "is (0, inf)")
+        plant = scale_robot(robot, pt.get("mass_scale", 1.0), pt.get("stiffness_scale", 1.0))
+    dob = None
+    if "dob" in tables:
+        from .controllers.dob import DEFAULT_BANDWIDTH_HZ, DisturbanceObserver
+
+        dt_ = _parse_table(tables["dob"], _DOB, f"{where} [dob]")
+        if dt_.get("enabled", True):
+            try:
+                dob = DisturbanceObserver(dt_.get("bandwidth", DEFAULT_BANDWIDTH_HZ))
+            except ValueError as exc:
+                raise ValueError(f"{where} [dob]: {exc}") from None
     for key in ("t_final", "dt"):
         if key in top and not top[key] > 0:
             raise ValueError(f"{where}: {key} = {top[key]} s is invalid: allowed range is (0, inf)")
@@ -407,8 +437,26 @@ def scenario_from_dict(
         controllers=tuple(ctrls), robot=robot, title=str(top.get("title", "")),
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
-        source=source, loads=tuple(loads), sensor=sensor, gains=gains,
+        source=source, loads=tuple(loads), sensor=sensor, gains=gains, plant=plant, dob=dob,
     )
+
+
+def scale_robot(params: RobotParams, mass_scale: float = 1.0, stiffness_scale: float = 1.0
+                ) -> RobotParams:
+    """The robot with every mass scaled by ``mass_scale`` (backbone and cable densities,
+    disk masses and inertias) and every Young's modulus by ``stiffness_scale``."""
+    from dataclasses import replace
+
+    def mat(m):
+        return replace(m, density=m.density * mass_scale,
+                       youngs_modulus=m.youngs_modulus * stiffness_scale)
+
+    if mass_scale == 1.0 and stiffness_scale == 1.0:
+        return params
+    secs = tuple(replace(s, backbone=mat(s.backbone), cable=mat(s.cable),
+                         disk_mass=s.disk_mass * mass_scale,
+                         disk_inertia=s.disk_inertia * mass_scale) for s in params.sections)
+    return replace(params, sections=secs)
 
 
 def builtin_scenarios() -> list[str]:

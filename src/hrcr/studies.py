@@ -52,7 +52,8 @@ def run_scenario(
     progress: Callable[[str], None] | None = None,
     timings: dict | None = None,
 ) -> dict[str, Result]:
-    """Simulate a scenario for each controller (plant and controller model: its robot).
+    """Simulate a scenario for each controller (the controllers' model: its robot; the
+    plant: its ``[plant]``, by default the same robot; its ``[dob]`` on every controller).
 
     Parameters
     ----------
@@ -70,13 +71,18 @@ def run_scenario(
     """
     t0 = time.perf_counter()
     robot = robot or ContinuumRobot(scenario.robot)
+    plant = robot if scenario.plant is None else ContinuumRobot(scenario.plant)
     reference, q0 = reference_for(scenario, robot)
     t1 = time.perf_counter()
     out = {}
     for name in controllers or scenario.controllers:
         ctrl = make(name, robot, **{**scenario.gains.get(name, {}), **(gains or {}).get(name, {})})
+        if scenario.dob is not None:
+            from .controllers.dob import with_dob
+
+            ctrl = with_dob(ctrl, scenario.dob)
         out[name] = simulate(
-            robot, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
+            plant, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
             q0=q0, torque_limit=scenario.torque_limit, loads=list(scenario.loads),
             sensor=scenario.sensor,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},

@@ -64,6 +64,10 @@ class Controller:
     state_names: ClassVar[tuple[str, ...]] = ()
     #: default RK4 step (s) of :func:`hrcr.simulate.simulate` for this controller
     default_dt: ClassVar[float] = 5e-3
+    #: a disturbance observer (:class:`hrcr.controllers.dob.DisturbanceObserver`) run with
+    #: the law by the compiled loop, or None; set it with
+    #: :func:`hrcr.controllers.dob.with_dob`
+    dob: Any = None
 
     def __init__(self, model: ContinuumRobot) -> None:
         if not isinstance(model, ContinuumRobot):
