@@ -15,6 +15,9 @@ seed) is one run and one row of the output table::
     dob = [false, true]                 # runs without and with the disturbance observer
     chunk_size = 64                     # runs per task
 
+    [scenario]                          # merged into every scenario file
+    sensor = { rate_hz = 1000.0 }
+
     [parameters]
     "plant.mass_scale" = { low = 0.7, high = 1.3 }
     "plant.sections.*.disk_mass_kg" = { values = [0.01, 0.02] }
@@ -297,10 +300,14 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"{where}: not valid TOML: {exc}") from None
-    extra = set(data) - {"sweep", "parameters"}
+    extra = set(data) - {"sweep", "parameters", "scenario"}
     if extra:
         raise ValueError(f"{where}: unknown table(s) {sorted(extra)}; allowed are [sweep], "
-                         "[parameters]")
+                         "[parameters], [scenario]")
+    overlay = data.get("scenario", {})
+    if not isinstance(overlay, dict):
+        raise ValueError(f"{where}: [scenario] must be a table (keys merged into every "
+                         "scenario file)")
     sw = data.get("sweep")
     if not isinstance(sw, dict):
         raise ValueError(f"{where}: missing table [sweep]")
@@ -353,7 +360,8 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
     params = tuple(_parse_parameter(k, v, where) for k, v in _flatten_params(raw_params))
     spec = SweepSpec(
         name=str(sw.get("name", Path(source).stem)),
-        scenarios=tuple(_doc_for(s, base_dir) for s in scen),
+        scenarios=tuple((n, _merge(d, overlay), b)
+                        for n, d, b in (_doc_for(s, base_dir) for s in scen)),
         controllers=tuple(ctrls), sampler=sampler,
         n_samples=integer("n_samples", 16, 1), seed=integer("seed", 0, 0),
         seeds=tuple(seeds), dob=tuple(dob), parameters=params,
@@ -369,6 +377,17 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
         except (ValueError, KeyError, IndexError, TypeError) as exc:
             raise ValueError(f"{where}: {exc}") from None
     return spec
+
+
+def _merge(doc: dict, overlay: dict) -> dict:
+    """``doc`` with the tables and keys of ``overlay`` merged in (overlay wins)."""
+    out = copy.deepcopy(doc)
+    for k, v in overlay.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
 
 
 def _flatten_params(raw: dict, prefix: str = ""):

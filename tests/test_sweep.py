@@ -1,0 +1,130 @@
+"""Sweeps: samplers, the table, resumability and the same table on every backend."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from hrcr.sweep import builtin_sweeps, load_spec, read_table, run_sweep, spec_from_text, summarize
+
+SPEC = """
+[sweep]
+name = "test"
+scenarios = ["step"]
+controllers = ["pid", "smc"]
+sampler = "lhs"
+n_samples = 3
+seed = 1
+chunk_size = 2
+
+[scenario]
+t_final_s = 1.0
+
+[parameters]
+"plant.mass_scale" = { low = 0.8, high = 1.2 }
+"load.tip_payload_kg" = { low = 0.0, high = 0.1 }
+"""
+
+
+@pytest.fixture(scope="module")
+def spec():
+    return spec_from_text(SPEC)
+
+
+@pytest.fixture(scope="module")
+def reference_table(spec, tmp_path_factory):
+    return run_sweep(spec, tmp_path_factory.mktemp("sw") / "ref.parquet")
+
+
+def test_samplers_cover_their_ranges():
+    lhs = spec_from_text(SPEC.replace("n_samples = 3", "n_samples = 10"))
+    s = lhs.samples()
+    assert s.shape == (10, 2)
+    # Latin hypercube: one sample in each tenth of every range
+    bins = np.floor((s[:, 0] - 0.8) / 0.4 * 10).astype(int)
+    assert sorted(bins) == list(range(10))
+    grid = spec_from_text(SPEC.replace('sampler = "lhs"', 'sampler = "grid"').replace(
+        '{ low = 0.0, high = 0.1 }', '{ values = [0.0, 0.05] }').replace(
+        '{ low = 0.8, high = 1.2 }', '{ low = 0.8, high = 1.2, n = 3 }'))
+    assert grid.samples().shape == (6, 2)
+    assert len(grid.runs()) == 12
+    rnd = spec_from_text(SPEC.replace('"lhs"', '"random"'))
+    assert np.all((rnd.samples()[:, 0] >= 0.8) & (rnd.samples()[:, 0] <= 1.2))
+
+
+def test_bad_keys_name_themselves():
+    with pytest.raises(ValueError, match=r"plant\.sections\.7"):
+        spec_from_text(SPEC.replace('"load.tip_payload_kg"', '"plant.sections.7.disk_mass_kg"'))
+    with pytest.raises(ValueError, match="sampler"):
+        spec_from_text(SPEC.replace('"lhs"', '"sobol"'))
+    with pytest.raises(ValueError, match="nonsense"):
+        spec_from_text(SPEC.replace('"load.tip_payload_kg"', '"nonsense.x_kg"'))
+
+
+def test_table_rows_metadata_and_physics(spec, reference_table, tmp_path):
+    t = reference_table
+    assert t.num_rows == len(spec.runs()) == 6
+    assert t.column("run_id").to_pylist() == list(range(6))
+    assert set(t.column("status").to_pylist()) == {"ok"}
+    # the rows are the runs: a heavier plant than the model leaves the SMC's θ1 behind
+    rows = [r for r in t.to_pylist() if r["controller"] == "smc"]
+    err = [r["theta1.steady_state_error_deg"] for r in rows]
+    assert all(e is not None and e > 0 for e in err)
+    out = tmp_path / "x.parquet"
+    run_sweep(spec, out)
+    _, meta = read_table(out)
+    assert meta["digest"] == spec.digest
+    assert "plant.mass_scale" in meta["spec"]
+    assert meta["provenance"]["hrcr_version"]
+
+
+def test_resume_skips_finished_rows(spec, reference_table, tmp_path):
+    out = tmp_path / "r.parquet"
+    calls = []
+    run_sweep(spec, out, progress=lambda d, n: calls.append(d))
+    assert calls == [0, 2, 4, 6]
+    # a rerun runs nothing
+    calls.clear()
+    t = run_sweep(spec, out, progress=lambda d, n: calls.append(d))
+    assert calls == [6]
+    assert t.equals(reference_table)
+    # an interrupted sweep: keep one finished chunk file only, resume from it
+    parts = out.with_name(out.name + ".parts")
+    parts.mkdir()
+    pq.write_table(pq.read_table(out).slice(0, 2), parts / "chunk-000000000.parquet")
+    out.unlink()
+    calls.clear()
+    t = run_sweep(spec, out, progress=lambda d, n: calls.append(d))
+    assert calls == [2, 4, 6]
+    assert t.equals(reference_table)
+    # another spec may not reuse the file
+    other = spec_from_text(SPEC.replace("seed = 1", "seed = 2"))
+    with pytest.raises(ValueError, match="another sweep spec"):
+        run_sweep(other, out)
+
+
+def test_processes_backend_gives_the_same_table(spec, reference_table, tmp_path):
+    t = run_sweep(spec, tmp_path / "p.parquet", backend="processes", workers=2)
+    assert t.equals(reference_table)
+
+
+def test_dask_local_cluster_gives_the_same_table(spec, reference_table, tmp_path):
+    pytest.importorskip("distributed")
+    t = run_sweep(spec, tmp_path / "d.parquet", backend="dask", workers=2)
+    assert t.equals(reference_table)
+
+
+def test_summary_per_controller(reference_table):
+    s = summarize(reference_table)
+    assert set(s["step"]) == {"pid", "smc"}
+    assert s["step"]["smc"]["runs"] == 3
+    assert 0.0 <= s["step"]["smc"]["failure_rate"] <= 1.0
+
+
+@pytest.mark.parametrize("name", builtin_sweeps())
+def test_builtin_uncertainty_sweeps_parse(name):
+    spec = load_spec(name)
+    assert {s for s, _, _ in spec.scenarios} == {"step", "circle", "sine", "helix"}
+    assert set(spec.controllers) == {"pid", "flc", "smc"}
+    assert spec.dob == (False, True)
