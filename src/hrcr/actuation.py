@@ -109,6 +109,10 @@ class CableArrays(NamedTuple):
         ``sec``: ``paper``); the cable spans sections ``first[c]…sec[c]``.
     start : (N + 1,) int64 — section i's cables are ``start[i]:start[i + 1]``.
     cos_beta, sin_beta : (C,) — cos β, sin β (precomputed for the kernels).
+    coords : int — 0: q = (θ, φ) angles; 1: q = κ curvature coordinates, where the lengths
+        are linear, l_c = Σ_k l_k − α_k (κx_k cos β_c + κy_k sin β_c), the generalised
+        force of the tensions is the section moments themselves (τ_κk = μ_k) and the map
+        is regular at straight.
     """
 
     length: np.ndarray
@@ -119,11 +123,15 @@ class CableArrays(NamedTuple):
     start: np.ndarray
     cos_beta: np.ndarray
     sin_beta: np.ndarray
+    coords: np.int64
 
 
-def pack_cables(params, routing: str = "through") -> CableArrays:
+def pack_cables(params, routing: str = "through", coordinates: str = "angles") -> CableArrays:
     """:class:`CableArrays` of a :class:`~hrcr.params.RobotParams` for ``routing``
-    (``"through"`` or ``"paper"``)."""
+    (``"through"`` or ``"paper"``) in ``coordinates`` (``"angles"`` or ``"curvature"``)."""
+    if coordinates not in ("angles", "curvature"):
+        raise ValueError(f"coordinates = {coordinates!r} is invalid: allowed are angles, "
+                         "curvature")
     if routing not in ROUTINGS:
         raise ValueError(f"routing = {routing!r} is invalid: allowed are {', '.join(ROUTINGS)}")
     beta, sec, first, start = [], [], [], [0]
@@ -142,6 +150,7 @@ def pack_cables(params, routing: str = "through") -> CableArrays:
         start=np.array(start, dtype=np.int64),
         cos_beta=np.cos(np.array(beta, dtype=np.float64)),
         sin_beta=np.sin(np.array(beta, dtype=np.float64)),
+        coords=np.int64(1 if coordinates == "curvature" else 0),
     )
 
 
@@ -157,7 +166,11 @@ def cable_lengths_ws(q, cab, out):
         for k in range(cab.sec[c] + 1):
             Phi += q[2 * k + 1]
             if k >= cab.first[c]:
-                acc += cab.length[k] - cab.alpha[k] * q[2 * k] * np.cos(cab.beta[c] - Phi)
+                if cab.coords:
+                    acc += cab.length[k] - cab.alpha[k] * (q[2 * k] * cab.cos_beta[c]
+                                                           + q[2 * k + 1] * cab.sin_beta[c])
+                else:
+                    acc += cab.length[k] - cab.alpha[k] * q[2 * k] * np.cos(cab.beta[c] - Phi)
         out[c] = acc
 
 
@@ -171,7 +184,10 @@ def cable_jacobian_ws(q, cab, J):
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
             Phi += q[2 * k + 1]
-            if k >= cab.first[c]:
+            if k >= cab.first[c] and cab.coords:
+                J[c, 2 * k] = -cab.alpha[k] * cab.cos_beta[c]
+                J[c, 2 * k + 1] = -cab.alpha[k] * cab.sin_beta[c]
+            elif k >= cab.first[c]:
                 J[c, 2 * k] = -cab.alpha[k] * np.cos(cab.beta[c] - Phi)
                 d = -cab.alpha[k] * q[2 * k] * np.sin(cab.beta[c] - Phi)
                 for m in range(k + 1):
@@ -241,7 +257,12 @@ def cable_torque_ws(q, f, cab, tau, mu):
     """Generalised force τ = −(∂l/∂q)ᵀ f (2N,) N·m of tensions f (C,) N at q (2N,),
     into ``tau``; ``mu`` is (N, 2) work (left holding the section moments)."""
     cable_moments_ws(f, cab, mu)
-    torque_from_moments_ws(q, mu, tau)
+    if cab.coords:
+        for k in range(mu.shape[0]):
+            tau[2 * k] = mu[k, 0]
+            tau[2 * k + 1] = mu[k, 1]
+    else:
+        torque_from_moments_ws(q, mu, tau)
 
 
 @njit(cache=True)
@@ -452,6 +473,13 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     mu, nu, tp, cs = work
     N = cab.length.shape[0]
     status = 0
+    if cab.coords:  # curvature coordinates: τ_κk is the section moment, no singularity
+        for k in range(N):
+            mu[k, 0] = tau[2 * k]
+            mu[k, 1] = tau[2 * k + 1]
+            cs[k, 0] = 1.0
+            cs[k, 1] = 0.0
+        return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
     # at a straight section k, τ_φk = τ_φ(k+1) (τ_φ(N+1) = 0) for every tension: project
     # tau onto that (least squares: the mean over each chain of equal φ torques)
     for r in range(2 * N):
@@ -489,6 +517,14 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
         tt = tP / th if abs(th) > theta_tol else 0.0
         mu[k, 0] = tp[2 * k] * c - tt * s
         mu[k, 1] = tp[2 * k] * s + tt * c
+    return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
+
+
+@njit(cache=True)
+def _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status):
+    """Tensions for the section moments μ (N, 2), from the tip down, and the generalised
+    force they produce (``cs``: cos, sin of Φ_k in angles; unused in curvature)."""
+    N = cab.length.shape[0]
     # sections from the tip down (fast path: three cables each, none at f_max)
     alpha = cab.alpha
     start = cab.start
@@ -508,10 +544,15 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
                 m1 += nu[j, 1]
         m0 *= alpha[k]
         m1 *= alpha[k]
-        tau_out[2 * k] = m0 * cs[k, 0] + m1 * cs[k, 1]
-        tau_out[2 * k + 1] = q[2 * k] * (m1 * cs[k, 0] - m0 * cs[k, 1])
-    for k in range(N - 2, -1, -1):
-        tau_out[2 * k + 1] += tau_out[2 * k + 3]
+        if cab.coords:
+            tau_out[2 * k] = m0
+            tau_out[2 * k + 1] = m1
+        else:
+            tau_out[2 * k] = m0 * cs[k, 0] + m1 * cs[k, 1]
+            tau_out[2 * k + 1] = q[2 * k] * (m1 * cs[k, 0] - m0 * cs[k, 1])
+    if not cab.coords:
+        for k in range(N - 2, -1, -1):
+            tau_out[2 * k + 1] += tau_out[2 * k + 3]
     return status
 
 
@@ -707,7 +748,9 @@ def tension_metrics(
         raise ValueError("t must be strictly increasing")
     C = f.shape[1]
     lo, hi = _bounds(f_min, f_max, C)
-    at_max = np.any(np.isfinite(hi) & (f >= hi - rtol * np.maximum(1.0, np.abs(hi))), axis=1)
+    fin = np.isfinite(hi)
+    edge = np.where(fin, hi - rtol * np.maximum(1.0, np.abs(np.where(fin, hi, 0.0))), np.inf)
+    at_max = np.any(fin & (f >= edge), axis=1)
     at_min = np.any(f <= lo + rtol * np.maximum(1.0, np.abs(lo)), axis=1)
     dt = np.diff(t)
     dur = float(t[-1] - t[0]) if t.shape[0] >= 2 else 0.0
@@ -721,3 +764,78 @@ def tension_metrics(
         "time_at_min_s": float(np.sum(dt * at_min[:-1])),
         "fraction_at_max": t_max / dur if dur > 0 else float(at_max[0]),
     }
+
+
+# --- actuation modes of the closed loop ------------------------------------------------
+
+#: actuation modes of :func:`hrcr.simulate.simulate`
+MODES = ("torque", "tension")
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """How the controller's τ reaches the plant.
+
+    ``mode="torque"`` (the paper): the plant receives τ (after the torque limits).
+    ``mode="tension"``: τ is allocated to cable tensions (:func:`allocate_ws`: least-norm,
+    ``f_min`` ≤ f ≤ ``f_max``), and the plant receives the generalised force of those
+    tensions, −(∂l/∂q)ᵀ f, at its true configuration — so saturation and the map's
+    singularity at θ = 0 act on the plant. With a sampled sensor the tensions are held
+    over the control period.
+
+    Parameters
+    ----------
+    mode : {"torque", "tension"}
+    f_min, f_max : float, N — tension bounds (pretension f_min > 0 keeps cables taut)
+    routing : {"through", "paper"} — see :mod:`hrcr.actuation`
+    theta_tol : float, rad — |θ_k| below this counts as straight (singular)
+    """
+
+    mode: str = "torque"
+    f_min: float = 1.0
+    f_max: float = math.inf
+    routing: str = "through"
+    theta_tol: float = 1e-9
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f"Actuation.mode = {self.mode!r} is invalid: allowed are "
+                             f"{', '.join(MODES)}")
+        if self.routing not in ROUTINGS:
+            raise ValueError(f"Actuation.routing = {self.routing!r} is invalid: allowed are "
+                             f"{', '.join(ROUTINGS)}")
+        for name in ("f_min", "f_max", "theta_tol"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and not isinstance(v, bool) and v >= 0
+                    and not math.isnan(v)) or (name != "f_max" and math.isinf(v)):
+                raise ValueError(f"Actuation.{name} = {v!r} is invalid: allowed range is "
+                                 f"[0, {'inf]' if name == 'f_max' else 'inf)'}")
+        if self.f_max < self.f_min:
+            raise ValueError(f"Actuation.f_max = {self.f_max} is invalid: allowed range is "
+                             f"[f_min = {self.f_min}, inf]")
+
+    @property
+    def tension(self) -> bool:
+        return self.mode == "tension"
+
+    def pack(self, robot) -> ActuationArrays:
+        cab = robot.cable_arrays(self.routing)
+        C = cab.beta.shape[0]
+        return ActuationArrays(np.int64(1 if self.tension else 0), cab, np.full(C, self.f_min),
+                               np.full(C, self.f_max), float(self.theta_tol))
+
+    def describe(self) -> dict:
+        if not self.tension:
+            return {"mode": "torque"}
+        return {"mode": "tension", "f_min_N": self.f_min, "f_max_N": self.f_max,
+                "routing": self.routing}
+
+
+class ActuationArrays(NamedTuple):
+    """An :class:`Actuation` for the compiled loop."""
+
+    tension: np.int64  # 0: torque mode, 1: tension mode
+    cab: CableArrays
+    f_min: np.ndarray  # (C,) N
+    f_max: np.ndarray  # (C,) N
+    theta_tol: float

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -59,7 +59,8 @@ _TOP = {
     "controllers": "list", "t_final": "s", "dt": "s",
     "torque_limit": "N·m",
 }
-_ROBOT = {"preset": "text", "n_sections": "int", "file": "text"}
+_ROBOT = {"preset": "text", "n_sections": "int", "file": "text", "coordinates": "text",
+          "rotational_ke": "text"}
 _STEP = {"q0": "rad", "q_target": "rad"}
 _PATH = {
     # shared
@@ -90,9 +91,11 @@ _DISTURBANCE = {"torque": "N·m", "profile": "text", "t0": "s", "t1": "s", "freq
                 "phase": "rad", "file": "text"}
 _SENSOR = {"noise_q": "rad", "noise_qd": "rad/s", "rate": "Hz", "delay_samples": "int",
            "seed": "int"}
+_ACTUATION = {"mode": "text", "f_min": "N", "f_max": "N", "routing": "text"}
 _DOB = {"bandwidth": "Hz", "enabled": "bool"}
 _PLANT = {"mass_scale": "float", "stiffness_scale": "float"}
-_TABLES = ("robot", "plant", "step", "path", "controller", "disturbance", "sensor", "dob")
+_TABLES = ("robot", "plant", "step", "path", "controller", "disturbance", "sensor",
+           "actuation", "dob")
 
 
 def _parse_table(table: dict, schema: dict[str, str], where: str) -> dict[str, Any]:
@@ -260,6 +263,20 @@ def _parse_sensor(raw: dict, where: str, n: int):
         raise ValueError(f"{w}: {exc}") from None
 
 
+def _parse_actuation(raw: dict, where: str):
+    from .actuation import Actuation
+
+    w = f"{where} [actuation]"
+    tab = _parse_table(raw, _ACTUATION, w)
+    for key in ("f_min", "f_max"):
+        if key in tab and np.ndim(tab[key]) != 0:
+            raise ValueError(f"{w}: {key}_n must be one number (N)")
+    try:
+        return Actuation(**tab)
+    except ValueError as exc:
+        raise ValueError(f"{w}: {exc}") from None
+
+
 def _parse_gains(raw: Any, where: str, n: int) -> dict[str, dict[str, Any]]:
     from .controllers.registry import REGISTRY, UNIT_LABELS
 
@@ -309,6 +326,8 @@ class Scenario:
     source : str — where the scenario was read from
     loads : tuple — :mod:`hrcr.loads` objects from ``[[loads]]`` and ``[disturbance]``
     sensor : Sensor or None — from ``[sensor]``
+    actuation : Actuation or None — from ``[actuation]`` (``mode = "tension"``, ``f_min_n``,
+        ``f_max_n``, ``routing``)
     gains : {controller: {gain: value}} — from ``[controller.NAME]`` tables
     plant : RobotParams or None — the plant when it differs from the controllers' model
         ``robot`` (``[plant]``: ``mass_scale``, ``stiffness_scale``, see
@@ -316,6 +335,8 @@ class Scenario:
     dob : DisturbanceObserver or None — from ``[dob]`` (``bandwidth_hz``, default
         :data:`hrcr.controllers.dob.DEFAULT_BANDWIDTH_HZ`; ``enabled = false`` turns it
         off), added to every controller
+    coordinates : str — ``angles`` or ``curvature`` ([robot] coordinates; q0, q_target
+        are in these coordinates); ``rotational_ke`` of [robot] goes into ``robot``
     """
 
     name: str
@@ -332,9 +353,24 @@ class Scenario:
     source: str = ""
     loads: tuple = ()
     sensor: Any = None
+    actuation: Any = None
     gains: dict[str, dict[str, Any]] = field(default_factory=dict)
     plant: RobotParams | None = None
     dob: Any = None
+    coordinates: str = "angles"
+
+    def robot_model(self):
+        """The :class:`~hrcr.robot.ContinuumRobot` of this scenario, in its coordinates."""
+        from .robot import ContinuumRobot
+
+        return ContinuumRobot(self.robot, self.coordinates)
+
+    def plant_model(self):
+        """The plant's :class:`~hrcr.robot.ContinuumRobot` (``[plant]``; by default the
+        same robot as :meth:`robot_model`)."""
+        from .robot import ContinuumRobot
+
+        return ContinuumRobot(self.plant or self.robot, self.coordinates)
 
     def with_duration(self, t_final: float) -> Scenario:
         """A copy with another duration (for shortened studies)."""
@@ -379,6 +415,18 @@ def scenario_from_dict(
                 "paper_consistent"
             )
         robot = paper(n) if preset == "paper" else paper_consistent(n)
+    if "rotational_ke" in robot_tab:
+        try:
+            robot = replace(robot, rotational_ke=robot_tab["rotational_ke"])
+        except ValueError as err:
+            raise ValueError(f"{where} [robot]: {err}") from None
+    coordinates = robot_tab.get("coordinates", "angles")
+    if coordinates not in ("angles", "curvature"):
+        raise ValueError(f"{where} [robot]: coordinates = {coordinates!r} is invalid: allowed "
+                         "are angles, curvature")
+    if coordinates == "curvature" and robot.rotational_ke != "exact":
+        raise ValueError(f"{where} [robot]: coordinates = 'curvature' needs rotational_ke = "
+                         "'exact' (the paper's rotational terms are singular at κ = 0)")
     parsed = {
         "step": _parse_table(tables.get("step", {}), _STEP, f"{where} [step]"),
         "path": _parse_table(tables.get("path", {}), _PATH, f"{where} [path]"),
@@ -407,6 +455,8 @@ def scenario_from_dict(
     if "disturbance" in tables:
         loads.append(_parse_disturbance(tables["disturbance"], where, nq, base_dir))
     sensor = _parse_sensor(tables["sensor"], where, nq) if "sensor" in tables else None
+    actuation = (_parse_actuation(tables["actuation"], where) if "actuation" in tables
+                 else None)
     gains = _parse_gains(tables.get("controller", {}), where, nq)
     plant = None
     if "plant" in tables:
@@ -437,7 +487,8 @@ def scenario_from_dict(
         controllers=tuple(ctrls), robot=robot, title=str(top.get("title", "")),
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
-        source=source, loads=tuple(loads), sensor=sensor, gains=gains, plant=plant, dob=dob,
+        source=source, loads=tuple(loads), sensor=sensor, gains=gains, actuation=actuation,
+        coordinates=coordinates, plant=plant, dob=dob,
     )
 
 

@@ -70,8 +70,9 @@ def run_scenario(
     {controller name: Result}
     """
     t0 = time.perf_counter()
-    robot = robot or ContinuumRobot(scenario.robot)
-    plant = robot if scenario.plant is None else ContinuumRobot(scenario.plant)
+    robot = robot or scenario.robot_model()
+    plant = (robot if scenario.plant is None
+             else ContinuumRobot(scenario.plant, robot.coordinates))
     reference, q0 = reference_for(scenario, robot)
     t1 = time.perf_counter()
     out = {}
@@ -84,7 +85,7 @@ def run_scenario(
         out[name] = simulate(
             plant, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
             q0=q0, torque_limit=scenario.torque_limit, loads=list(scenario.loads),
-            sensor=scenario.sensor,
+            sensor=scenario.sensor, actuation=scenario.actuation,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},
         )
         if progress is not None:
@@ -223,7 +224,7 @@ def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Pat
 
     out = Path(out)
     (out / "data").mkdir(parents=True, exist_ok=True)
-    robot = robot or ContinuumRobot(scenario.robot)
+    robot = robot or scenario.robot_model()
     for name, res in results.items():
         res.save(out / "data" / f"{scenario.name}_{name}.npz")
         res.save(out / "data" / f"{scenario.name}_{name}.csv")
