@@ -51,6 +51,7 @@ from .actuation import (
     make_allocate_workspace,
 )
 from .controllers.base import Controller
+from .controllers.dob import DOBArrays, no_dob
 from .controllers.law import compiled_law
 from .controllers.python import PythonController
 from .dynamics.model import cho_solve_ws, eval_fast_ws, make_fast_workspace
@@ -137,6 +138,13 @@ class Work(NamedTuple):
     tau_save: np.ndarray  # (n,) N·m — the first stage's applied τ, for the saved row
     mu: np.ndarray  # (N, 2) section moments
     alloc: tuple  # allocation work arrays
+    dob_r: np.ndarray  # (n,) N·m — the disturbance observer's estimate d̂
+    dob_v: np.ndarray  # (n,) — Ṁ̂q̇
+    dob_q: np.ndarray  # (n,) — a displaced configuration
+    dob_M: np.ndarray  # (n, n)
+    dob_h: np.ndarray  # (n,)
+    dob_G: np.ndarray  # (n,)
+    dob_ws: tuple  # model workspace of the observer
 
 
 @njit(cache=True)
@@ -147,10 +155,54 @@ def _make_work(n, C):
                 np.empty(max(4 * n, 8)), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                 np.empty(3), np.empty(n), np.empty(3), np.zeros((3, n)), np.zeros((3, n)),
                 np.empty(21), chain_buffers(N), np.zeros(C), np.zeros(C), np.zeros(n),
-                np.zeros(n), np.zeros((N, 2)), make_allocate_workspace(N, C))
+                np.zeros(n), np.zeros((N, 2)), make_allocate_workspace(N, C), np.zeros(n),
+                np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n),
+                make_fast_workspace(n))
 
 
 # --- compiled stages -----------------------------------------------------------------
+
+
+@njit(cache=True)
+def _dob_estimate(DA, q, qd, z, W, tau):
+    """Stage 3b, the disturbance observer (:mod:`hrcr.controllers.dob`): its estimate
+    d̂ = K_o(M̂q̇ − ξ) into ``W.dob_r`` (M̂ at the measured q, in ``W.Mc``), fed forward:
+    τ ← τ − d̂."""
+    n = q.shape[0]
+    off = DA.offset
+    for r in range(n):
+        p = 0.0
+        for c in range(n):
+            p += W.Mc[r, c] * qd[c]
+        W.dob_r[r] = DA.gain[r] * (p - z[off + r])
+        tau[r] -= W.dob_r[r]
+
+
+@njit(cache=True)
+def _dob_rate(DA, Ac, q, qd, W, tau, zdot):
+    """The observer's state rate ξ̇ = τ + V̂ᵀq̇ − Ĝ − D̂q̇ + d̂ (τ as applied), with
+    V̂ᵀq̇ = Ṁ̂q̇ − V̂q̇ and Ṁ̂q̇ by a central difference of M̂ along q̇ (two model
+    evaluations; relative error ~1e-10)."""
+    n = q.shape[0]
+    off = DA.offset
+    vmax = 0.0
+    for j in range(n):
+        vmax = max(vmax, abs(qd[j]))
+        W.dob_v[j] = 0.0
+    if vmax > 0.0:
+        eps = 1e-5 / vmax
+        for sgn in (1.0, -1.0):
+            for j in range(n):
+                W.dob_q[j] = q[j] + sgn * eps * qd[j]
+            eval_fast_ws(W.dob_q, qd, Ac, W.dob_M, W.dob_h, W.dob_G, W.dob_ws)
+            for r in range(n):
+                acc = 0.0
+                for c in range(n):
+                    acc += W.dob_M[r, c] * qd[c]
+                W.dob_v[r] += sgn * acc / (2.0 * eps)
+    for r in range(n):
+        zdot[off + r] = (tau[r] + W.dob_v[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
+                         + W.dob_r[r])
 
 
 @njit(cache=True)
@@ -227,7 +279,7 @@ def _loads(t, q, qd, Ap, LA, W, M, h, G):
 
 
 @njit(cache=True)
-def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
+def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
            tau):
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
 
@@ -258,6 +310,8 @@ def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, 
         for j in range(n):
             if not math.isfinite(tau[j]):
                 return 6 + 16 * j, regime
+        if DA.enabled:
+            _dob_estimate(DA, q, qd, z, W, tau)
         # 4 actuation
         clipped = _actuation(tau, lim)
         if clipped:
@@ -268,6 +322,8 @@ def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, 
             for j in range(n):
                 tau[j] = W.tau_app[j]
             regime = regime * 5 + st + 1
+        if DA.enabled:
+            _dob_rate(DA, Ac, q, qd, W, tau, zdot)
     applied = tau
     if sampled and AA.tension:
         # held tensions act through the plant's true cable map
@@ -305,7 +361,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, ir, lim, W, 
 
 
 @njit(cache=True)
-def _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, di, h, lim, W, K,
+def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, di, h, lim, W, K,
               out, tau):
     """One RK4 step of size h from (q, q̇, z) at time t, reference index i0 (midpoint
     i0 + di, end i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). ``tau`` receives
@@ -318,7 +374,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, di, h
     if sampled:
         for j in range(n):
             tau_s[j] = tau[j]
-    ok1, r1 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, lim, W, k1v,
+    ok1, r1 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, lim, W, k1v,
                      k1z, tau)
     _keep(W, tau, AA, sampled)
     h2 = 0.5 * h
@@ -327,7 +383,8 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, di, h
         tv[j] = qd[j] + h2 * k1v[j]
     for j in range(nz):
         tz[j] = z[j] + h2 * k1z[j]
-    ok2, r2 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
+    ok2, r2 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + h2, tq, tv, tz, ref, i0 + di,
+                     lim,
                      W, k2v, k2z, tau_s)
     for j in range(n):
         k2q = tv[j]
@@ -336,7 +393,8 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, di, h
         qn[j] = qd[j] + 2.0 * k2q  # running sum of the q̇ stages
     for j in range(nz):
         tz[j] = z[j] + h2 * k2z[j]
-    ok3, r3 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t + h2, tq, tv, tz, ref, i0 + di, lim,
+    ok3, r3 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + h2, tq, tv, tz, ref, i0 + di,
+                     lim,
                      W, k3v, k3z, tau_s)
     for j in range(n):
         k3q = tv[j]
@@ -345,7 +403,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, di, h
         qn[j] += 2.0 * k3q
     for j in range(nz):
         tz[j] = z[j] + h * k3z[j]
-    ok4, r4 = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t + h, tq, tv, tz, ref, i0 + 2 * di,
+    ok4, r4 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + h, tq, tv, tz, ref, i0 + 2 * di,
                      lim, W, k4v, k4z, tau_s)
     for j in range(n):
         qn[j] = q[j] + h / 6.0 * (qn[j] + tv[j])
@@ -389,7 +447,7 @@ def _check(q, qd, z, tau, lim):
 
 
 @njit(cache=True)
-def _sample(law, g, Ac, SA, AA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
+def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
     """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
     the law (held until the next sample), the states advanced by forward Euler over
     ``hold`` s. ``ybuf`` (delay + 1, 2, n) is the ring buffer of measurements."""
@@ -415,18 +473,22 @@ def _sample(law, g, Ac, SA, AA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hol
     eval_fast_ws(ym, ydm, Ac, W.Mc, W.hc, W.Gc, W.wsc)
     law(t, g, ym, ydm, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping, W.law_work, tau,
         zdot)
+    if DA.enabled:
+        _dob_estimate(DA, ym, ydm, z, W, tau)
     _actuation(tau, lim)
     if AA.tension:  # the tensions are held; τ here is what they make at the measurement
         allocate_ws(ym, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app, W.alloc)
         for j in range(n):
             tau[j] = W.tau_app[j]
+    if DA.enabled:
+        _dob_rate(DA, Ac, ym, ydm, W, tau, zdot)
     for j in range(z.shape[0]):
         z[j] += hold * zdot[j]
     return use
 
 
 @njit(cache=True)
-def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
+def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
          save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0):
     """Integrate from global step k0 for ``nsteps`` steps (the run ends at step k_end);
     (q, q̇, z, τ) are updated in place, rows are written to Q, QD, Z, TAU (and the
@@ -462,12 +524,12 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k
         t = k * dt
         i0 = 2 * m * k
         if sampled and k % period == 0 and kk < nsteps:
-            use = _sample(law, g, Ac, SA, AA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
+            use = _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
                           period * dt, zdot, tau)
             js += 1
         if kk == nsteps:
             if k == k_end:
-                st, _ = _stage(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, lim,
+                st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, lim,
                                W, K[0], K[4], tau)
                 if st:
                     return st & 15, k, st >> 4, refined, si, js
@@ -484,7 +546,7 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k
                         QM[si, n:] = ybuf[use, 1]
                     si += 1
             break
-        st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t, q, qd, z, ref, i0, m,
+        st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, m,
                                 dt, lim, W, K, out, tau)
         if st:
             return st & 15, k, st >> 4, refined, si, js
@@ -508,7 +570,7 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k
             for j in range(n):
                 tau_sub[j] = tau[j]
             for j in range(m):
-                st, _ = _rk4_step(law, g, Ac, Ap, same, LA, AA, sampled, t + j * dt / m, qs,
+                st, _ = _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + j * dt / m, qs,
                                   qds, zs, ref, i0 + 2 * j, 1, dt / m, lim, W, K, out, tau_sub)
                 if st:
                     return st & 15, k, st >> 4, refined, si, js
@@ -531,7 +593,7 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, q, qd, z, tau, ref, dt, k0, nsteps, k
 
 
 @njit(cache=True, parallel=True)
-def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, Q0, QD0, Z0, ref, dt, nsteps, save_every,
+def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, DAs, Q0, QD0, Z0, ref, dt, nsteps, save_every,
                m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info):
     """:func:`_run` for B runs over numba's threads; ``info`` (B, 5) receives status,
     fail step, fail coordinate, refined steps and rows written of each run."""
@@ -546,7 +608,8 @@ def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, Q0, QD0, Z0, ref, dt, nste
         ybuf = np.zeros((nbuf, 2, n))
         f0 = np.zeros(AAs[b].cab.beta.shape[0])
         st, kf, jf, nr, rows, _ = _run(law, G[b], Acs[b], Aps[b], same[b], LAs[b], SAs[b],
-                                       AAs[b], q, qd, z, tau, ref, dt, 0, nsteps, nsteps,
+                                       AAs[b], DAs[b], q, qd, z, tau, ref, dt, 0, nsteps,
+                                       nsteps,
                                        save_every, m, lim, Q[b], QD[b], Z[b], TAU[b], QM[b],
                                        FT[b], 0, ybuf, 0, f0)
         info[b, 0] = st
@@ -565,7 +628,7 @@ def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 
 @njit(cache=True)
-def _rhs(law, g, Ac, Ap, same, LA, AA, t, y, n, nz, rq, rqd, rqdd, lim):
+def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim):
     W = _make_work(n, AA.cab.beta.shape[0])
     ref = np.empty((1, 3, n))
     ref[0, 0] = rq
@@ -575,7 +638,7 @@ def _rhs(law, g, Ac, Ap, same, LA, AA, t, y, n, nz, rq, rqd, rqdd, lim):
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    st, _ = _stage(law, g, Ac, Ap, same, LA, AA, False, t, y[:n].copy(), y[n:2 * n].copy(),
+    st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, False, t, y[:n].copy(), y[n:2 * n].copy(),
                    y[2 * n:].copy(), ref, 0, lim, W, qdd, zdot, tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
@@ -817,6 +880,8 @@ def simulate(
     same = controller.model is robot or controller.model.params == robot.params
     names = coordinate_names(robot.n_sections)
     state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
+    DA, z0, dob_names = _dob_setup(controller, q0, qd0, z0, names)
+    state_names += dob_names
     python = not controller.compiled
     if method == "adaptive":
         if python or not sensor.ideal:
@@ -826,7 +891,7 @@ def simulate(
                       memory_limit, t_final, dt)
         g = np.ascontiguousarray(controller.packed(), dtype=np.float64)
         Q, QD, Z, TAU, t, status, message = _adaptive(
-            robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, g, t_final,
+            robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, g, t_final,
             dt * save_every, rtol, atol, names, max_evaluations, time_budget_s)
         QM = FT = None
         q_ref, qd_ref, qdd_ref = reference.evaluate(t)
@@ -855,7 +920,7 @@ def simulate(
             ybuf = np.zeros((int(SA.delay) + 1, 2, n))
             status, kfail, jfail, n_refined, rows, _ = _run(
                 controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
-                controller.model.arrays, robot.arrays, same, LA, SA, AA, q, qd, z, tau, ref,
+                controller.model.arrays, robot.arrays, same, LA, SA, AA, DA, q, qd, z, tau, ref,
                 float(dt), 0, nsteps, nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, 0,
                 ybuf, 0, np.zeros(C))
         Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
@@ -878,6 +943,18 @@ def simulate(
                    state_names, names, stat)
 
 
+def _dob_setup(controller: Controller, q0: np.ndarray, qd0: np.ndarray, z0: np.ndarray,
+               names: list[str]) -> tuple[DOBArrays, np.ndarray, list[str]]:
+    """The controller's disturbance observer for the loop: its arrays, the states z0
+    extended by the observer's ξ(0) = M̂(q0)q̇0 (so that d̂(0) = 0) and their names."""
+    dob = controller.dob
+    if dob is None:
+        return no_dob(z0.size), z0, []
+    p0 = controller.model.mass_matrix(q0) @ qd0
+    z = np.ascontiguousarray(np.concatenate([z0, p0]), dtype=np.float64)
+    return dob.pack(q0.shape[0], z0.size), z, [f"dob_momentum_{c}" for c in names]
+
+
 def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nsteps,
                 save_every, m, lim, Q, QD, Z, TAU, QM, FT):
     """Sample a Python controller: measure, call it, hold its τ over one control period
@@ -891,6 +968,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
                             np.zeros(n), np.zeros(n))
     ybuf = np.zeros((1, 2, n))
     f0 = np.zeros(AA.cab.beta.shape[0])
+    DA = no_dob(z.shape[0])
     controller.reset()
     rows = 0
     refined = 0
@@ -909,7 +987,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
         first = rows
         st, kf, jf, nr, rows, _ = _run(
             _hold_law, np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
-            robot.arrays, same, LA, ideal_sa, AA, q, qd, z, tau, ref, float(dt), k, steps,
+            robot.arrays, same, LA, ideal_sa, AA, DA, q, qd, z, tau, ref, float(dt), k, steps,
             nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, rows, ybuf, 0, f0)
         refined += nr
         if QM.shape[0]:
@@ -926,6 +1004,7 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
             names, stat) -> Result:
     tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
     desc = {
+        **({"dob": controller.dob.describe()} if controller.dob is not None else {}),
         "controller": controller.describe(),
         "integrator": info,
         "same_model": bool(same),
@@ -987,7 +1066,7 @@ def _external_torque(A, LA, t, Q, QD):
     return out
 
 
-def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, g, t_final,
+def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, g, t_final,
               dt_out, rtol, atol, names, max_evaluations, time_budget_s):
     from scipy.integrate import solve_ivp
 
@@ -1018,7 +1097,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, g, t
             raise _Stop(8, t, "all", f"more than time_budget_s = {time_budget_s:g} s of "
                         "integration (stiff or diverging)")
         rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
-        out, _, st = _rhs(law, g, Ac, Ap, same, LA, AA, t, y, n, nz, rq, rqd, rqdd, lim)
+        out, _, st = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim)
         if st:
             code, j = st & 15, st >> 4
             where = "mass matrix" if code == 3 else names[j]
@@ -1052,7 +1131,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, g, t
     TAU = np.empty_like(Q)
     rq, rqd, rqdd = reference.evaluate(t_out) if len(t_out) else (Q, Q, Q)
     for k in range(len(t_out)):
-        _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, AA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
+        _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
                             rqdd[k], lim)
         st, j = _check(Q[k], QD[k], Z[k], TAU[k], lim)
         if st:
@@ -1147,7 +1226,8 @@ def simulate_batch(
     results: list[Result | None] = [None] * B
     groups: dict[object, list[int]] = {}
     for b, c in enumerate(controllers):
-        groups.setdefault(c.law if c.compiled else ("python", b), []).append(b)
+        groups.setdefault((c.law, c.dob is not None) if c.compiled else ("python", b),
+                          []).append(b)
     for key, idx in groups.items():
         if isinstance(key, tuple):
             b = idx[0]
@@ -1218,20 +1298,25 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
                              None if qd0 is None else qd0[b]) for b in range(B)]
     Q0 = np.ascontiguousarray([s[0] for s in starts])
     QD0 = np.ascontiguousarray([s[1] for s in starts])
-    z0s = [np.asarray(c.initial_state(), dtype=np.float64) for c in controllers]
+    names = coordinate_names(robot0.n_sections)
+    dobs = [_dob_setup(c, Q0[b], QD0[b], np.asarray(c.initial_state(), dtype=np.float64),
+                       names) for b, c in enumerate(controllers)]
+    z0s = [d[1] for d in dobs]
     nz = z0s[0].size
     Z0 = np.ascontiguousarray(np.array(z0s).reshape(B, nz))
     G = np.ascontiguousarray(np.array([c.packed() for c in controllers], dtype=np.float64))
     same = np.array([c.model is p or c.model.params == p.params
                      for c, p in zip(controllers, plants, strict=True)])
-    Acs, Aps, LAs, SAs, AAs = (typed.List(), typed.List(), typed.List(), typed.List(),
-                               typed.List())
+    Acs, Aps, LAs, SAs, AAs, DAs = (typed.List(), typed.List(), typed.List(), typed.List(),
+                                    typed.List(), typed.List())
     for c, p, ld, s in zip(controllers, plants, loads, sensors, strict=True):
         Acs.append(c.model.arrays)
         Aps.append(p.arrays)
         LAs.append(pack_loads(ld, p))
         SAs.append(s.pack(n, dt))
         AAs.append(actuation.pack(p))
+    for d in dobs:
+        DAs.append(d[0])
     C = AAs[0].cab.beta.shape[0]
     ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
     S = nsteps // save_every + 1
@@ -1242,13 +1327,13 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     FT = np.empty((B, S if actuation.tension else 0, C))
     info = np.zeros((B, 5), dtype=np.int64)
     nbuf = max(int(s.delay_samples) for s in sensors) + 1
-    _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, AAs, Q0, QD0, Z0, ref,
+    _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, AAs, DAs, Q0, QD0, Z0, ref,
                float(dt), nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info)
     out = []
     names = coordinate_names(robot0.n_sections)
     for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
         status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
-        state_names = [f"{s}_{cn}" for s in c.state_names for cn in names]
+        state_names = [f"{s}_{cn}" for s in c.state_names for cn in names] + dobs[b][2]
         stat = ("ok", "")
         if status:
             stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
