@@ -13,6 +13,7 @@ seed) is one run and one row of the output table::
     seed = 0                            # of the sampler
     seeds = [0]                         # sensor-noise seeds: each sample runs once per seed
     dob = [false, true]                 # runs without and with the disturbance observer
+    coordinates = ["angles"]            # and/or "curvature" (the robot's and controllers')
     chunk_size = 64                     # runs per task
 
     [scenario]                          # merged into every scenario file
@@ -104,7 +105,8 @@ AGGREGATES = ("settling_time_s", "overshoot_pct", "steady_state_error_deg", "pea
 _SAMPLERS = ("grid", "random", "lhs")
 _ALIASES = ("controller", "sensor", "disturbance", "dob", "step", "path", "robot")
 _SWEEP_KEYS = {"name", "scenarios", "controllers", "sampler", "n_samples", "seed", "seeds",
-               "dob", "chunk_size", "save_every", "fail_rms_mm", "description"}
+               "dob", "chunk_size", "save_every", "fail_rms_mm", "description", "coordinates"}
+_COORDINATES = ("angles", "curvature")
 
 
 def _where(source: str) -> str:
@@ -210,6 +212,10 @@ class SweepSpec:
     seed : int — the sampler's seed
     seeds : tuple of int — sensor seeds; every sample runs once per seed
     dob : tuple of bool — without and/or with the disturbance observer
+    coordinates : tuple of str — ``angles`` (θ, φ) and/or ``curvature`` (κ): the robot's
+        and the controllers' coordinates (:class:`~hrcr.robot.ContinuumRobot`); in
+        curvature coordinates the robot uses the exact rotational energy (required there)
+        and a step's q0 and target are the same configurations, converted
     parameters : tuple of Parameter
     chunk_size : int — runs per task
     save_every : int — RK4 steps per saved row of each run (metrics resolution)
@@ -226,6 +232,7 @@ class SweepSpec:
     seed: int = 0
     seeds: tuple[int, ...] = (0,)
     dob: tuple[bool, ...] = (False,)
+    coordinates: tuple[str, ...] = ("angles",)
     parameters: tuple[Parameter, ...] = ()
     chunk_size: int = 64
     save_every: int = 1
@@ -241,7 +248,8 @@ class SweepSpec:
         doc = {"scenarios": [[n, d] for n, d, _ in self.scenarios],
                "controllers": self.controllers, "sampler": self.sampler,
                "n_samples": self.n_samples, "seed": self.seed, "seeds": self.seeds,
-               "dob": self.dob, "parameters": [p.__dict__ for p in self.parameters],
+               "dob": self.dob, "coordinates": self.coordinates,
+               "parameters": [p.__dict__ for p in self.parameters],
                "save_every": self.save_every, "fail_rms_mm": self.fail_rms_mm}
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -261,16 +269,18 @@ class SweepSpec:
             u = qmc.LatinHypercube(d=P, seed=self.seed).random(self.n_samples)
         return np.column_stack([p.from_unit(u[:, j]) for j, p in enumerate(self.parameters)])
 
-    def runs(self) -> list[tuple[int, str, str, bool, int, int]]:
-        """Every run as (run_id, scenario, controller, dob, sample, seed), in table order."""
+    def runs(self) -> list[tuple[int, str, str, bool, int, int, str]]:
+        """Every run as (run_id, scenario, controller, dob, sample, seed, coordinates), in
+        table order."""
         S = self.samples().shape[0]
         out = []
-        for sc, _, _ in self.scenarios:
-            for c in self.controllers:
-                for d in self.dob:
-                    for s in range(S):
-                        for seed in self.seeds:
-                            out.append((len(out), sc, c, d, s, seed))
+        for co in self.coordinates:
+            for sc, _, _ in self.scenarios:
+                for c in self.controllers:
+                    for d in self.dob:
+                        for s in range(S):
+                            for seed in self.seeds:
+                                out.append((len(out), sc, c, d, s, seed, co))
         return out
 
 
@@ -350,6 +360,12 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
     if not (isinstance(dob, list) and dob and all(isinstance(d, bool) for d in dob)):
         raise ValueError(f"{where} [sweep]: dob = {dob!r} is invalid: allowed is true, false "
                          "or a list of them")
+    coords = sw.get("coordinates", ["angles"])
+    if isinstance(coords, str):
+        coords = [coords]
+    if not (isinstance(coords, list) and coords and all(c in _COORDINATES for c in coords)):
+        raise ValueError(f"{where} [sweep]: coordinates = {coords!r} is invalid: allowed are "
+                         "angles, curvature (or a list of them)")
     fail = sw.get("fail_rms_mm", 5.0)
     if not (isinstance(fail, int | float) and not isinstance(fail, bool) and fail > 0):
         raise ValueError(f"{where} [sweep]: fail_rms_mm = {fail!r} is invalid: allowed range "
@@ -364,16 +380,16 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
                         for n, d, b in (_doc_for(s, base_dir) for s in scen)),
         controllers=tuple(ctrls), sampler=sampler,
         n_samples=integer("n_samples", 16, 1), seed=integer("seed", 0, 0),
-        seeds=tuple(seeds), dob=tuple(dob), parameters=params,
+        seeds=tuple(seeds), dob=tuple(dob), coordinates=tuple(coords), parameters=params,
         chunk_size=integer("chunk_size", 64, 1), save_every=integer("save_every", 1, 1),
         fail_rms_mm=float(fail), description=str(sw.get("description", "")), text=text,
         source=source,
     )
     # every key must apply: build the first run of each scenario with the low values
     vals = spec.samples()[0] if spec.samples().size else np.zeros(0)
-    for sc in {s for s, _, _ in spec.scenarios}:
+    for sc, co in itertools.product([s for s, _, _ in spec.scenarios], spec.coordinates):
         try:
-            _build(spec, sc, spec.controllers[0], spec.dob[-1], vals, spec.seeds[0])
+            _build(spec, sc, spec.controllers[0], spec.dob[-1], vals, spec.seeds[0], co)
         except (ValueError, KeyError, IndexError, TypeError) as exc:
             raise ValueError(f"{where}: {exc}") from None
     return spec
@@ -490,8 +506,29 @@ def _num(v: float):
     return int(v) if float(v).is_integer() and abs(v) < 2**53 else float(v)
 
 
+def _to_curvature(doc: dict) -> None:
+    """Switch a scenario document to curvature coordinates: the robot's coordinates and
+    rotational energy, and a step's q0 and target converted (same configurations)."""
+    from .kinematics import to_curvature
+
+    robot = doc.setdefault("robot", {})
+    robot["coordinates"] = "curvature"
+    robot["rotational_ke"] = "exact"
+    step = doc.get("step", {})
+    for key in ("q0", "q_target"):
+        for suf, f in (("_deg", math.pi / 180.0), ("_rad", 1.0)):
+            if key + suf in step:
+                q = np.asarray(step.pop(key + suf), dtype=np.float64) * f
+                step[key + "_rad"] = to_curvature(q).tolist()
+    pg = doc.get("path", {})
+    for suf, f in (("_deg", math.pi / 180.0), ("_rad", 1.0)):
+        if "q_guess" + suf in pg:
+            q = np.asarray(pg.pop("q_guess" + suf), dtype=np.float64) * f
+            pg["q_guess_rad"] = to_curvature(q).tolist()
+
+
 def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: np.ndarray,
-           seed: int):
+           seed: int, coordinates: str = "angles"):
     """(plant, controller, group key, reference, q0, loads, sensor, scenario) of one run."""
     from .controllers import make
     from .loads import TipPayload
@@ -517,7 +554,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
         else:
             path = parts[1:] if head == "scenario" else parts
             sc_edits.append((path, _num(v), p.key))
-    ck = json.dumps([name, dob, [(k, v) for k, v, _ in sc_edits]])
+    ck = json.dumps([name, dob, coordinates, [(k, v) for k, v, _ in sc_edits]])
     cache = spec._cache
     sc = cache.get(("scenario", ck))
     if sc is None:
@@ -529,6 +566,8 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
             doc.setdefault("dob", {})["enabled"] = True
         else:
             doc.pop("dob", None)
+        if coordinates == "curvature":
+            _to_curvature(doc)
         sc = scenario_from_dict(doc, f"{name} (swept)", None if base is None else Path(base))
         if len(cache) > 4096:
             cache.clear()
@@ -536,8 +575,8 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     rk = ("robots", ck, json.dumps([(k, v) for k, v, _ in plant_edits + model_edits]))
     robots = cache.get(rk)
     if robots is None:
-        plant = ContinuumRobot(_robot_with(sc.plant or sc.robot, plant_edits))
-        model = ContinuumRobot(_robot_with(sc.robot, model_edits))
+        plant = ContinuumRobot(_robot_with(sc.plant or sc.robot, plant_edits), sc.coordinates)
+        model = ContinuumRobot(_robot_with(sc.robot, model_edits), sc.coordinates)
         robots = cache[rk] = (plant, model)
     plant, model = robots
     ctrl = make(controller, model, **sc.gains.get(controller, {}))
@@ -550,7 +589,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
         sensor = replace(sensor, seed=int(seed))
     loads = list(sc.loads) + ([TipPayload(mass=payload)] if payload > 0 else [])
     dt = sc.dt if sc.dt is not None else default_step(ctrl, sensor)
-    gk = json.dumps([name, sc.kind, sc.t_final, dt, sc.torque_limit,
+    gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},
                      [s.length for s in model.params.sections], controller])
@@ -568,7 +607,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
 def _columns(spec: SweepSpec) -> list[tuple[str, str]]:
     """(name, type) of every column, in order; types: int, str, bool, float."""
     cols = [("run_id", "int"), ("scenario", "str"), ("kind", "str"), ("controller", "str"),
-            ("dob", "bool"), ("sample", "int"), ("seed", "int")]
+            ("dob", "bool"), ("coordinates", "str"), ("sample", "int"), ("seed", "int")]
     cols += [(p.key, "float") for p in spec.parameters]
     cols += [("status", "str"), ("message", "str"), ("failed", "bool")]
     cols += [(a, "float") for a in AGGREGATES]
@@ -587,9 +626,10 @@ def _columns(spec: SweepSpec) -> list[tuple[str, str]]:
 def _row(spec: SweepSpec, run, values, res, sc) -> dict:
     from .metrics import result_step_metrics
 
-    run_id, scen, ctrl, dob, sample, seed = run
+    run_id, scen, ctrl, dob, sample, seed, coords = run
     row: dict[str, Any] = {"run_id": run_id, "scenario": scen, "kind": sc.kind,
-                           "controller": ctrl, "dob": dob, "sample": sample, "seed": seed}
+                           "controller": ctrl, "dob": dob, "coordinates": coords,
+                           "sample": sample, "seed": seed}
     for p, v in zip(spec.parameters, values, strict=True):
         row[p.key] = float(v)
     row["status"], row["message"] = res.status, res.message
@@ -633,8 +673,8 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
     groups: dict[str, list] = {}
     for rid in run_ids:
         run = runs[rid]
-        _, scen, ctrl, dob, s, seed = run
-        built = _build(spec, scen, ctrl, dob, samples[s], seed)
+        _, scen, ctrl, dob, s, seed, coords = run
+        built = _build(spec, scen, ctrl, dob, samples[s], seed, coords)
         groups.setdefault(built[2], []).append((run, built))
     rows = []
     for items in groups.values():
@@ -854,6 +894,18 @@ def _run_dask(spec, chunks, workers, scheduler, finished):
 # --- summaries --------------------------------------------------------------------------
 
 
+def run_label(controller: str, dob: bool, coordinates: str = "angles") -> str:
+    """``smc``, ``smc+dob``, ``smc@curvature``, ``smc+dob@curvature``."""
+    return controller + ("+dob" if dob else "") + ("" if coordinates == "angles"
+                                                   else f"@{coordinates}")
+
+
+def _labels(cols: dict) -> list[str]:
+    co = cols.get("coordinates") or ["angles"] * len(cols["run_id"])
+    return [run_label(c, d, k) for c, d, k in zip(cols["controller"], cols["dob"], co,
+                                                   strict=True)]
+
+
 def summarize(table) -> dict[str, dict[str, dict]]:
     """Per scenario and controller (and DOB): runs, failure rate and the distributions
     (median, 5th/95th percentiles) of settling time, overshoot, RMS tracking error and
@@ -862,16 +914,17 @@ def summarize(table) -> dict[str, dict[str, dict]]:
     Returns
     -------
     {scenario: {label: {"runs", "failure_rate", metric: {"median", "p5", "p95"}}}} where
-    label is the controller, with ``+dob`` for runs with the disturbance observer.
+    label is :func:`run_label` (the controller, ``+dob`` with the disturbance observer,
+    ``@curvature`` in curvature coordinates).
     """
     cols = table.to_pydict()
     out: dict[str, dict[str, dict]] = {}
     n = len(cols["run_id"])
-    keys = sorted({(cols["scenario"][i], cols["controller"][i], cols["dob"][i])
-                   for i in range(n)}, key=lambda k: (k[0], k[2], k[1]))
-    for scen, ctrl, dob in keys:
-        idx = [i for i in range(n) if cols["scenario"][i] == scen
-               and cols["controller"][i] == ctrl and cols["dob"][i] == dob]
+    labels = _labels(cols)
+    keys = sorted({(cols["scenario"][i], labels[i]) for i in range(n)},
+                  key=lambda k: (k[0], "@" in k[1], "+dob" in k[1], k[1]))
+    for scen, label in keys:
+        idx = [i for i in range(n) if cols["scenario"][i] == scen and labels[i] == label]
         entry: dict[str, Any] = {"runs": len(idx),
                                  "failure_rate": float(np.mean([cols["failed"][i]
                                                                 for i in idx]))}
@@ -881,7 +934,7 @@ def summarize(table) -> dict[str, dict[str, dict]]:
             entry[m] = ({"median": float(np.median(v)), "p5": float(np.percentile(v, 5)),
                          "p95": float(np.percentile(v, 95)), "n": int(v.size)} if v.size
                         else None)
-        out.setdefault(scen, {})[ctrl + ("+dob" if dob else "")] = entry
+        out.setdefault(scen, {})[label] = entry
     return out
 
 
@@ -892,7 +945,7 @@ def format_summary(summary: dict) -> str:
              ("rms_error_mm", "RMS err mm"), ("peak_torque_Nm", "peak |τ| N·m"))
     for scen, per in summary.items():
         lines.append(f"scenario {scen}: median [p5, p95] over runs that did not fail")
-        lines.append(f"{'controller':<12}{'runs':>6}{'failed':>8}"
+        lines.append(f"{'controller':<20}{'runs':>6}{'failed':>8}"
                      + "".join(f"{h:>26}" for _, h in heads))
         for label, e in per.items():
             cells = []
@@ -900,7 +953,7 @@ def format_summary(summary: dict) -> str:
                 d = e[m]
                 cells.append(f"{'—':>26}" if d is None else
                              f"{d['median']:>10.4g} [{d['p5']:.3g}, {d['p95']:.3g}]".rjust(26))
-            lines.append(f"{label:<12}{e['runs']:>6}{100 * e['failure_rate']:>7.1f}%"
+            lines.append(f"{label:<20}{e['runs']:>6}{100 * e['failure_rate']:>7.1f}%"
                          + "".join(cells))
         lines.append("")
     return "\n".join(lines).rstrip()
@@ -918,23 +971,22 @@ def plot_summary(table, path: str | Path) -> Path:
 
     cols = table.to_pydict()
     n = len(cols["run_id"])
-    labels = sorted({cols["controller"][i] + ("+dob" if cols["dob"][i] else "")
-                     for i in range(n)})
+    lab = _labels(cols)
+    labels = sorted(set(lab), key=lambda k: ("@" in k, "+dob" in k, k))
     metrics = (("settling_time_s", "settling time 5 % [s]"), ("overshoot_pct", "overshoot [%]"),
                ("rms_error_mm", "RMS tracking error [mm]"), ("peak_torque_Nm", "peak |τ| [N·m]"))
     fig, axes = plt.subplots(1, 5, figsize=(20, 4.2))
     for ax, (m, title) in zip(axes, metrics, strict=False):
         data = []
-        for lab in labels:
+        for label in labels:
             data.append([cols[m][i] for i in range(n)
-                         if cols["controller"][i] + ("+dob" if cols["dob"][i] else "") == lab
-                         and cols[m][i] is not None and not cols["failed"][i]])
+                         if lab[i] == label and cols[m][i] is not None
+                         and not cols["failed"][i]])
         ax.boxplot([d if d else [np.nan] for d in data], tick_labels=labels)
         ax.set_title(title)
         ax.tick_params(axis="x", rotation=30)
-    rate = [100 * np.mean([cols["failed"][i] for i in range(n)
-                           if cols["controller"][i] + ("+dob" if cols["dob"][i] else "") == lab])
-            for lab in labels]
+    rate = [100 * np.mean([cols["failed"][i] for i in range(n) if lab[i] == label])
+            for label in labels]
     axes[-1].bar(labels, rate, color="tab:red")
     axes[-1].set_title("failure rate [%]")
     axes[-1].tick_params(axis="x", rotation=30)
