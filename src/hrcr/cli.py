@@ -309,6 +309,138 @@ def _add_statics_parser(sub) -> None:
     p.set_defaults(func=_cmd_statics)
 
 
+# --- hrcr sweep and hrcr robustness (issue 10) -----------------------------------------
+
+
+def _backend_args(args) -> dict:
+    """run_sweep's backend keywords from --backend/--workers/--scheduler/--dask-local."""
+    if args.scheduler and args.dask_local:
+        raise ValueError("--scheduler and --dask-local are exclusive: give one")
+    if args.dask_local is not None and args.dask_local < 1:
+        raise ValueError(f"--dask-local = {args.dask_local} is invalid: allowed range is "
+                         "integers >= 1 (workers)")
+    if args.scheduler or args.dask_local:
+        return {"backend": "dask", "scheduler": args.scheduler, "workers": args.dask_local}
+    return {"backend": args.backend, "workers": args.workers}
+
+
+def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=["threads", "processes"], default="threads",
+                   help="local backend (default threads: numba's threads in this process)")
+    p.add_argument("--workers", type=int, help="processes of the processes backend")
+    p.add_argument("--scheduler", help="run on a Dask cluster: its scheduler tcp://HOST:PORT")
+    p.add_argument("--dask-local", type=int, metavar="N",
+                   help="run on a Dask LocalCluster of N worker processes")
+
+
+def _cmd_sweep(args) -> int:
+    import json
+
+    from .sweep import format_summary, load_spec, read_table, run_sweep, summarize
+
+    if args.summary:
+        table, meta = read_table(args.summary)
+        summary = summarize(table)
+        if args.json:
+            print(json.dumps(summary, indent=2))
+        else:
+            print(f"{args.summary}: {table.num_rows} runs ({meta['source']})")
+            print(format_summary(summary))
+        if not args.no_plot:
+            from .sweep import plot_summary
+
+            png = Path(args.plot or Path(args.summary).with_suffix(".png"))
+            plot_summary(table, png)
+            if not args.json:
+                print(f"wrote {png}")
+        return 0
+    if not args.spec:
+        raise ValueError("hrcr sweep needs a SPEC.toml (or --summary FILE.parquet)")
+    spec = load_spec(args.spec)
+    out = Path(args.out or f"hrcr-out/sweeps/{spec.name}.parquet")
+    bar = _progress(len(spec.runs()), f"sweep {spec.name}", args.quiet)
+
+    def tick(done, total):
+        bar.n = done
+        bar.refresh()
+
+    table = run_sweep(spec, out, chunk_size=args.chunk_size, overwrite=args.overwrite,
+                      progress=tick, **_backend_args(args))
+    bar.close()
+    failed = sum(table.column("failed").to_pylist())
+    print(f"wrote {out}: {table.num_rows} runs, {failed} failed")
+    return 0
+
+
+def _add_sweep_parser(sub) -> None:
+    p = sub.add_parser("sweep", help="parameter sweep from a spec file to a Parquet table")
+    p.add_argument("spec", nargs="?", help="sweep spec (TOML), or a built-in name (mass, "
+                   "stiffness, payload, disturbance_constant, disturbance_sine, noise, delay)")
+    p.add_argument("--out", help="output .parquet (default hrcr-out/sweeps/<name>.parquet); "
+                   "a rerun resumes it")
+    p.add_argument("--chunk-size", type=int, help="runs per task (default the spec's)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an output written by another spec")
+    _add_backend_args(p)
+    p.add_argument("--summary", metavar="FILE", help="summarise a sweep's table instead: "
+                   "distributions per controller and box plots")
+    p.add_argument("--plot", help="box-plot PNG of --summary (default FILE with .png)")
+    p.add_argument("--no-plot", action="store_true", help="--summary without the plot")
+    p.add_argument("--json", action="store_true", help="--summary as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_sweep)
+
+
+def _cmd_robustness(args) -> int:
+    import json
+
+    from .robustness import format_robustness, robustness_study, robustness_tables
+
+    names = args.uncertainty or None
+    scen = None if args.scenarios == "all" else [s for s in args.scenarios.split(",") if s]
+    out = Path(args.out or "hrcr-out/robustness")
+    bar = _progress(0, "robustness", args.json or args.quiet)
+
+    def tick(name, done, total):
+        bar.set_description(f"robustness {name}")
+        bar.total = total
+        bar.n = done
+        bar.refresh()
+
+    study = robustness_study(out, uncertainties=names, n_samples=args.samples, scenarios=scen,
+                             coordinates=args.coordinates.split(","), progress=tick,
+                             **_backend_args(args))
+    bar.close()
+    tables = robustness_tables(study)
+    if args.json:
+        print(json.dumps(tables, indent=2, default=str))
+        return 0
+    print(format_robustness(tables))
+    print(f"\ntables in {out}/")
+    return 0
+
+
+def _add_robustness_parser(sub) -> None:
+    from .robustness import DEFAULT_SAMPLES
+
+    p = sub.add_parser("robustness", help="the controllers (with and without DOB) under "
+                       "model mismatch, payload, disturbances, noise and delay")
+    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
+                   help=f"samples per uncertainty (default {DEFAULT_SAMPLES})")
+    p.add_argument("--uncertainty", action="append",
+                   help="run only this uncertainty (repeatable; default all built-in sweeps)")
+    p.add_argument("--scenarios", default="step,circle",
+                   help="comma-separated scenarios of each sweep, or 'all' (default "
+                        "step,circle)")
+    p.add_argument("--coordinates", default="angles,curvature",
+                   help="angles, curvature or both (default angles,curvature)")
+    p.add_argument("--out", help="folder of the tables (default hrcr-out/robustness)")
+    _add_backend_args(p)
+    p.add_argument("--json", action="store_true", help="print the tables as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_robustness)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
     from .controllers import controller_names
@@ -366,6 +498,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_animate)
 
     _add_statics_parser(sub)
+    _add_sweep_parser(sub)
+    _add_robustness_parser(sub)
 
     p = sub.add_parser("app", help="the interactive web app (local)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")

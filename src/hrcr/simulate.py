@@ -1229,7 +1229,7 @@ def simulate_batch(
         groups.setdefault((c.law, c.dob is not None) if c.compiled else ("python", b),
                           []).append(b)
     for key, idx in groups.items():
-        if isinstance(key, tuple):
+        if key[0] == "python":
             b = idx[0]
             results[b] = simulate(plants[b], controllers[b], reference, t_final=t_final,
                                   dt=step, q0=Q0[b] if q0 is not None else None,
