@@ -157,7 +157,7 @@ def _cmd_reproduce(args) -> int:
 
     ContinuumRobot.paper().forward_dynamics([0.1, 0, 0.1, 0], [0, 0, 0, 0], [0, 0, 0, 0])
     startup = time.perf_counter() - t0
-    bar = _progress(14, "reproduce", False)
+    bar = _progress(15, "reproduce", False)
     summary = reproduce(args.out, t_scale=args.t_scale, figures=not args.no_figures,
                         progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
     bar.close()
@@ -357,6 +357,7 @@ def _cmd_sweep(args) -> int:
     if not args.spec:
         raise ValueError("hrcr sweep needs a SPEC.toml (or --summary FILE.parquet)")
     spec = load_spec(args.spec)
+    backend = _backend_args(args)
     out = Path(args.out or f"hrcr-out/sweeps/{spec.name}.parquet")
     bar = _progress(len(spec.runs()), f"sweep {spec.name}", args.quiet)
 
@@ -365,7 +366,7 @@ def _cmd_sweep(args) -> int:
         bar.refresh()
 
     table = run_sweep(spec, out, chunk_size=args.chunk_size, overwrite=args.overwrite,
-                      progress=tick, **_backend_args(args))
+                      progress=tick, **backend)
     bar.close()
     failed = sum(table.column("failed").to_pylist())
     print(f"wrote {out}: {table.num_rows} runs, {failed} failed")
@@ -399,6 +400,10 @@ def _cmd_robustness(args) -> int:
     names = args.uncertainty or None
     scen = None if args.scenarios == "all" else [s for s in args.scenarios.split(",") if s]
     out = Path(args.out or "hrcr-out/robustness")
+    backend = _backend_args(args)
+    if not (isinstance(args.samples, int) and args.samples >= 1):
+        raise ValueError(f"--samples = {args.samples} is invalid: allowed range is integers "
+                         ">= 1 (n_samples per uncertainty)")
     bar = _progress(0, "robustness", args.json or args.quiet)
 
     def tick(name, done, total):
@@ -409,7 +414,7 @@ def _cmd_robustness(args) -> int:
 
     study = robustness_study(out, uncertainties=names, n_samples=args.samples, scenarios=scen,
                              coordinates=args.coordinates.split(","), progress=tick,
-                             **_backend_args(args))
+                             **backend)
     bar.close()
     tables = robustness_tables(study)
     if args.json:

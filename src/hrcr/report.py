@@ -117,6 +117,7 @@ def reproduce(
     t_scale: float = 1.0,
     figures: bool = True,
     progress: Callable[[str], None] | None = None,
+    robustness_samples: int | None = None,
 ) -> dict:
     """Run the whole study and write the report into ``out``.
 
@@ -126,6 +127,9 @@ def reproduce(
     t_scale : float — scale every scenario's duration (1 = the paper's; tests use less)
     figures : bool — write figures (the report refers to them)
     progress : callable — called with a label after each run
+    robustness_samples : samples per uncertainty of the robustness section (default
+        :data:`hrcr.robustness.REPRODUCE_SAMPLES`, on the step in angle coordinates; 0
+        leaves the section out)
 
     Returns
     -------
@@ -178,6 +182,19 @@ def reproduce(
     timings["plot_s"] += time.perf_counter() - t0
     tick("workspace")
 
+    # --- robustness (issue 10): a small sample of every uncertainty ----------------------
+    from .robustness import REPRODUCE_SAMPLES, robustness_study, robustness_tables
+
+    n_rob = REPRODUCE_SAMPLES if robustness_samples is None else int(robustness_samples)
+    robust = None
+    if n_rob > 0:
+        t0 = time.perf_counter()
+        study = robustness_study(out / "robustness", n_samples=n_rob, scenarios=("step",),
+                                 coordinates=("angles",), seeds=(0,), t_scale=t_scale)
+        robust = robustness_tables(study)
+        timings["robustness_s"] = time.perf_counter() - t0
+        tick("robustness")
+
     summary = {
         "provenance": {
             "hrcr_version": __version__,
@@ -194,6 +211,7 @@ def reproduce(
         "controllers": {name: res.meta["controller"] for name, res in step_res.items()},
         "pid_linear_theory": pid_linear_theory(),
         "tracking": track,
+        "robustness": robust,
         "paper_values": {
             "table4": paper_values.TABLE4,
             "sine_smc_max_error_mm": paper_values.SINE_SMC_MAX_ERROR_MM,
@@ -356,6 +374,29 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
                 if key in figs:
                     rep.img(_rel(figs[key], out), f"{name}: {cap}")
         rep.img("fig04_workspace.png", "Fig. 4: workspace of each section's tip")
+    # --- robustness ---------------------------------------------------------------------------
+    if summary.get("robustness"):
+        from .robustness import claims, failure_sentence, table_rows
+
+        rob = summary["robustness"]
+        rep.h(1, "Robustness under model mismatch and disturbances (issue 10)")
+        rep.p("Every run above uses a controller model equal to the plant. Here the model "
+              "stays nominal while the plant changes (mass, stiffness ±30 %, an unknown "
+              "0–200 g tip payload), a disturbance torque acts on θ1 and θ2 (constant "
+              "−1…1 N·m, or sinusoidal 0–1 N·m at 0.2–2 Hz), or the controller is digital "
+              "with sensor noise (200 Hz) or a 1–5 ms delay (1 kHz) — on the §7.1 step, "
+              "each controller without and with the generalised-momentum disturbance "
+              "observer (DOB, 10 Hz). This is a small sample (Latin hypercube, "
+              f"{next(iter(rob.values()))['pid']['runs']} runs per uncertainty and "
+              "controller); `hrcr robustness` runs more, on the paths and in curvature "
+              "coordinates too. Settling: θ1, 5 % band; a failed run (diverged, or a "
+              "coordinate that never settles into its band) counts as ∞.")
+        header, rows = table_rows(rob)
+        keep = [0, 1, 2, 3, 6]
+        rep.table([header[i] for i in keep], [[r[i] for i in keep] for r in rows])
+        for line in claims(rob):
+            rep.p(line)
+        rep.p(failure_sentence(rob))
     # --- timing -----------------------------------------------------------------------------
     t = summary["timings_s"]
     rep.h(1, "Run time")

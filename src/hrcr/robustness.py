@@ -35,7 +35,8 @@ import numpy as np
 from . import paper_values
 from .sweep import builtin_sweeps, load_spec, run_label, run_sweep
 
-__all__ = ["claims", "format_robustness", "robustness_study", "robustness_tables"]
+__all__ = ["claims", "failure_sentence", "format_robustness", "robustness_study",
+           "robustness_tables"]
 
 #: the sample size of ``hrcr reproduce``'s robustness section (its time budget)
 REPRODUCE_SAMPLES = 2
@@ -95,6 +96,10 @@ def robustness_study(
                          ">= 1")
     if not 0 < t_scale <= 1:
         raise ValueError(f"t_scale = {t_scale!r} is invalid: allowed range is (0, 1]")
+    bad = [c for c in coordinates if c not in ("angles", "curvature")]
+    if bad or not coordinates:
+        raise ValueError(f"coordinates = {list(coordinates)!r} is invalid: allowed are angles, "
+                         "curvature")
     names = list(uncertainties or builtin_sweeps())
     out = Path(out)
     tables, files = {}, {}
@@ -196,6 +201,22 @@ def claims(tables: dict) -> list[str]:
     return lines
 
 
+def failure_sentence(tables: dict) -> str:
+    """Where each controller fails in most runs, without and with the DOB (angles)."""
+    parts = []
+    for suffix, how in (("", "Without a DOB"), ("+dob", "With the DOB")):
+        per_ctrl = []
+        for c in ("pid", "flc", "smc"):
+            bad = [name for name, per in tables.items()
+                   if per.get(c + suffix, {}).get("failure_rate", 0.0) >= 0.5]
+            per_ctrl.append(f"the {c.upper()} under {', '.join(bad)}" if bad
+                            else f"the {c.upper()} nowhere")
+        parts.append(f"{how}, most runs fail for " + "; ".join(per_ctrl) + ".")
+    return (" ".join(parts) + " (The SMC and the FLC have no integral action: a constant "
+            "model error or torque leaves them a steady-state error, which the DOB "
+            "removes.)")
+
+
 def _fmt(v: float, f: str = ".3g") -> str:
     if v is None or (isinstance(v, float) and math.isnan(v)):
         return "—"
@@ -225,4 +246,5 @@ def format_robustness(tables: dict) -> str:
     lines += ["  ".join(c.ljust(w[i]) for i, c in enumerate(r)) for r in rows]
     lines.append("")
     lines += claims(tables)
+    lines.append(failure_sentence(tables))
     return "\n".join(lines)
