@@ -400,6 +400,7 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
     # --- timing -----------------------------------------------------------------------------
     t = summary["timings_s"]
     rep.h(1, "Run time")
+    rob_t = (f", robustness section {t['robustness_s']:.2f} s" if "robustness_s" in t else "")
     rep.p(f"model build and references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, "
-          f"figures {t['plot_s']:.2f} s, total {t['total_s']:.2f} s.")
+          f"figures {t['plot_s']:.2f} s{rob_t}, total {t['total_s']:.2f} s.")
     return rep

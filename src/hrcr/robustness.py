@@ -177,7 +177,11 @@ def _improvement(a: float, b: float) -> float:
 
 def claims(tables: dict) -> list[str]:
     """One sentence per uncertainty and claim: the SMC's median settling-time advantage
-    over the PID (paper 51 %) and the FLC (paper 10.3 %), without and with the DOB."""
+    over the PID (paper 51 %) and the FLC (paper 10.3 %), without and with the DOB.
+
+    The advantage is 1 − median(SMC)/median(other) of the θ1 settling time (5 % band); it
+    "holds" when at least 80 % of the paper's figure, "shrinks" when smaller but positive,
+    "reverses" when the other controller settles first."""
     imp = paper_values.SETTLING_IMPROVEMENT_PCT
     lines = []
     for name, per in tables.items():
