@@ -833,10 +833,12 @@ def run_sweep(
         if backend == "threads":
             for ids in chunks:
                 finished(ids, run_chunk(spec, ids))
-        elif backend == "processes":
-            _run_processes(spec, chunks, workers or os.cpu_count() or 1, finished)
         else:
-            _run_dask(spec, chunks, workers, scheduler, finished)
+            bare = replace(spec, _cache={})  # what workers receive: no cached robots
+            if backend == "processes":
+                _run_processes(bare, chunks, workers or os.cpu_count() or 1, finished)
+            else:
+                _run_dask(bare, chunks, workers, scheduler, finished)
     table = pa.concat_tables([t.replace_schema_metadata(None) for t in tables]) if tables \
         else _to_table(spec, {n: [] for n, _ in _columns(spec)}, {})
     table = table.sort_by("run_id").replace_schema_metadata(
