@@ -118,3 +118,14 @@ def test_scenario_dob_table_and_errors(robot):
         scenario_from_dict({**doc, "dob": {"bandwidth_hz": -1.0}})
     with pytest.raises(ValueError, match="bandwidth_hz"):
         DisturbanceObserver(0.0)
+
+
+def test_app_dob_checkbox_runs_with_the_observer():
+    pytest.importorskip("dash")
+    from hrcr.app import server as A
+    from hrcr.params import paper
+
+    gains = {g: d for g, _, d in A.GAINS["smc"]}
+    run_ = A.simulate_run("step", "smc", gains, paper(), dob=True)
+    assert run_.result.meta["dob"]["bandwidth_hz"] == 10.0
+    assert A.simulate_run("step", "smc", gains, paper()).result.meta.get("dob") is None

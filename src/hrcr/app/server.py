@@ -192,11 +192,19 @@ class Run:
 _RUNS: OrderedDict[str, Run] = OrderedDict()
 
 
-def simulate_run(scenario: str, controller: str, gains: dict, params: RobotParams) -> Run:
-    """Simulate ``scenario`` with ``controller`` on the robot; keep it for downloads."""
+def simulate_run(scenario: str, controller: str, gains: dict, params: RobotParams,
+                 dob: bool = False) -> Run:
+    """Simulate ``scenario`` with ``controller`` on the robot (with the disturbance
+    observer at its default bandwidth when ``dob``); keep it for downloads."""
+    from dataclasses import replace
+
     from ..studies import run_scenario
 
     sc = scenario_for(scenario, params)
+    if dob:
+        from ..controllers.dob import DisturbanceObserver
+
+        sc = replace(sc, dob=sc.dob or DisturbanceObserver())
     robot = robot_for(params)
     kw = controller_gains(controller, gains)
     t0 = time.perf_counter()
@@ -483,20 +491,23 @@ RUN_OUTPUTS = 8
 
 def on_run(n_clicks, scenario, controller, *values):
     """Run callback. ``values``: the robot fields (:data:`ROBOT_IDS`), then the gain
-    fields (:data:`GAIN_IDS`). Returns (3D figure, response figure, animation payload,
+    fields (:data:`GAIN_IDS`), then the DOB checkbox (optional). Returns (3D figure,
+    response figure, animation payload,
     metrics, message, run id, frame slider max, frame slider marks)."""
     nu = _no_update()
     if not n_clicks:
         return (nu,) * RUN_OUTPUTS
     robot_vals = values[: len(ROBOT_IDS)]
-    gain_vals = values[len(ROBOT_IDS):]
+    end = len(ROBOT_IDS) + len(GAIN_IDS)
+    gain_vals = values[len(ROBOT_IDS):end]
+    dob = bool(values[end]) if len(values) > end else False  # the DOB checkbox
     try:
         params = robot_params(*robot_vals)
         prefix = f"gain-{controller}-"
         gains = {gid[len(prefix):]: v for gid, v in zip(GAIN_IDS, gain_vals, strict=True)
                  if gid.startswith(prefix)}
         t0 = time.perf_counter()
-        run_ = simulate_run(scenario, controller, gains, params)
+        run_ = simulate_run(scenario, controller, gains, params, dob=dob)
         fig3d, payload = animation_payload(run_)
         resp = response_figure(run_)
         header, rows, caption = metrics_table(run_)
@@ -801,6 +812,8 @@ def _layout():
             id="controller", value=ctrl, clearable=False, style={"width": "170px"},
             options=[{"label": lab, "value": v} for v, lab in CONTROLLERS])),
         *gain_groups,
+        _field("disturbance observer", dcc.Checklist(
+            id="dob", value=[], options=[{"label": " DOB (10 Hz)", "value": "on"}])),
         html.Div([html.Button("Run", id="run-btn", n_clicks=0,
                               style={"fontWeight": "bold", "marginTop": "8px"})]),
     ], className="card", id="sim-card")
@@ -927,7 +940,7 @@ def create_app(*, warm: bool = True):
         Output("message", "children"), Output("run-id", "data"),
         Output("frame-slider", "max"), Output("frame-slider", "marks"),
         Input("run-btn", "n_clicks"), State("scenario", "value"), State("controller", "value"),
-        *robot_states, *[State(g, "value") for g in GAIN_IDS],
+        *robot_states, *[State(g, "value") for g in GAIN_IDS], State("dob", "value"),
         prevent_initial_call=True,
     )(on_run)
     app.callback([Output(f"gains-{c}", "style") for c in GAINS],
