@@ -122,10 +122,11 @@ def test_scenario_dob_table_and_errors(robot):
 
 def test_app_dob_checkbox_runs_with_the_observer():
     pytest.importorskip("dash")
-    from hrcr.app import server as A
+    from hrcr.app import state as A
+    from hrcr.app.inputs import GAINS
     from hrcr.params import paper
 
-    gains = {g: d for g, _, d in A.GAINS["smc"]}
+    gains = {g: d for g, _, d in GAINS["smc"]}
     run_ = A.simulate_run("step", "smc", gains, paper(), dob=True)
     assert run_.result.meta["dob"]["bandwidth_hz"] == 10.0
     assert A.simulate_run("step", "smc", gains, paper()).result.meta.get("dob") is None

@@ -94,6 +94,8 @@ EXACT = 0
 SATURATED = 1
 SINGULAR = 2
 ROUTINGS = ("through", "paper")
+#: φ is reduced mod 2π in the kernels (the model is periodic in φ; φ = 1e308 stays finite)
+_TWO_PI = 2.0 * math.pi
 
 
 class CableArrays(NamedTuple):
@@ -128,18 +130,28 @@ class CableArrays(NamedTuple):
 
 def pack_cables(params, routing: str = "through", coordinates: str = "angles") -> CableArrays:
     """:class:`CableArrays` of a :class:`~hrcr.params.RobotParams` for ``routing``
-    (``"through"`` or ``"paper"``) in ``coordinates`` (``"angles"`` or ``"curvature"``)."""
+    (``"through"`` or ``"paper"``) in ``coordinates`` (``"angles"`` or ``"curvature"``).
+
+    With arcs (:attr:`~hrcr.params.RobotParams.section_of_arc`), a physical section's
+    cables end at its last arc's tip and span all of its arcs (``paper``) or all arcs
+    from the base (``through``); arcs that end no section own no cables
+    (``start[a] == start[a + 1]``), so C counts the physical sections' cables.
+    """
     if coordinates not in ("angles", "curvature"):
         raise ValueError(f"coordinates = {coordinates!r} is invalid: allowed are angles, "
                          "curvature")
     if routing not in ROUTINGS:
         raise ValueError(f"routing = {routing!r} is invalid: allowed are {', '.join(ROUTINGS)}")
     beta, sec, first, start = [], [], [], [0]
+    owner = params.section_of_arc
+    ends = set(params.arc_ends)
     for i, (s, b) in enumerate(zip(params.sections, params.hole_angles, strict=True)):
-        for j in range(s.n_cables):
-            beta.append(b + 2 * math.pi * j / s.n_cables)
-            sec.append(i)
-            first.append(0 if routing == "through" else i)
+        if i in ends:
+            a0 = owner.index(owner[i])  # first arc of this physical section
+            for j in range(s.n_cables):
+                beta.append(b + 2 * math.pi * j / s.n_cables)
+                sec.append(i)
+                first.append(0 if routing == "through" else a0)
         start.append(len(beta))
     return CableArrays(
         length=np.array([s.length for s in params.sections], dtype=np.float64),
@@ -164,7 +176,7 @@ def cable_lengths_ws(q, cab, out):
         acc = 0.0
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
-            Phi += q[2 * k + 1]
+            Phi += np.fmod(q[2 * k + 1], _TWO_PI)
             if k >= cab.first[c]:
                 if cab.coords:
                     acc += cab.length[k] - cab.alpha[k] * (q[2 * k] * cab.cos_beta[c]
@@ -183,7 +195,7 @@ def cable_jacobian_ws(q, cab, J):
             J[c, r] = 0.0
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
-            Phi += q[2 * k + 1]
+            Phi += np.fmod(q[2 * k + 1], _TWO_PI)
             if k >= cab.first[c] and cab.coords:
                 J[c, 2 * k] = -cab.alpha[k] * cab.cos_beta[c]
                 J[c, 2 * k + 1] = -cab.alpha[k] * cab.sin_beta[c]
@@ -218,7 +230,7 @@ def torque_from_moments_ws(q, mu, tau):
     N = mu.shape[0]
     Phi = 0.0
     for k in range(N):
-        Phi += q[2 * k + 1]
+        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
         c = np.cos(Phi)
         s = np.sin(Phi)
         tau[2 * k] = mu[k, 0] * c + mu[k, 1] * s
@@ -238,7 +250,7 @@ def torque_jacobian_from_moments_ws(q, mu, D):
             D[r, c] = 0.0
     Phi = 0.0
     for k in range(N):
-        Phi += q[2 * k + 1]
+        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
         c = np.cos(Phi)
         s = np.sin(Phi)
         a = mu[k, 0] * c + mu[k, 1] * s  # μ·e_r
@@ -282,6 +294,8 @@ def _psi(s, lb):
 @njit(cache=True, inline="always")
 def _section_lower(nu0, nu1, cb, sb, i0, n, lo, f):
     """Least-norm f[i0:i0+n] ≥ lo with Σ_j f_j (cos β_j, sin β_j) = (nu0, nu1)."""
+    if n == 0:  # an arc that ends no section: it has no cables of its own
+        return
     if n != 3:
         _section_lower_dual(nu0, nu1, cb, sb, i0, n, lo, f)
         return
@@ -507,7 +521,7 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     # section moments μ_k from the projected τ
     Phi = 0.0
     for k in range(N):
-        Phi += q[2 * k + 1]
+        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
         c = np.cos(Phi)
         s = np.sin(Phi)
         cs[k, 0] = c

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import math
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -60,41 +62,109 @@ def _robot_from_args(args):
     return ContinuumRobot.paper(n)
 
 
+# --- argument types: a wrong option value is an ``hrcr: error:`` line, exit 2 ----------
+
+
+def _int_in(lo: int, hi: int, what: str):
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is invalid: allowed are {what} {lo}..{hi}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} is invalid: allowed range is {lo}..{hi}")
+        return v
+
+    return parse
+
+
+def _float_in(lo: float, hi: float, *, open_low: bool = True):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is invalid: allowed is a number") \
+                from None
+        ok = math.isfinite(v) and (v > lo if open_low else v >= lo) and v <= hi
+        if not ok:
+            rng = f"{'(' if open_low else '['}{lo:g}, {hi:g}]"
+            raise argparse.ArgumentTypeError(f"{text} is invalid: allowed range is {rng}")
+        return v
+
+    return parse
+
+
 def _add_robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robot", help="robot parameter file (TOML); default: the paper() preset")
     p.add_argument(
-        "--preset", choices=["paper", "paper_consistent"], default="paper", help="robot preset"
+        "--preset", choices=["paper", "paper_consistent"], default="paper",
+        help="robot preset when no --robot file is given (default paper)",
     )
-    p.add_argument("--sections", type=int, default=2, help="number of sections of the preset")
+    p.add_argument("--sections", type=_int_in(1, 100, "integers"), default=2,
+                   help="number of sections of the preset (1..100, default 2)")
 
 
 def _cmd_model(args) -> int:
-    print(model_summary(_robot_from_args(args)))
+    robot = _robot_from_args(args)
+    with _progress(1, "loading compiled code (compiles on the first run)", False,
+                   unit="model") as bar:
+        robot.mass_matrix(np.zeros(robot.n_q))
+        bar.update(1)
+    print(model_summary(robot))
     return 0
 
 
-def _progress(total: int, desc: str, quiet: bool):
-    """A tqdm progress bar on stderr (disabled with ``quiet``)."""
+def _progress(total: int, desc: str, quiet: bool, unit: str = "run"):
+    """A tqdm progress bar on stderr (disabled with ``quiet``); use it in a ``with``
+    block, so that an error closes it and its message starts on a clean line."""
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="run", disable=quiet, file=sys.stderr, leave=False)
+    return tqdm(total=total, desc=desc, unit=unit, disable=quiet, file=sys.stderr, leave=False)
+
+
+def _prepare(robot, controllers, quiet: bool) -> None:
+    """The compiled kernels, as their own stage: compiled on the first run, then loaded
+    from the cache (a fraction of a second)."""
+    from .studies import prepare
+
+    names = list(dict.fromkeys(controllers))
+    with _progress(len(names), "loading compiled code (compiles on the first run)", quiet,
+                   unit="controller") as bar:
+        prepare(robot, names, progress=lambda name: bar.update(1))
+
+
+def _out_dir(args, default: str | None) -> Path | None:
+    from .io import check_output_dir
+
+    out = args.out if args.out else default
+    return None if out is None else check_output_dir(out, create=True)
 
 
 def _cmd_step(args) -> int:
     import json
 
-    from .scenario import load_scenario
-    from .studies import format_table4, run_scenario, step_summary, write_step_outputs
+    from .scenario import check_kind, load_scenario
+    from .studies import (
+        check_scenario,
+        format_table4,
+        run_scenario,
+        step_summary,
+        write_step_outputs,
+    )
 
     sc = load_scenario(args.scenario)
+    check_kind(sc, "step")
+    out = _out_dir(args, None if args.json else "hrcr-out/step")
     ctrls = args.controller or list(sc.controllers)
-    bar = _progress(len(ctrls), "step study", args.json)
-    results = run_scenario(sc, ctrls, progress=lambda name: bar.update(1))
-    bar.close()
+    robot = sc.robot_model()
+    check_scenario(sc, ctrls, robot=robot)
+    _prepare(robot, ctrls, args.json)
+    with _progress(len(ctrls), "step study", args.json) as bar:
+        results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
     summary = step_summary(results)
-    out = args.out if args.out else (None if args.json else "hrcr-out/step")
     if out:
-        written = write_step_outputs(results, Path(out), figures=not args.no_figures)
+        written = write_step_outputs(results, out, figures=not args.no_figures)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -106,19 +176,21 @@ def _cmd_step(args) -> int:
 def _cmd_track(args) -> int:
     import json
 
-    from .scenario import load_scenario
-    from .studies import run_scenario, track_summary, write_track_outputs
+    from .scenario import check_kind, load_scenario
+    from .studies import check_scenario, run_scenario, track_summary, write_track_outputs
 
     sc = load_scenario(args.path)
+    check_kind(sc, "track")
+    out = _out_dir(args, None if args.json else f"hrcr-out/{sc.name}")
     ctrls = list(sc.controllers) if args.controller in (None, "all") else [args.controller]
     robot = sc.robot_model()
-    bar = _progress(len(ctrls), f"{sc.name} tracking", args.json)
-    results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
-    bar.close()
+    check_scenario(sc, ctrls, robot=robot)
+    _prepare(robot, ctrls, args.json)
+    with _progress(len(ctrls), f"{sc.name} tracking", args.json) as bar:
+        results = run_scenario(sc, ctrls, robot=robot, progress=lambda name: bar.update(1))
     summary = track_summary(results)
-    out = args.out if args.out else (None if args.json else f"hrcr-out/{sc.name}")
     if out:
-        write_track_outputs(sc, results, Path(out), robot, figures=not args.no_figures)
+        write_track_outputs(sc, results, out, robot, figures=not args.no_figures)
     if args.json:
         print(json.dumps(summary, indent=2))
         return 0
@@ -137,9 +209,17 @@ def _cmd_workspace(args) -> int:
     from .viz.figures import save, workspace_figure
 
     robot = _robot_from_args(args)
-    tips = workspace_samples(robot, args.samples)
-    out = Path(args.out or "hrcr-out/workspace")
-    path = save(workspace_figure(tips), out / "fig04_workspace.png")
+    out = _out_dir(args, "hrcr-out/workspace")
+    n = args.samples
+    chunks = max(1, -(-n // 10_000))
+    with _progress(chunks + 2, f"workspace ({n} samples)", False, unit="step") as bar:
+        tips = workspace_samples(robot, n, progress=lambda k: bar.update(1))
+        bar.set_postfix_str("drawing")
+        fig = workspace_figure(tips, robot.params.gravity)
+        bar.update(1)
+        bar.set_postfix_str("writing the PNG")
+        path = save(fig, out / "fig04_workspace.png")
+        bar.update(1)
     r = np.linalg.norm(tips, axis=-1)
     for i in range(robot.n_sections):
         print(f"section {i + 1} tip: distance from base {r[:, i].min():.3f}–{r[:, i].max():.3f} m,"
@@ -152,22 +232,39 @@ def _cmd_reproduce(args) -> int:
     import time
 
     t0 = time.perf_counter()
-    from .report import reproduce
+    from .report import N_STAGES, reproduce
     from .robot import ContinuumRobot
 
-    ContinuumRobot.paper().forward_dynamics([0.1, 0, 0.1, 0], [0, 0, 0, 0], [0, 0, 0, 0])
+    out = _out_dir(args, "hrcr-out/reproduce")
+    _prepare(ContinuumRobot.paper(), ["pid", "flc", "smc", "amouri_pid"], False)
     startup = time.perf_counter() - t0
-    bar = _progress(15, "reproduce", False)
-    summary = reproduce(args.out, t_scale=args.t_scale, figures=not args.no_figures,
-                        progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
-    bar.close()
+    with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
+        summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
+                            progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
     t = summary["timings_s"]
-    print(f"wrote {args.out}/report.md, report.html, summary.json, figures and data/")
+    print(f"wrote {out}/report.md, report.html, summary.json, figures and data/")
     print(f"time: startup (imports and compiled-code cache; compilation on a cold cache) "
           f"{startup:.2f} s, model build and "
           f"references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, figures "
           f"{t['plot_s']:.2f} s; total {time.perf_counter() - t0:.2f} s")
     return 0
+
+
+def _animation_out(args, name: str) -> Path:
+    out = Path(args.out or f"hrcr-out/{name}.mp4")
+    if out.suffix.lower() not in (".mp4", ".gif"):
+        raise ValueError(f"--out {out} is invalid: allowed is a .mp4 or .gif file")
+    if out.is_dir():
+        raise ValueError(f"--out {out} is an existing folder: allowed is a .mp4 or .gif file")
+    from .io import check_output_dir
+
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {out}: {parent} is a file, not a folder")
+            break
+    check_output_dir(out.parent, create=True)
+    return out
 
 
 def _cmd_animate(args) -> int:
@@ -178,34 +275,33 @@ def _cmd_animate(args) -> int:
         import imageio_ffmpeg  # noqa: F401
     except ImportError:
         if not str(args.out or "").lower().endswith(".gif"):
-            print("hrcr: error: MP4 export needs imageio-ffmpeg: pip install 'hrcr[video]'",
-                  file=sys.stderr)
-            return 2
+            raise ValueError("MP4 export needs imageio-ffmpeg: pip install 'hrcr[video]', or "
+                             "write a GIF with --out NAME.gif") from None
     if args.result:
         from .simulate import Result
         from .viz.animation import robot_for_result
 
         res = Result.load(args.result)
+        name = Path(args.result).stem
+        out = _animation_out(args, name)
         robot = ContinuumRobot(_params_from_file(args.robot)) if args.robot else \
             robot_for_result(res)
-        name = Path(args.result).stem
     else:
         from .scenario import load_scenario
-        from .simulate import DivergenceError
-        from .studies import run_scenario
+        from .studies import check_scenario, run_scenario
 
         sc = load_scenario(args.scenario)
+        name = f"{sc.name}_{args.controller}"
+        out = _animation_out(args, name)
         robot = ContinuumRobot(_params_from_file(args.robot), sc.coordinates) if args.robot \
             else sc.robot_model()
-        try:
-            res = run_scenario(sc, [args.controller], robot=robot)[args.controller]
-        except DivergenceError as exc:
-            print(f"hrcr: error: {exc}", file=sys.stderr)
-            return 1
-        name = f"{sc.name}_{args.controller}"
-    out = Path(args.out or f"hrcr-out/{name}.mp4")
+        check_scenario(sc, [args.controller], robot=robot)
+        _prepare(robot, [args.controller], args.quiet)
+        with _progress(1, f"simulating {sc.name} ({args.controller})", args.quiet) as bar:
+            res = run_scenario(sc, [args.controller], robot=robot,
+                               progress=lambda n: bar.update(1))[args.controller]
     render_animation(robot, res, out, fps=args.fps, speed=args.speed, dpi=args.dpi,
-                     progress=not args.quiet)
+                     progress=not args.quiet, cables=args.cables)
     print(f"wrote {out}")
     return 0
 
@@ -217,15 +313,15 @@ def _params_from_file(path):
 
 
 def _cmd_app(args) -> int:
+    _check_port(args.host, args.port)
     try:
         import dash  # noqa: F401
         import plotly  # noqa: F401
 
         from .app.server import run
     except ImportError as exc:
-        print(f"hrcr: error: the app needs its extra ({exc.name} is missing): "
-              "pip install 'hrcr[app]'", file=sys.stderr)
-        return 2
+        raise ValueError(f"the app needs its extra ({exc.name} is missing): "
+                         "pip install 'hrcr[app]'") from None
     url = f"http://{args.host}:{args.port}/"
     print(f"hrcr app on {url} (Ctrl+C stops it)")
     if args.open:
@@ -233,7 +329,13 @@ def _cmd_app(args) -> int:
         import webbrowser
 
         threading.Timer(1.0, webbrowser.open, (url,)).start()
-    run(host=args.host, port=args.port, debug=args.debug)
+    try:
+        run(host=args.host, port=args.port, debug=args.debug)
+    except OSError as exc:
+        from .io import os_error_text
+
+        raise ValueError(f"cannot serve on {args.host}:{args.port}: {os_error_text(exc)} "
+                         "(choose another --port or --host)") from None
     return 0
 
 
@@ -359,15 +461,14 @@ def _cmd_sweep(args) -> int:
     spec = load_spec(args.spec)
     backend = _backend_args(args)
     out = Path(args.out or f"hrcr-out/sweeps/{spec.name}.parquet")
-    bar = _progress(len(spec.runs()), f"sweep {spec.name}", args.quiet)
+    with _progress(len(spec.runs()), f"sweep {spec.name}", args.quiet) as bar:
 
-    def tick(done, total):
-        bar.n = done
-        bar.refresh()
+        def tick(done, total):
+            bar.n = done
+            bar.refresh()
 
-    table = run_sweep(spec, out, chunk_size=args.chunk_size, overwrite=args.overwrite,
-                      progress=tick, **backend)
-    bar.close()
+        table = run_sweep(spec, out, chunk_size=args.chunk_size, overwrite=args.overwrite,
+                          progress=tick, **backend)
     failed = sum(table.column("failed").to_pylist())
     print(f"wrote {out}: {table.num_rows} runs, {failed} failed")
     return 0
@@ -404,18 +505,17 @@ def _cmd_robustness(args) -> int:
     if not (isinstance(args.samples, int) and args.samples >= 1):
         raise ValueError(f"--samples = {args.samples} is invalid: allowed range is integers "
                          ">= 1 (n_samples per uncertainty)")
-    bar = _progress(0, "robustness", args.json or args.quiet)
+    with _progress(0, "robustness", args.json or args.quiet) as bar:
 
-    def tick(name, done, total):
-        bar.set_description(f"robustness {name}")
-        bar.total = total
-        bar.n = done
-        bar.refresh()
+        def tick(name, done, total):
+            bar.set_description(f"robustness {name}")
+            bar.total = total
+            bar.n = done
+            bar.refresh()
 
-    study = robustness_study(out, uncertainties=names, n_samples=args.samples, scenarios=scen,
-                             coordinates=args.coordinates.split(","), progress=tick,
-                             **backend)
-    bar.close()
+        study = robustness_study(out, uncertainties=names, n_samples=args.samples,
+                                 scenarios=scen, coordinates=args.coordinates.split(","),
+                                 progress=tick, **backend)
     tables = robustness_tables(study)
     if args.json:
         print(json.dumps(tables, indent=2, default=str))
@@ -446,86 +546,278 @@ def _add_robustness_parser(sub) -> None:
     p.set_defaults(func=_cmd_robustness)
 
 
+def _check_port(host: str, port: int) -> None:
+    """Refuse a host or port that cannot be served on (in use, not this machine's)."""
+    import socket
+
+    from .io import os_error_text
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except OSError as exc:
+        raise ValueError(f"--host {host} is invalid: {exc.strerror or exc}") from None
+    family, kind, proto, _, addr = infos[0]
+    with socket.socket(family, kind, proto) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(addr)
+        except OSError as exc:
+            raise ValueError(f"cannot serve on {host}:{port}: {os_error_text(exc)} (choose "
+                             "another --port, or stop the program that uses it)") from None
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors in the ``hrcr: error:`` form (one line, exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"hrcr: error: {message} (see {self.prog} --help)\n")
+
+
+_DEBUG_HELP = "on an error, show the full traceback instead of the one-line message"
+
+
+# --- hrcr validate (issue 13) ---------------------------------------------------------------
+
+
+def _cmd_validate(args) -> int:
+    """PCC with 1 and k arcs per section against the Cosserat rod (hrcr.cosserat)."""
+    import json
+    from pathlib import Path
+
+    from .cosserat import compare_pcc
+    from .params import load_robot, paper, paper_consistent
+
+    if args.robot:
+        params = load_robot(args.robot)
+        label = str(args.robot)
+    else:
+        if not isinstance(args.sections, int) or args.sections < 1:
+            raise ValueError(f"--sections = {args.sections!r} is invalid: allowed range is >= 1")
+        params = (paper_consistent if args.preset == "paper_consistent" else paper)(args.sections)
+        label = f"{args.preset}({args.sections})"
+    k = args.arcs if args.arcs is not None else max(s.n_disks for s in params.physical_sections)
+    if k < 1:
+        raise ValueError(f"--arcs = {k} is invalid: allowed range is integers >= 1")
+    table = tuple(int(v) for v in _floats(args.table, "--table")) if args.table else (1, 2, 5, 10)
+    if any(v < 1 for v in table):
+        raise ValueError(f"--table = {args.table!r} is invalid: allowed are integers >= 1")
+    ks = tuple(sorted(set(table) | {1, k}))
+    C = sum(s.n_cables for s in params.physical_sections)
+    f = _floats(args.tensions_N, "--tensions-N") if args.tensions_N else [0.0]
+    if len(f) == 1:
+        f = f * C
+    if len(f) != C:
+        raise ValueError(f"--tensions-N has {len(f)} values: allowed is 1 or C = {C} (one per "
+                         "cable, ordered by section then hole)")
+    F = _floats(args.tip_load_N, "--tip-load-N", 3) if args.tip_load_N else None
+    extra = {} if args.torsion_N_m2 is None else {"torsion": args.torsion_N_m2}
+    cmp = compare_pcc(params, f, F, arcs=ks, routing=args.routing, **extra)
+    i1, ik = ks.index(1), ks.index(k)
+    out = {"robot": label, "arcs": k, "tensions_N": f, "tip_load_N": F,
+           "routing": args.routing, **cmp.to_dict()}
+    if not args.no_figures:
+        from .viz.figures import pcc_validation_figure, save
+
+        png = Path(args.out) / "validate.png"
+        save(pcc_validation_figure(cmp, (1, k), title=f"How good is PCC: {label}"), png)
+        out["figure"] = str(png)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    L = cmp.length
+    print(f"How good is PCC for {label} ({args.routing} routing, tensions {f} N"
+          + (f", tip load {F} N" if F else "") + f"), length {L:g} m")
+    print("  Cosserat rod tip [m] = [" + ", ".join(f"{v:.6f}" for v in cmp.cosserat_tip)
+          + f"]  (relative residual {cmp.cosserat.relative_residual:.2g}, twist up to "
+          f"{cmp.max_twist:.3g} rad/m)")
+    for name, j in (("PCC, 1 arc/section ", i1), (f"PCC, {k} arcs/section", ik)):
+        print(f"  {name} tip [m] = [" + ", ".join(f"{v:.6f}" for v in cmp.pcc_tips[j])
+              + f"]  off by {1e3 * cmp.errors[j]:.3f} mm ({cmp.errors_percent[j]:.3f} % of "
+              "length)")
+    print(f"  1 arc vs {k} arcs: {1e3 * np.linalg.norm(cmp.pcc_tips[i1] - cmp.pcc_tips[ik]):.3f}"
+          " mm")
+    print("convergence (PCC tip against the Cosserat tip):")
+    print("\n".join("  " + line for line in cmp.table().splitlines()))
+    if "figure" in out:
+        print(f"wrote {out['figure']}")
+    return 0
+
+
+def _add_validate_parser(sub) -> None:
+    p = sub.add_parser("validate", help="how far PCC is from a Cosserat rod (tip errors)")
+    p.add_argument("--robot", help="robot parameter file (TOML); default: a preset")
+    p.add_argument("--preset", choices=["paper", "paper_consistent"], default="paper_consistent",
+                   help="robot preset (default paper_consistent: A_P consistent with I_P)")
+    p.add_argument("--sections", type=int, default=2, help="number of sections of the preset")
+    p.add_argument("--tensions-N", help="cable tensions in N: one value for all, or C "
+                                        "comma-separated values (default 0)")
+    p.add_argument("--tip-load-N", help="tip force fx,fy,fz in N (frame 0)")
+    p.add_argument("--arcs", type=int, help="arcs per section of the finer PCC model "
+                                            "(default: the disk count, one arc per interval)")
+    p.add_argument("--table", help="arcs per section of the convergence table "
+                                   "(default 1,2,5,10)")
+    p.add_argument("--routing", choices=["through", "paper"], default="through")
+    p.add_argument("--torsion-N-m2", type=float, help="torsional stiffness GJ of the rod in "
+                                                       "N·m² (default EI/1.3; PCC arcs do not "
+                                                       "twist)")
+    p.add_argument("--out", default="hrcr-out/validate", help="folder of the figure")
+    p.add_argument("--no-figures", action="store_true", help="no figure")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_validate)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``hrcr`` argument parser."""
+    from . import __version__
     from .controllers import controller_names
 
-    ap = argparse.ArgumentParser(prog="hrcr", description="Hyper-redundant continuum robots")
-    sub = ap.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("model", help="print the robot model summary")
+    ap = _Parser(
+        prog="hrcr", description="Hyper-redundant continuum robots",
+        epilog="Errors in the input (files, keys, values, options) end with one line "
+               "'hrcr: error: …' naming what is wrong and what is allowed, and exit "
+               "status 2; --debug shows the traceback.",
+    )
+    ap.add_argument("--version", action="version", version=f"hrcr {__version__}",
+                    help="print the version and exit")
+    ap.add_argument("--debug", action="store_true", help=_DEBUG_HELP)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help=_DEBUG_HELP)
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser,
+                            metavar="COMMAND",
+                            help="one of the commands below (hrcr COMMAND --help)")
+    p = sub.add_parser("model", help="print the robot model summary", parents=[common])
     _add_robot_args(p)
     p.set_defaults(func=_cmd_model)
 
-    p = sub.add_parser("step", help="the step study of section 7.1 (Table 4, Figs. 6-13)")
+    ctrl_names = controller_names()
+    p = sub.add_parser("step", help="the step study of section 7.1 (Table 4, Figs. 6-13)",
+                       parents=[common])
     p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
     p.add_argument("--out", help="output folder for figures and data (default hrcr-out/step)")
-    p.add_argument("--scenario", default="step", help="scenario name or TOML file")
-    p.add_argument("--controller", action="append", choices=controller_names(),
-                   help="run only this controller (repeatable)")
+    p.add_argument("--scenario", default="step",
+                   help="step scenario: a built-in name (step) or a TOML file (default step)")
+    p.add_argument("--controller", action="append", choices=ctrl_names,
+                   help="run only this controller (repeatable; default: the scenario's list)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.set_defaults(func=_cmd_step)
 
-    p = sub.add_parser("track", help="task-space tracking (section 7.2, Figs. 14-19)")
-    p.add_argument("path", help="circle, sine, helix, or a scenario TOML file")
-    p.add_argument("--controller", default="all", choices=[*controller_names(), "all"],
-                   help="controller to run (default all of the scenario's)")
+    p = sub.add_parser("track", help="task-space tracking (section 7.2, Figs. 14-19)",
+                       parents=[common])
+    p.add_argument("path", help="tracking scenario: circle, sine, helix, or a TOML file")
+    p.add_argument("--controller", default="all", choices=[*ctrl_names, "all"],
+                   help="run only this controller (default all: the scenario's list)")
     p.add_argument("--json", action="store_true", help="print only the metrics as JSON")
-    p.add_argument("--out", help="output folder (default hrcr-out/<path>)")
+    p.add_argument("--out", help="output folder (default hrcr-out/<scenario name>)")
     p.add_argument("--no-figures", action="store_true", help="write data only")
     p.set_defaults(func=_cmd_track)
 
-    p = sub.add_parser("workspace", help="sample and plot the workspace (Fig. 4)")
+    p = sub.add_parser("workspace", help="sample and plot the workspace (Fig. 4)",
+                       parents=[common])
     _add_robot_args(p)
-    p.add_argument("--samples", type=int, default=20000)
+    p.add_argument("--samples", type=_int_in(1, 10_000_000, "integers"), default=20000,
+                   help="number of random configurations (1..10000000, default 20000)")
     p.add_argument("--out", help="output folder (default hrcr-out/workspace)")
     p.set_defaults(func=_cmd_workspace)
 
-    p = sub.add_parser("reproduce", help="run the whole study and write the report")
-    p.add_argument("--out", default="hrcr-out/reproduce", help="output folder")
-    p.add_argument("--t-scale", type=float, default=1.0,
+    p = sub.add_parser("reproduce", help="run the whole study and write the report",
+                       parents=[common])
+    p.add_argument("--out", default="hrcr-out/reproduce",
+                   help="output folder (default hrcr-out/reproduce)")
+    p.add_argument("--t-scale", type=_float_in(0.0, 1.0), default=1.0,
                    help="scale all durations (0 < s <= 1) for a quick look")
-    p.add_argument("--no-figures", action="store_true")
+    p.add_argument("--no-figures", action="store_true",
+                   help="write the report, summary and data without figures (faster)")
     p.set_defaults(func=_cmd_reproduce)
 
-    p = sub.add_parser("animate", help="3D animation of a run as MP4 or GIF")
+    p = sub.add_parser("animate", help="3D animation of a run as MP4 or GIF", parents=[common])
     p.add_argument("scenario", nargs="?", default="step",
                    help="scenario name (step, circle, sine, helix) or TOML file")
-    p.add_argument("--controller", default="smc", choices=controller_names(),
+    p.add_argument("--controller", default="smc", choices=ctrl_names,
                    help="controller (default smc)")
     p.add_argument("--result", help="animate a saved result (.npz or .csv) instead")
     p.add_argument("--robot", help="robot parameter file (TOML) of the run")
     p.add_argument("--out", help="output .mp4 or .gif (default hrcr-out/<name>.mp4)")
-    p.add_argument("--fps", type=float, default=30.0, help="frames per second (default 30)")
-    p.add_argument("--speed", type=float, default=1.0,
-                   help="playback speed factor (default 1: real time)")
-    p.add_argument("--dpi", type=int, default=100, help="resolution (default 100: 1200x640)")
+    p.add_argument("--fps", type=_float_in(0.0, 240.0), default=30.0,
+                   help="frames per second (0 < fps <= 240, default 30)")
+    p.add_argument("--speed", type=_float_in(0.0, 100.0), default=1.0,
+                   help="playback speed factor (0 < s <= 100, default 1: real time)")
+    p.add_argument("--dpi", type=_int_in(10, 600, "integers"), default=100,
+                   help="resolution (10..600, default 100: 1200x640)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--cables", action="store_true", help="draw every cable (by tension)")
     p.set_defaults(func=_cmd_animate)
 
     _add_statics_parser(sub)
     _add_sweep_parser(sub)
     _add_robustness_parser(sub)
+    _add_validate_parser(sub)
 
     p = sub.add_parser("app", help="the interactive web app (local)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8050, help="port (default 8050)")
+    p.add_argument("--port", type=_int_in(1, 65535, "port numbers"), default=8050,
+                   help="port (1..65535, default 8050)")
     p.add_argument("--open", action="store_true", help="open it in the default browser")
-    p.add_argument("--debug", action="store_true", help="Dash debug mode")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="Dash debug mode, and full tracebacks on an error")
     p.set_defaults(func=_cmd_app)
     return ap
 
 
+#: errors that are the user's input, not a bug in hrcr: printed as one line, exit 2
+USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError)
+
+
+def error_line(exc: BaseException) -> str:
+    """The one-line ``hrcr: error: …`` form of a user error."""
+    if isinstance(exc, OSError) and not isinstance(exc, ValueError):
+        from .io import os_error_text
+
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        text = where + os_error_text(exc)
+    else:
+        text = str(exc) or type(exc).__name__
+    # a numpy scalar's repr (np.int64(0)) that slipped into a message reads as its value
+    text = re.sub(r"\bnp\.(?:float|int|uint|complex|bool|str)\w*\(([^()]*)\)", r"\1", text)
+    return "hrcr: error: " + " ".join(text.split())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``hrcr`` command."""
+    """Entry point of the ``hrcr`` command.
+
+    Every user error (a ValueError from the library, a divergence, an OS error on a file)
+    ends in one line ``hrcr: error: …`` on stderr and exit status 2; with ``--debug`` the
+    traceback is shown instead. Ctrl+C exits with status 130.
+    """
     ap = build_parser()
     args = ap.parse_args(argv)
+    if not getattr(args, "debug", False):
+        import logging
+        import warnings
+
+        # matplotlib's notes (font cache, layout) are not the user's business
+        warnings.filterwarnings("ignore", module="matplotlib")
+        logging.getLogger("matplotlib").setLevel(logging.ERROR)
     from .simulate import DivergenceError
 
     try:
         return int(args.func(args) or 0)
-    except (ValueError, DivergenceError) as exc:
-        print(f"hrcr: error: {exc}", file=sys.stderr)
+    except BrokenPipeError:  # stdout closed early (hrcr … | head): stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except (*USER_ERRORS, DivergenceError) as exc:
+        if getattr(args, "debug", False):
+            raise
+        sys.stdout.flush()
+        print(error_line(exc), file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if getattr(args, "debug", False):
+            raise
+        print("hrcr: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

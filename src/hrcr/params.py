@@ -2,7 +2,8 @@
 
 All values are SI (m, kg, s, Pa, rad). Files use the same quantities with the unit in
 each key (``length_m``, ``youngs_modulus_pa``, ...), so a value can never be read in the
-wrong unit.
+wrong unit. Every physical parameter has an allowed range (:data:`RANGES`); a value outside
+it raises ValueError naming the field (or, from a file, the file, section and key).
 
 Example
 -------
@@ -14,9 +15,9 @@ Example
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -24,9 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from .io import write_atomic
+from .errors import FieldError, show
+from .io import read_toml, write_atomic
 
 __all__ = [
+    "RANGES",
     "Material",
     "RobotParams",
     "Section",
@@ -34,15 +37,61 @@ __all__ = [
     "paper",
     "paper_consistent",
     "save_robot",
+    "split_section",
 ]
 
 
-def _check_positive(owner: str, name: str, value: float, *, allow_zero: bool = False) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (value >= 0 if allow_zero else value > 0)
+#: Allowed range of each physical parameter: field → (low, high, unit). Both ends are
+#: included. The ranges are wide (from a 0.1 mm micro-robot to a 100 m boom) but finite,
+#: so that every quantity derived from them (masses, stiffness, M(q), G(q)) stays finite.
+RANGES: dict[str, tuple[float, float, str]] = {
+    # Material
+    "youngs_modulus": (1e3, 1e13, "Pa"),
+    "density": (1.0, 1e5, "kg/m³"),
+    "area": (1e-14, 1.0, "m²"),
+    "second_moment": (1e-28, 1.0, "m⁴"),
+    # Section
+    "length": (1e-4, 100.0, "m"),
+    "disk_spacing": (1e-6, 100.0, "m"),
+    "cable_distance": (1e-6, 10.0, "m"),
+    "disk_mass": (0.0, 1e4, "kg"),
+    "disk_inertia": (0.0, 1e4, "kg·m²"),
+    "n_disks": (0, 10_000, ""),
+    "n_cables": (3, 1000, ""),
+    # RobotParams
+    "gravity": (-1e3, 1e3, "m/s²"),
+    "damping": (0.0, 1e6, "N·m·s/rad"),
+    "quadrature_nodes": (16, 64, ""),
+}
+
+
+def _esc(text: str) -> str:
+    return text.replace("{", "{{").replace("}", "}}")
+
+
+def allowed_range(name: str) -> str:
+    """The allowed range of parameter ``name`` as text, e.g. ``[0.0001, 100] m``."""
+    lo, hi, unit = RANGES[name]
+    if isinstance(lo, int) and isinstance(hi, int):
+        return f"integers {lo}..{hi}"
+    return f"[{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+
+
+def _check_range(owner: str, name: str, value: Any) -> None:
+    lo, hi, _ = RANGES[name]
+    integer = isinstance(lo, int) and isinstance(hi, int)
+    if integer:
+        ok = isinstance(value, int) and not isinstance(value, bool)
+    else:
+        ok = isinstance(value, int | float) and not isinstance(value, bool)
+    ok = ok and math.isfinite(value) and lo <= value <= hi
     if not ok:
-        rng = "[0, inf)" if allow_zero else "(0, inf)"
-        raise ValueError(f"{owner}.{name} = {value!r} is invalid: allowed range is {rng}")
+        raise FieldError(
+            owner,
+            f"{{{name}}} = {_esc(show(value))} is invalid: allowed range is "
+            f"{_esc(allowed_range(name))}",
+            (name,),
+        )
 
 
 @dataclass(frozen=True)
@@ -68,7 +117,7 @@ class Material:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            _check_positive("Material", f.name, getattr(self, f.name))
+            _check_range("Material", f.name, getattr(self, f.name))
 
     @property
     def line_density(self) -> float:
@@ -111,6 +160,11 @@ class Section:
         untwisted x axis (the angle of eq. 18); cable j sits at β + j·2π/n_cables.
         ``None`` (default): β_i = (i−1)·(2π/3)/N for section i of N, so that the holes
         of different sections do not coincide (see :attr:`RobotParams.hole_angles`).
+    disk_offset : float
+        Shift of the disks along the backbone, m: disk k sits at s = disk_offset +
+        k·disk_spacing (default 0, the paper's s = k·h). Allowed range
+        (−disk_spacing, length − n_disks·disk_spacing]; the arcs of a split section
+        (:func:`split_section`) use it where a disk does not end an arc.
     """
 
     length: float
@@ -123,47 +177,54 @@ class Section:
     disk_inertia: float
     n_cables: int = 3
     hole_angle: float | None = None
+    disk_offset: float = 0.0
 
     def __post_init__(self) -> None:
-        _check_positive("Section", "length", self.length)
+        for name in ("length", "disk_spacing", "cable_distance", "disk_mass", "disk_inertia",
+                     "n_disks", "n_cables"):
+            _check_range("Section", name, getattr(self, name))
+        o = self.disk_offset
+        if not (isinstance(o, int | float) and not isinstance(o, bool) and math.isfinite(o)):
+            raise ValueError(
+                f"Section.disk_offset = {o!r} is invalid: allowed is a finite length (m)"
+            )
         b = self.hole_angle
         if b is not None and not (
             isinstance(b, int | float) and not isinstance(b, bool) and math.isfinite(b)
+            and abs(b) <= 100.0
         ):
-            raise ValueError(
-                f"Section.hole_angle = {b!r} is invalid: allowed is a finite angle (rad) or None"
+            raise FieldError(
+                "Section",
+                f"{{hole_angle}} = {_esc(show(b))} is invalid: allowed is an angle in "
+                "[-100, 100] rad, or none for the default",
+                ("hole_angle",),
             )
-        _check_positive("Section", "disk_spacing", self.disk_spacing)
-        _check_positive("Section", "cable_distance", self.cable_distance)
-        _check_positive("Section", "disk_mass", self.disk_mass, allow_zero=True)
-        _check_positive("Section", "disk_inertia", self.disk_inertia, allow_zero=True)
-        if not isinstance(self.n_disks, int) or isinstance(self.n_disks, bool) or self.n_disks < 0:
+        if self.disk_offset <= -self.disk_spacing:
             raise ValueError(
-                f"Section.n_disks = {self.n_disks!r} is invalid: allowed range is integers >= 0"
+                f"Section.disk_offset = {self.disk_offset!r} is invalid: allowed range is "
+                f"(-disk_spacing, length - n_disks * disk_spacing] = ({-self.disk_spacing:g}, "
+                f"{self.length - self.n_disks * self.disk_spacing:g}] m"
             )
-        if (
-            not isinstance(self.n_cables, int)
-            or isinstance(self.n_cables, bool)
-            or self.n_cables < 3
-        ):
-            raise ValueError(
-                f"Section.n_cables = {self.n_cables!r} is invalid: allowed range is integers >= 3"
-            )
-        last = self.n_disks * self.disk_spacing
+        last = self.disk_offset + self.n_disks * self.disk_spacing
         if last > self.length * (1 + 1e-12):
-            raise ValueError(
-                f"Section.n_disks = {self.n_disks} with disk_spacing = {self.disk_spacing} puts "
-                f"the last disk at s = {last:g} m, beyond the section end: allowed range is "
-                f"n_disks * disk_spacing <= length = {self.length:g} m"
+            raise FieldError(
+                "Section",
+                f"{{n_disks}} = {self.n_disks} with {{disk_spacing}} = {self.disk_spacing:g} m "
+                f"puts the last disk at s = {last:g} m, beyond the section end: allowed is "
+                f"{{n_disks}} * {{disk_spacing}} <= {{length}} = {self.length:g} m",
+                ("n_disks", "disk_spacing", "length"),
             )
         for name in ("backbone", "cable"):
             if not isinstance(getattr(self, name), Material):
-                raise ValueError(f"Section.{name} must be a Material, got {getattr(self, name)!r}")
+                raise ValueError(
+                    f"Section.{name} must be a Material, got {show(getattr(self, name))}"
+                )
 
     @property
     def disk_positions(self) -> tuple[float, ...]:
         """Arc lengths of the disks, m."""
-        return tuple(k * self.disk_spacing for k in range(1, self.n_disks + 1))
+        o = self.disk_offset
+        return tuple(o + k * self.disk_spacing for k in range(1, self.n_disks + 1))
 
     @property
     def cable_offsets(self) -> tuple[float, ...]:
@@ -218,6 +279,22 @@ class RobotParams:
         true angular velocity, see ERRATA, and singular in curvature coordinates).
         "exact": ½ωᵀIω of every cross-section and disk with ω from RᵀṘ of the
         torsion-free frames (see :func:`hrcr.dynamics.model.pack` for the tensors).
+    arc_map : tuple of int or None
+        Arcs per section: ``sections`` are the constant-curvature pieces of the model
+        ("arcs"), and ``arc_map[a]`` is the physical section (0-based) that arc a
+        belongs to (read it as :attr:`section_of_arc`): non-decreasing, from 0, in steps
+        of 0 or 1. ``None`` (default): every section is one arc, ``(0, 1, …, N−1)``
+        (stored as None, so that ``replace(params, sections=…)`` of a robot without arcs
+        stays valid). The arcs of one physical section must be :func:`split_section` of
+        it (checked); its cables end at its last arc's tip (:mod:`hrcr.actuation`).
+        Build with :meth:`with_arcs` or
+        ``paper(arcs_per_section=k)``.
+
+    Notes
+    -----
+    With arcs, ``n_sections`` and the coordinates q (2·n_sections) are those of the
+    arcs; ``n_physical_sections``, ``physical_sections`` and ``arc_ends`` describe the
+    robot as built.
     """
 
     sections: tuple[Section, ...]
@@ -226,6 +303,7 @@ class RobotParams:
     cables_in_gravity: bool = False
     quadrature_nodes: int = 16
     rotational_ke: str = "paper"
+    arc_map: tuple[int, ...] | None = None
 
     def __post_init__(self) -> None:
         secs = tuple(self.sections)
@@ -234,58 +312,143 @@ class RobotParams:
             raise ValueError("RobotParams.sections = () is invalid: allowed range is N >= 1")
         for i, s in enumerate(secs):
             if not isinstance(s, Section):
-                raise ValueError(f"RobotParams.sections[{i}] must be a Section, got {s!r}")
-        try:
-            g = tuple(float(v) for v in self.gravity)
-        except (TypeError, ValueError):
-            g = ()
-        if len(g) != 3 or not all(math.isfinite(v) for v in g):
-            raise ValueError(
-                f"RobotParams.gravity = {self.gravity!r} is invalid: allowed is 3 finite values"
-                " (m/s²)"
+                raise ValueError(f"RobotParams.sections[{i}] must be a Section, got {show(s)}")
+        g = self.gravity
+        if isinstance(g, np.ndarray):
+            g = g.tolist()
+        ok = isinstance(g, Sequence) and not isinstance(g, str) and len(g) == 3
+        ok = ok and all(isinstance(v, int | float) and not isinstance(v, bool) for v in g)
+        if not ok or not all(math.isfinite(v) and abs(v) <= 1e3 for v in g):
+            raise FieldError(
+                "RobotParams",
+                f"{{gravity}} = {_esc(show(self.gravity))} is invalid: allowed is 3 numbers, "
+                f"each in {_esc(allowed_range('gravity'))}",
+                ("gravity",),
             )
-        object.__setattr__(self, "gravity", g)
+        object.__setattr__(self, "gravity", tuple(float(v) for v in g))
         if not isinstance(self.cables_in_gravity, bool):
-            raise ValueError(
-                f"RobotParams.cables_in_gravity = {self.cables_in_gravity!r} is invalid: "
-                "allowed are true, false"
+            raise FieldError(
+                "RobotParams",
+                f"{{cables_in_gravity}} = {_esc(show(self.cables_in_gravity))} is invalid: "
+                "allowed are true, false",
+                ("cables_in_gravity",),
             )
         d = self.damping
         if isinstance(d, np.ndarray):
-            d = tuple(d.tolist()) if d.ndim else float(d)
+            d = tuple(d.tolist()) if d.ndim else d.item()
         if isinstance(d, Sequence) and not isinstance(d, str):
-            try:
-                d = tuple(float(v) for v in d)
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"RobotParams.damping = {self.damping!r} is invalid: allowed is a number or "
-                    f"2N = {2 * len(secs)} numbers >= 0 (N·m·s/rad)"
-                ) from None
+            d = tuple(d)
             if len(d) != 2 * len(secs):
-                raise ValueError(
-                    f"RobotParams.damping has {len(d)} values: allowed is 1 or 2N = {2 * len(secs)}"
+                raise FieldError(
+                    "RobotParams",
+                    f"{{damping}} has {len(d)} values: allowed is 1 or 2N = {2 * len(secs)} "
+                    f"numbers, each in {_esc(allowed_range('damping'))}",
+                    ("damping",),
                 )
             for v in d:
-                _check_positive("RobotParams", "damping", v, allow_zero=True)
+                _check_range("RobotParams", "damping", v)
+            d = tuple(float(v) for v in d)
         else:
-            _check_positive("RobotParams", "damping", d, allow_zero=True)
+            _check_range("RobotParams", "damping", d)
             d = float(d)
         object.__setattr__(self, "damping", d)
-        q = self.quadrature_nodes
-        if not isinstance(q, int) or isinstance(q, bool) or not 16 <= q <= 64:
-            raise ValueError(
-                f"RobotParams.quadrature_nodes = {q!r} is invalid: allowed range is 16..64"
-            )
+        _check_range("RobotParams", "quadrature_nodes", self.quadrature_nodes)
         if self.rotational_ke not in ("paper", "exact"):
-            raise ValueError(
-                f"RobotParams.rotational_ke = {self.rotational_ke!r} is invalid: allowed are "
-                "'paper', 'exact'"
+            raise FieldError(
+                "RobotParams",
+                f"{{rotational_ke}} = {_esc(show(self.rotational_ke))} is invalid: allowed "
+                "are 'paper', 'exact'",
+                ("rotational_ke",),
             )
+        self._check_arcs()
+
+    def _check_arcs(self) -> None:
+        secs = self.sections
+        m = self.arc_map
+        if m is None:
+            m = tuple(range(len(secs)))
+        try:
+            m = tuple(int(v) for v in m) if all(
+                isinstance(v, int | np.integer) and not isinstance(v, bool) for v in m) else None
+        except TypeError:
+            m = None
+        ok = m is not None and len(m) == len(secs) and m[0] == 0 and all(
+            b - a in (0, 1) for a, b in itertools.pairwise(m))
+        if not ok:
+            raise ValueError(
+                f"RobotParams.arc_map = {self.arc_map!r} is invalid: allowed is "
+                f"{len(secs)} integers, non-decreasing from 0 in steps of 0 or 1 (or None)")
+        object.__setattr__(self, "arc_map", None if m == tuple(range(len(secs))) else m)
+        object.__setattr__(self, "_owner", m)
+        for p, (a0, a1) in enumerate(self._groups()):
+            group = secs[a0:a1]
+            if len(group) == 1:
+                continue
+            ref = split_section(_merge(group), len(group))
+            if not all(_same_section(x, y) for x, y in zip(group, ref, strict=True)):
+                raise ValueError(
+                    f"RobotParams.sections[{a0}:{a1}] (the arcs of physical section {p}) are "
+                    f"not split_section(section, {len(group)}) of one section: allowed are "
+                    "arcs with the same materials, cables and disks, split at the disks")
+
+    @property
+    def section_of_arc(self) -> tuple[int, ...]:
+        """Physical section (0-based) of each of the N model sections (arcs)."""
+        return self._owner
+
+    def _groups(self) -> list[tuple[int, int]]:
+        m = self.section_of_arc
+        out, a0 = [], 0
+        for a in range(1, len(m) + 1):
+            if a == len(m) or m[a] != m[a0]:
+                out.append((a0, a))
+                a0 = a
+        return out
 
     @property
     def n_sections(self) -> int:
-        """Number of sections N."""
+        """Number of model sections (arcs) N; q has 2N coordinates."""
         return len(self.sections)
+
+    @property
+    def n_physical_sections(self) -> int:
+        """Number of physical sections (== n_sections with one arc each)."""
+        return self.section_of_arc[-1] + 1
+
+    @property
+    def arcs_per_section(self) -> tuple[int, ...]:
+        """Number of arcs of each physical section."""
+        return tuple(a1 - a0 for a0, a1 in self._groups())
+
+    @property
+    def arc_ends(self) -> tuple[int, ...]:
+        """Index of the last arc of each physical section (its tip is the section's tip)."""
+        return tuple(a1 - 1 for _, a1 in self._groups())
+
+    @property
+    def physical_sections(self) -> tuple[Section, ...]:
+        """The physical sections (each section's arcs merged back)."""
+        return tuple(self.sections[a0] if a1 - a0 == 1 else _merge(self.sections[a0:a1])
+                     for a0, a1 in self._groups())
+
+    def with_arcs(self, arcs_per_section: int | Sequence[int]) -> RobotParams:
+        """The same robot with each physical section split into k constant-curvature arcs
+        (:func:`split_section`); one int for all sections or one per section.
+
+        Damping given per coordinate is repeated over each section's arcs.
+        """
+        phys = self.physical_sections
+        ks = _arc_counts(arcs_per_section, len(phys))
+        secs, owner = [], []
+        for p, (sec, k) in enumerate(zip(phys, ks, strict=True)):
+            arcs = split_section(sec, k)
+            secs += arcs
+            owner += [p] * len(arcs)
+        d = self.damping
+        if isinstance(d, tuple):
+            pairs = [d[2 * a0:2 * a0 + 2] for a0, _ in self._groups()]
+            d = tuple(v for p, k in enumerate(ks) for _ in range(k) for v in pairs[p])
+        return replace(self, sections=tuple(secs), arc_map=tuple(owner), damping=d)
 
     @property
     def hole_angles(self) -> tuple[float, ...]:
@@ -296,10 +459,10 @@ class RobotParams:
         cables run through the proximal disks. Cable j of section i is at
         β_i + j·2π/n_i (see :mod:`hrcr.actuation`).
         """
-        N = self.n_sections
+        N = self.n_physical_sections
         return tuple(
-            float(s.hole_angle) if s.hole_angle is not None else i * (2 * math.pi / 3) / N
-            for i, s in enumerate(self.sections)
+            float(s.hole_angle) if s.hole_angle is not None else p * (2 * math.pi / 3) / N
+            for p, s in zip(self.section_of_arc, self.sections, strict=True)
         )
 
     @property
@@ -310,11 +473,101 @@ class RobotParams:
         return (self.damping,) * (2 * self.n_sections)
 
     def with_sections(self, n_sections: int) -> RobotParams:
-        """The same robot with ``n_sections`` copies of its first section."""
+        """The same robot with ``n_sections`` copies of its first physical section (and
+        its arcs)."""
         if not isinstance(n_sections, int) or n_sections < 1:
-            raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
+            raise ValueError(f"n_sections = {show(n_sections)} is invalid: allowed range is >= 1")
         damping = self.damping if not isinstance(self.damping, tuple) else self.damping[0]
-        return replace(self, sections=(self.sections[0],) * n_sections, damping=damping)
+        k = self.arcs_per_section[0]
+        out = replace(self, sections=(self.physical_sections[0],) * n_sections, damping=damping,
+                      arc_map=None)
+        return out.with_arcs(k) if k > 1 else out
+
+
+def _arc_counts(arcs, n: int) -> tuple[int, ...]:
+    ks = (arcs,) * n if isinstance(arcs, int | np.integer) and not isinstance(arcs, bool) \
+        else tuple(arcs)
+    if len(ks) != n or not all(isinstance(k, int | np.integer) and not isinstance(k, bool)
+                               and k >= 1 for k in ks):
+        raise ValueError(f"arcs_per_section = {arcs!r} is invalid: allowed is an integer >= 1 "
+                         f"or {n} of them (one per section)")
+    return tuple(int(k) for k in ks)
+
+
+def split_section(section: Section, k: int) -> tuple[Section, ...]:
+    """A section as k constant-curvature arcs of the model.
+
+    The arcs split the section at disk positions where k divides the disk count (k =
+    n_disks: one arc per disk interval, each ending at a disk), else into k equal
+    lengths, each arc holding the disks that lie in it (a disk on a boundary belongs to
+    the proximal arc). Each arc keeps the section's materials, cable distance, cables
+    and hole angle, so its stiffness (E_P I_P + n E_S I_S)/l_arc and mass are its share.
+
+    Parameters
+    ----------
+    section : Section
+    k : int — number of arcs, ≥ 1.
+
+    Returns
+    -------
+    tuple of k Section
+
+    Example
+    -------
+    >>> from hrcr.params import paper, split_section
+    >>> [round(a.length, 3) for a in split_section(paper().sections[0], 5)]
+    [0.1, 0.1, 0.1, 0.1, 0.1]
+    """
+    if not isinstance(k, int | np.integer) or isinstance(k, bool) or k < 1:
+        raise ValueError(f"k = {k!r} is invalid: allowed range is integers >= 1")
+    k = int(k)
+    if k == 1:
+        return (section,)
+    n, h, L = section.n_disks, section.disk_spacing, section.length
+    x = section.disk_positions
+    if n > 0 and n % k == 0:
+        b = [0.0] + [x[j * (n // k) - 1] for j in range(1, k)] + [L]
+    else:
+        b = [j * L / k for j in range(k)] + [L]
+    tol = 1e-12 * L
+    arcs, m = [], 0
+    for j in range(k):
+        a, e = b[j], b[j + 1]
+        m0 = m
+        while m < n and (x[m] <= e + tol or j == k - 1):
+            m += 1
+        nd = m - m0
+        off = (x[m0] - a - h) if nd else 0.0
+        arcs.append(replace(section, length=e - a, n_disks=nd, disk_offset=off))
+    return tuple(arcs)
+
+
+def _merge(group: Sequence[Section]) -> Section:
+    """The section whose :func:`split_section` gives ``group`` (inverse of the split)."""
+    first = group[0]
+    return replace(first, length=math.fsum(s.length for s in group),
+                   n_disks=sum(s.n_disks for s in group),
+                   disk_offset=_merged_offset(group))
+
+
+def _merged_offset(group: Sequence[Section]) -> float:
+    start = 0.0
+    for s in group:
+        if s.n_disks:
+            return start + s.disk_offset
+        start += s.length
+    return 0.0
+
+
+def _same_section(a: Section, b: Section) -> bool:
+    for f in fields(Section):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, float) and isinstance(y, float):
+            if not math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-12):
+                return False
+        elif x != y:
+            return False
+    return True
 
 
 # --- presets -----------------------------------------------------------------------------
@@ -341,7 +594,7 @@ def _paper_section(backbone: Material) -> Section:
     )
 
 
-def paper(n_sections: int = 2) -> RobotParams:
+def paper(n_sections: int = 2, arcs_per_section: int = 1) -> RobotParams:
     """Table 3 of the paper, exactly, with the ERRATA choices.
 
     * E_S (cable modulus) is not given: E_S = E_P = 65 GPa.
@@ -358,21 +611,27 @@ def paper(n_sections: int = 2) -> RobotParams:
     ----------
     n_sections : int
         Number of identical Table 3 sections (the paper has 2).
+    arcs_per_section : int
+        Constant-curvature arcs per section (default 1, the paper's PCC model); see
+        :meth:`RobotParams.with_arcs`. k = 5 is one arc per disk interval.
     """
     if not isinstance(n_sections, int) or n_sections < 1:
-        raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
-    return RobotParams(sections=(_paper_section(_PAPER_BACKBONE),) * n_sections)
+        raise ValueError(f"n_sections = {show(n_sections)} is invalid: allowed range is >= 1")
+    p = RobotParams(sections=(_paper_section(_PAPER_BACKBONE),) * n_sections)
+    return p.with_arcs(arcs_per_section) if arcs_per_section != 1 else p
 
 
-def paper_consistent(n_sections: int = 2) -> RobotParams:
+def paper_consistent(n_sections: int = 2, arcs_per_section: int = 1) -> RobotParams:
     """:func:`paper` with the backbone area made consistent with I_P.
 
     A_P = 8.04e-7 m² (a 1.01 mm rod, the diameter implied by I_P = 5.15e-14 m⁴).
+    ``arcs_per_section`` as in :func:`paper`.
     """
     bb = replace(_PAPER_BACKBONE, area=8.04e-7)
     if not isinstance(n_sections, int) or n_sections < 1:
-        raise ValueError(f"n_sections = {n_sections!r} is invalid: allowed range is >= 1")
-    return RobotParams(sections=(_paper_section(bb),) * n_sections)
+        raise ValueError(f"n_sections = {show(n_sections)} is invalid: allowed range is >= 1")
+    p = RobotParams(sections=(_paper_section(bb),) * n_sections)
+    return p.with_arcs(arcs_per_section) if arcs_per_section != 1 else p
 
 
 # --- TOML I/O ----------------------------------------------------------------------------
@@ -392,7 +651,10 @@ _SECTION_KEYS = {
     "disk_inertia": "disk_inertia_kg_m2",
     "n_cables": "n_cables",
     "hole_angle": "hole_angle_rad",
+    "disk_offset": "disk_offset_m",
 }
+#: section keys written only when they differ from these defaults
+_SECTION_DEFAULTS = {"disk_offset": 0.0}
 _ROBOT_KEYS = {
     "gravity": "gravity_m_s2",
     "damping": "damping_n_m_s_per_rad",
@@ -413,18 +675,21 @@ def robot_to_dict(p: RobotParams) -> dict[str, Any]:
         v = getattr(p, name)
         out[key] = list(v) if isinstance(v, tuple) else v
     out["sections"] = []
-    for s in p.sections:
+    for s, k in zip(p.physical_sections, p.arcs_per_section, strict=True):
         d = {key: getattr(s, name) for name, key in _SECTION_KEYS.items()
-             if getattr(s, name) is not None}
+             if getattr(s, name) is not None
+             and not (name in _SECTION_DEFAULTS and getattr(s, name) == _SECTION_DEFAULTS[name])}
+        if k != 1:
+            d["arcs"] = k
         d["backbone"] = _material_to_dict(s.backbone)
         d["cable"] = _material_to_dict(s.cable)
         out["sections"].append(d)
     return out
 
 
-def _take(d: Mapping[str, Any], keys: Mapping[str, str], where: str, extra: set[str]) -> dict:
+def _take(d: Any, keys: Mapping[str, str], where: str, extra: set[str]) -> dict:
     if not isinstance(d, Mapping):
-        raise ValueError(f"{where} = {d!r} is invalid: allowed is a table of keys")
+        raise ValueError(f"{where} = {show(d)} is invalid: allowed is a table of keys")
     unknown = set(d) - set(keys.values()) - extra
     if unknown:
         raise ValueError(
@@ -434,46 +699,68 @@ def _take(d: Mapping[str, Any], keys: Mapping[str, str], where: str, extra: set[
     return {name: d[key] for name, key in keys.items() if key in d}
 
 
-def robot_from_dict(d: Mapping[str, Any]) -> RobotParams:
-    """Inverse of :func:`robot_to_dict`; unknown or missing keys raise ValueError."""
-    top = _take(d, _ROBOT_KEYS, "robot", {"sections"})
-    if "gravity" in top:
-        if not isinstance(top["gravity"], list):
-            raise ValueError(
-                f"robot: gravity_m_s2 = {top['gravity']!r} is invalid: allowed is 3 numbers"
-            )
-        top["gravity"] = tuple(top["gravity"])
-    if isinstance(top.get("damping"), list):
-        top["damping"] = tuple(top["damping"])
+def _build(cls, kw: dict, keys: Mapping[str, str], where: str):
+    """``cls(**kw)`` with a :class:`FieldError` re-worded with the file's key names."""
+    try:
+        return cls(**kw)
+    except FieldError as exc:
+        raise ValueError(f"{where}: {exc.render(keys)}") from None
+
+
+def robot_from_dict(d: Mapping[str, Any], source: str | None = None) -> RobotParams:
+    """Inverse of :func:`robot_to_dict`; unknown or missing keys raise ValueError.
+
+    Messages name ``source`` (the file), the section number (1-based, in file order),
+    backbone or cable, and the key as written in the file (``density_kg_m3``).
+    """
+    root = f"robot file {source}" if source else "robot"
+    top = _take(d, _ROBOT_KEYS, root, {"sections"})
+    for name in ("gravity", "damping"):
+        if isinstance(top.get(name), list):
+            top[name] = tuple(top[name])
     raw = d.get("sections")
     if not isinstance(raw, list) or not raw:
-        raise ValueError("robot.sections is missing: allowed is a list of >= 1 [[sections]] tables")
-    sections = []
+        raise ValueError(
+            f"{root}: [[sections]] is missing: allowed is a list of >= 1 [[sections]] tables"
+            + (f" (got sections = {show(raw)})" if raw is not None else "")
+        )
+    sections, owner = [], []
     for i, sd in enumerate(raw):
-        where = f"robot.sections[{i}]"
-        kw = _take(sd, _SECTION_KEYS, where, {"backbone", "cable"})
+        where = f"{root}: [[sections]] {i + 1}"
+        kw = _take(sd, _SECTION_KEYS, where, {"backbone", "cable", "arcs"})
+        k = sd.get("arcs", 1)
+        if not isinstance(k, int) or isinstance(k, bool) or not 1 <= k <= 1000:
+            raise ValueError(f"{where}: arcs = {show(k)} is invalid: allowed range is "
+                             "integers 1..1000")
         for part in ("backbone", "cable"):
             if part not in sd:
-                raise ValueError(f"{where}.{part} is missing")
-            mk = _take(sd[part], _MATERIAL_KEYS, f"{where}.{part}", set())
+                raise ValueError(f"{where}: [sections.{part}] is missing")
+            pw = f"{where}, {part}"
+            mk = _take(sd[part], _MATERIAL_KEYS, pw, set())
             missing = set(_MATERIAL_KEYS) - set(mk)
             if missing:
                 raise ValueError(
-                    f"{where}.{part}: missing key(s) {sorted(_MATERIAL_KEYS[m] for m in missing)}"
+                    f"{pw}: missing key(s) {sorted(_MATERIAL_KEYS[m] for m in missing)}"
                 )
-            kw[part] = Material(**mk)
-        missing = {n for n in _SECTION_KEYS if n not in ("n_cables", "hole_angle")} - set(kw)
+            kw[part] = _build(Material, mk, _MATERIAL_KEYS, pw)
+        optional = ("n_cables", "hole_angle", "disk_offset")
+        missing = {n for n in _SECTION_KEYS if n not in optional} - set(kw)
         if missing:
             raise ValueError(f"{where}: missing key(s) {sorted(_SECTION_KEYS[m] for m in missing)}")
-        sections.append(Section(**kw))
-    return RobotParams(sections=tuple(sections), **top)
+        arcs = split_section(_build(Section, kw, _SECTION_KEYS, where), k)
+        sections += arcs
+        owner += [i] * len(arcs)
+    return _build(lambda **kw: RobotParams(sections=tuple(sections), arc_map=tuple(owner), **kw),
+                  top, _ROBOT_KEYS, root)
 
 
 def load_robot(path: str | os.PathLike[str]) -> RobotParams:
-    """Read robot parameters from a TOML file (layout of :func:`robot_to_dict`)."""
-    with open(path, "rb") as fh:
-        data = tomllib.load(fh)
-    return robot_from_dict(data)
+    """Read robot parameters from a TOML file (layout of :func:`robot_to_dict`).
+
+    Raises ValueError naming the file when it is missing, a folder, unreadable or not
+    valid TOML, and the section, part and key for an invalid value.
+    """
+    return robot_from_dict(read_toml(path, "robot file"), str(path))
 
 
 def save_robot(params: RobotParams, path: str | os.PathLike[str]) -> None:

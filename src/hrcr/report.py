@@ -19,15 +19,18 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, paper_values
+from .errors import show
 from .io import write_atomic
 from .params import robot_to_dict
 from .robot import ContinuumRobot
 from .scenario import Scenario, load_scenario
 from .studies import (
+    cable_study,
     pid_linear_theory,
     run_scenario,
     step_summary,
     table4_rows,
+    tension_mode_step,
     track_summary,
     workspace_samples,
     write_step_outputs,
@@ -37,6 +40,144 @@ from .studies import (
 __all__ = ["Report", "reproduce"]
 
 PATHS = ("circle", "sine", "helix")
+#: progress ticks of :func:`reproduce`: 4 step runs, 3 × 3 path runs, the cable study,
+#: the workspace, the figures (waiting for the drawing processes), the PCC accuracy and
+#: the robustness section
+N_STAGES = 18
+
+
+class FigurePool:
+    """Draws figures in ``workers`` processes: this one and ``workers − 1`` others (all
+    here when ``workers`` <= 1).
+
+    Each other worker is a fresh interpreter (``python -m hrcr.viz._worker``): it re-runs
+    no caller's ``__main__`` and shares no threads with this process's compiled kernels.
+    They start at once, import matplotlib while the simulations run and draw the figures
+    as they are queued; :meth:`wait` then draws what is left here too, returns once every
+    figure is written and re-raises a worker's error. Use as ``draw`` of
+    :func:`hrcr.studies.write_step_outputs`.
+    """
+
+    def __init__(self, workers: int) -> None:
+        import queue
+        import threading
+
+        self.jobs: queue.Queue = queue.Queue()
+        self.errors: list[BaseException] = []
+        self.threads: list[threading.Thread] = []
+        self.procs: list = []
+        for _ in range(max(0, workers - 1)):
+            try:
+                proc = self._start()
+            except OSError:
+                break  # draw here instead
+            self.procs.append(proc)
+            t = threading.Thread(target=self._serve, args=(proc,), daemon=True)
+            t.start()
+            self.threads.append(t)
+
+    @staticmethod
+    def _start():
+        import os
+        import subprocess
+        import sys
+
+        src = str(Path(__file__).resolve().parents[1])
+        env = dict(os.environ)
+        env["PYTHONPATH"] = src + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH")
+                                   else "")
+        return subprocess.Popen([sys.executable, "-m", "hrcr.viz._worker"],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+
+    def _serve(self, proc) -> None:
+        """Feed one worker; if it fails, put its job back for :meth:`wait` to draw here
+        (matplotlib's pyplot is not for threads, so this thread never draws)."""
+        from .viz._worker import read_message, write_message
+
+        job = None
+        try:
+            if read_message(proc.stdout) is None:
+                return  # the process did not start: its share is drawn here
+            while True:
+                job = self.jobs.get()
+                if job is None:
+                    return
+                write_message(proc.stdin, job)
+                answer = read_message(proc.stdout)
+                if answer is None:
+                    break  # the process ended: draw this one here
+                job = None
+                if answer[0] == "error":
+                    self.errors.append(answer[1])
+        except Exception:  # a broken pipe, a cut message: the job is drawn here
+            pass
+        if job is not None:
+            self.jobs.put(job)
+
+    def __call__(self, builder: str, args: tuple, path: Path) -> str:
+        from .viz.figures import draw_figure
+
+        if not self.threads:
+            return draw_figure(builder, args, path)
+        self.jobs.put((builder, args, str(path)))
+        return str(path)
+
+    def _drain(self) -> None:
+        import queue
+
+        from .viz.figures import draw_figure
+
+        while True:
+            try:
+                job = self.jobs.get_nowait()
+            except queue.Empty:
+                return
+            if job is None:
+                continue
+            try:
+                draw_figure(*job)
+            except Exception as exc:
+                self.errors.append(exc)
+
+    def wait(self) -> None:
+        """Draw the figures still queued here too, wait for the workers' last ones (and
+        draw any a failed worker handed back); re-raise the first error."""
+        self._drain()
+        self.close()
+        self._drain()
+        if self.errors:
+            raise self.errors[0]
+
+    def close(self) -> None:
+        """Stop the workers (each finishes the figure it is drawing)."""
+        for _ in self.threads:
+            self.jobs.put(None)
+        for t in self.threads:
+            t.join()
+        for p in self.procs:
+            if p.stdin:
+                p.stdin.close()
+            p.wait()
+            if p.stdout:
+                p.stdout.close()
+        self.threads, self.procs = [], []
+
+
+def default_workers() -> int:
+    """Processes for the report's figures (this one included): the CPUs this process may
+    use that are idle (by the 1-minute load average), 1 to 4. On a busy machine extra
+    processes only add their start-up, so the figures are then drawn here (1)."""
+    import os
+
+    try:
+        n = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        n = os.cpu_count() or 1
+    try:
+        idle = n - os.getloadavg()[0]
+    except (AttributeError, OSError):
+        idle = n
+    return max(1, min(4, n, int(idle + 0.5)))
 
 
 class Report:
@@ -111,37 +252,8 @@ def _f(v, fmt: str = ".3g") -> str:
     return "never" if v is None else format(v, fmt)
 
 
-def reproduce(
-    out: str | Path,
-    *,
-    t_scale: float = 1.0,
-    figures: bool = True,
-    progress: Callable[[str], None] | None = None,
-    robustness_samples: int | None = None,
-) -> dict:
-    """Run the whole study and write the report into ``out``.
-
-    Parameters
-    ----------
-    out : folder
-    t_scale : float — scale every scenario's duration (1 = the paper's; tests use less)
-    figures : bool — write figures (the report refers to them)
-    progress : callable — called with a label after each run
-    robustness_samples : samples per uncertainty of the robustness section (default
-        :data:`hrcr.robustness.REPRODUCE_SAMPLES`, on the step in angle coordinates; 0
-        leaves the section out)
-
-    Returns
-    -------
-    dict — the summary written to ``summary.json`` (plus ``timings_s``).
-    """
-    if not 0 < t_scale <= 1:
-        raise ValueError(f"t_scale = {t_scale!r} is invalid: allowed range is (0, 1]")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
-    tick = progress or (lambda label: None)
+def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw):
+    """The runs of :func:`reproduce`, with their data and figures (drawn by ``draw``)."""
 
     def scaled(sc: Scenario) -> Scenario:
         if t_scale == 1.0:
@@ -155,12 +267,13 @@ def reproduce(
     step_res = run_scenario(step_sc, robot=robot, timings=timings,
                             progress=lambda n: tick(f"step/{n}"))
     t0 = time.perf_counter()
-    step_figs = write_step_outputs(step_res, out, figures=figures)
+    step_figs = write_step_outputs(step_res, out, figures=figures, draw=draw)
     timings["plot_s"] += time.perf_counter() - t0
     summary_step = step_summary(step_res)
 
     # --- trajectories ------------------------------------------------------------------
     track = {}
+    track_res = {}
     track_figs = {}
     scenarios = {"step": step_sc}
     for name in PATHS:
@@ -169,18 +282,77 @@ def reproduce(
         res = run_scenario(sc, robot=robot, timings=timings,
                            progress=lambda n, name=name: tick(f"{name}/{n}"))
         t0 = time.perf_counter()
-        track_figs[name] = write_track_outputs(sc, res, out, robot, figures=figures)
+        track_figs[name] = write_track_outputs(sc, res, out, robot, figures=figures, draw=draw)
         timings["plot_s"] += time.perf_counter() - t0
         track[name] = track_summary(res)
+        track_res[name] = res
+
+    # --- cables: the tensions the runs need, and the step in tension mode -------------
+    t0 = time.perf_counter()
+    all_res = {"step": {k: v for k, v in step_res.items() if k != "amouri_pid"}}
+    all_res.update(track_res)
+    cables = {"f_min_N": 1.0, "routing": "through",
+              "needed": cable_study(all_res, robot, f_min=1.0),
+              "tension_step": tension_mode_step(step_sc, robot, step_res, f_min=1.0)}
+    timings["simulate_s"] += time.perf_counter() - t0
+    tick("cables")
 
     # --- workspace -----------------------------------------------------------------------
     t0 = time.perf_counter()
     if figures:
-        from .viz.figures import save, workspace_figure
-
-        save(workspace_figure(workspace_samples(robot, 20000)), out / "fig04_workspace.png")
+        draw("workspace_figure", (workspace_samples(robot, 20000), robot.params.gravity),
+             out / "fig04_workspace.png")
     timings["plot_s"] += time.perf_counter() - t0
-    tick("workspace")
+    tick("workspace; drawing the figures" if figures else "workspace")
+    return (summary_step, step_res, step_sc, robot, step_figs, track, track_figs, scenarios,
+            cables)
+
+
+def reproduce(
+    out: str | Path,
+    *,
+    t_scale: float = 1.0,
+    figures: bool = True,
+    progress: Callable[[str], None] | None = None,
+    workers: int | None = None,
+    robustness_samples: int | None = None,
+) -> dict:
+    """Run the whole study and write the report into ``out``.
+
+    Parameters
+    ----------
+    out : folder
+    t_scale : float — scale every scenario's duration (1 = the paper's; tests use less)
+    figures : bool — write figures (the report refers to them)
+    progress : callable — called with a label after each of the :data:`N_STAGES` stages
+    workers : int, optional — processes that draw the figures (default
+        :func:`default_workers`; 1 draws them in this process)
+    robustness_samples : samples per uncertainty of the robustness section (default
+        :data:`hrcr.robustness.REPRODUCE_SAMPLES`, on the step in angle coordinates; 0
+        leaves the section out)
+
+    Returns
+    -------
+    dict — the summary written to ``summary.json`` (plus ``timings_s``).
+    """
+    if not 0 < t_scale <= 1:
+        raise ValueError(f"t_scale = {show(t_scale)} is invalid: allowed range is (0, 1]")
+    out = Path(out)
+    t_start = time.perf_counter()
+    timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
+    tick = progress or (lambda label: None)
+    pool = FigurePool((workers or default_workers()) if figures else 1)
+    try:
+        (summary_step, step_res, step_sc, _robot, step_figs, track, track_figs, scenarios,
+         cables) = _run_all(out, t_scale, figures, tick, timings, pool)
+        t0 = time.perf_counter()
+        pool.wait()
+        timings["plot_s"] += time.perf_counter() - t0
+    finally:
+        pool.close()
+    tick("figures" if figures else "report")
+    pcc = pcc_accuracy(out if figures else None)
+    tick("how good is PCC")
 
     # --- robustness (issue 10): a small sample of every uncertainty ----------------------
     from .robustness import REPRODUCE_SAMPLES, robustness_study, robustness_tables
@@ -211,6 +383,8 @@ def reproduce(
         "controllers": {name: res.meta["controller"] for name, res in step_res.items()},
         "pid_linear_theory": pid_linear_theory(),
         "tracking": track,
+        "cables": cables,
+        "pcc_accuracy": pcc,
         "robustness": robust,
         "paper_values": {
             "table4": paper_values.TABLE4,
@@ -225,6 +399,36 @@ def reproduce(
     write_atomic(out / "report.md", rep.markdown().encode())
     write_atomic(out / "report.html", rep.html().encode())
     return summary
+
+
+def _cable_section(rep: Report, summary: dict) -> None:
+    """Beyond the paper: the cable tensions behind its generalised torques."""
+    cab = summary.get("cables")
+    if not cab:
+        return
+    rep.h(1, "Beyond the paper: the cable tensions these torques need")
+    rep.p(f"The paper's controllers output generalised torques; its robot pulls cables. Each "
+          f"run's τ(t) is allocated to the six cables (`routing = \"{cab['routing']}\"`: a "
+          f"distal cable runs through the proximal disks; least-norm tensions ≥ "
+          f"{cab['f_min_N']:g} N of pretension, no upper limit, `hrcr.actuation.allocate`). "
+          "'Not exact' counts the samples where no set of pulls makes τ — at θ = 0 no "
+          "tension makes a φ torque in the paper's angle coordinates. The kilonewtons come "
+          "from the paper preset's 7 kg backbone per section (ERRATA, Table 3).")
+    rows = []
+    for scen, per in cab["needed"].items():
+        for ctrl, m in per.items():
+            rows.append([scen, ctrl, _f(m["peak_N"]), _f(m["rms_N"]),
+                         f"{100 * m['inexact_fraction']:.2g} %", _f(m["max_residual_nm"])])
+    rep.table(["run", "controller", "peak N", "RMS N", "not exact", "max residual N·m"], rows)
+    rows = []
+    for ctrl, m in cab["tension_step"].items():
+        for key, label in (("overshoot_pct", "overshoot %"), ("rise_time_s", "rise s"),
+                           ("settling_time_5pct_s", "settling 5 % s")):
+            rows.append([ctrl, label, _f(m["torque"][key]), _f(m["tension"][key])])
+        rows.append([ctrl, "largest deviation of q, rad", "", _f(m["max_q_difference_rad"])])
+    rep.p("The step of §7.1 run in tension mode (the plant receives −(∂l/∂q)ᵀf of the "
+          "allocated tensions) beside the torque-mode run:")
+    rep.table(["controller", "θ1 metric", "torque mode", "tension mode"], rows)
 
 
 def _rel(path: str | Path, out: Path) -> str:
@@ -374,6 +578,9 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
                 if key in figs:
                     rep.img(_rel(figs[key], out), f"{name}: {cap}")
         rep.img("fig04_workspace.png", "Fig. 4: workspace of each section's tip")
+    _cable_section(rep, summary)
+    if "pcc_accuracy" in summary:
+        _pcc_accuracy_section(rep, summary["pcc_accuracy"])
     # --- robustness ---------------------------------------------------------------------------
     if summary.get("robustness"):
         from .robustness import claims, failure_sentence, table_rows
@@ -404,3 +611,53 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
     rep.p(f"model build and references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, "
           f"figures {t['plot_s']:.2f} s{rob_t}, total {t['total_s']:.2f} s.")
     return rep
+
+
+# --- how good is PCC for this robot (issue 13) ----------------------------------------------
+
+
+def pcc_accuracy(out: Path | None = None, arcs: tuple[int, ...] = (1, 2, 5, 10)) -> dict:
+    """The PCC statics against the Cosserat rod for the paper's robot with a consistent
+    backbone (``paper_consistent(2)``: the literal preset cannot hold its own weight),
+    hanging as a horizontal cantilever under its own weight with slack cables
+    (:func:`hrcr.cosserat.compare_pcc`). Writes ``fig_pcc_validation.png`` into ``out``
+    when given. A few seconds."""
+    from .cosserat import compare_pcc
+    from .params import paper_consistent
+
+    t0 = time.perf_counter()
+    cmp = compare_pcc(paper_consistent(2), 0.0, arcs=arcs)
+    kappa = np.hypot(cmp.cosserat.curvature[:, 0], cmp.cosserat.curvature[:, 1])
+    d = {"preset": "paper_consistent(2)", "tensions_N": 0.0,
+         "base_curvature_rad_m": float(kappa[0]), **cmp.to_dict()}
+    if out is not None:
+        from .viz.figures import pcc_validation_figure, save
+
+        k = 5 if 5 in arcs else arcs[-1]
+        save(pcc_validation_figure(cmp, (1, k)), Path(out) / "fig_pcc_validation.png")
+        d["figure"] = "fig_pcc_validation.png"
+    d["time_s"] = time.perf_counter() - t0
+    return d
+
+
+def _pcc_accuracy_section(rep: Report, d: dict) -> None:
+    rep.h(1, "How good is PCC for this robot")
+    rows = d["rows"]
+    L = d["length_m"]
+    rep.p(
+        f"Robot: the {d['preset']} preset (Table 3 with A_P consistent with I_P; the "
+        "literal paper() backbone weighs 7 kg per section and cannot hold itself up), a "
+        f"horizontal cantilever of length {L:g} m under its own weight, cables slack. The "
+        "reference is a Cosserat (Kirchhoff) rod with the same stiffness, weights and disks "
+        "(hrcr.cosserat; `hrcr validate` for other loads). With cables alone and no gravity "
+        "PCC is exact; under gravity the curvature falls from "
+        f"{d.get('base_curvature_rad_m', float('nan')):.3g} rad/m at the base to 0 at the tip, "
+        "which one constant-curvature arc per section cannot follow."
+    )
+    rep.table(["arcs per section", "PCC tip error mm", "% of length"],
+              [[str(r["arcs_per_section"]), f"{r['error_mm']:.2f}",
+                f"{r['error_percent_of_length']:.2f}"] for r in rows])
+    rep.p("The paper's model (1 arc per section) is the first row; one arc per disk interval "
+          "(5 per section) is `paper_consistent(arcs_per_section=5)`.")
+    if "figure" in d:
+        rep.img(d["figure"], "PCC backbones (1 and 5 arcs per section) and the Cosserat rod")

@@ -520,6 +520,8 @@ class Equilibrium:
     hessian_eigenvalues : (2N,) array, N·m/rad — ascending.
     iterations : int — Newton iterations (all continuation steps together).
     tensions : (C,) array, N.
+    section_of_arc : tuple of int — physical section of each model section (arc), from
+        :attr:`hrcr.params.RobotParams.section_of_arc` (``(0, 1, …)`` without arcs).
     """
 
     q: np.ndarray
@@ -530,6 +532,7 @@ class Equilibrium:
     hessian_eigenvalues: np.ndarray
     iterations: int
     tensions: np.ndarray
+    section_of_arc: tuple[int, ...] = ()
 
     def to_dict(self) -> dict:
         """Plain-JSON summary (angles also in degrees): what ``hrcr statics`` prints."""
@@ -543,6 +546,7 @@ class Equilibrium:
             "hessian_eigenvalues_N_m_per_rad": self.hessian_eigenvalues.tolist(),
             "iterations": int(self.iterations),
             "tensions_N": self.tensions.tolist(),
+            "section_of_arc": list(self.section_of_arc),
         }
 
 
@@ -570,8 +574,11 @@ def _residual_and_hessian(robot, q, mu, gscale, L3, want_H=True):
 def _stable(robot, q, H, eig=None) -> bool:
     """H positive definite, allowing zero modes that do not move any backbone point."""
     w, V = np.linalg.eigh(H) if eig is None else eig
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(w))))
-    if w[0] > tol:
+    top = max(1.0, float(np.max(np.abs(w))))
+    tol = 1e-9 * top
+    # H is exact, so its eigenvalues are good to ~1e-16·top: a small positive one (the φ
+    # stiffness of a nearly straight arc, ~θ²) is positive, not a zero mode
+    if w[0] > 1e-12 * top:
         return True
     if w[0] < -tol:
         return False
@@ -724,6 +731,7 @@ def equilibrium(
         hessian_eigenvalues=w[0],
         iterations=total,
         tensions=f,
+        section_of_arc=tuple(robot.params.section_of_arc),
     )
 
 
