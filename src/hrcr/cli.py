@@ -656,7 +656,8 @@ def _add_validate_parser(sub) -> None:
                                             "(default: the disk count, one arc per interval)")
     p.add_argument("--table", help="arcs per section of the convergence table "
                                    "(default 1,2,5,10)")
-    p.add_argument("--routing", choices=["through", "paper"], default="through")
+    p.add_argument("--routing", choices=["through", "paper"], default="through",
+                   help="cable routing (default through)")
     p.add_argument("--torsion-N-m2", type=float, help="torsional stiffness GJ of the rod in "
                                                        "N·m² (default EI/1.3; PCC arcs do not "
                                                        "twist)")
