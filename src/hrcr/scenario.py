@@ -146,7 +146,10 @@ _DISTURBANCE = {"torque": "N·m", "profile": "text", "t0": "s", "t1": "s", "freq
 _SENSOR = {"noise_q": "rad", "noise_qd": "rad/s", "rate": "Hz", "delay_samples": "int",
            "seed": "int"}
 _ACTUATION = {"mode": "text", "f_min": "N", "f_max": "N", "routing": "text"}
-_TABLES = ("robot", "step", "path", "controller", "disturbance", "sensor", "actuation")
+_DOB = {"bandwidth": "Hz", "enabled": "bool"}
+_PLANT = {"mass_scale": "float", "stiffness_scale": "float"}
+_TABLES = ("robot", "plant", "step", "path", "controller", "disturbance", "sensor",
+           "actuation", "dob")
 #: kinds whose reference is a task-space path (``hrcr track``); ``step`` is ``hrcr step``
 TRACKING_KINDS = ("circle", "sine", "helix", "csv")
 
@@ -188,7 +191,7 @@ def parse_table(table: dict, schema: dict[str, Key], where: str,
             )
         spec = schema[name]
         dim = spec.dim
-        if dim in ("text", "list", "int", "float"):
+        if dim in ("text", "list", "int", "float", "bool"):
             if suffix is not None:
                 raise ValueError(f"{where}: key {key!r}: {name!r} takes no unit")
             if not _TYPE_OK[dim](value):
@@ -243,7 +246,7 @@ def _parse_table(table: dict, dims: dict[str, str], where: str) -> dict[str, Any
     """:func:`parse_table` for a schema of dimensions only (a number or a list each, any
     finite value): the loads, sensor, actuation and gain tables, whose values the objects
     they build check against their own ranges."""
-    schema = {k: Key(d) if d in ("text", "list", "int", "float") else Key(d, "any")
+    schema = {k: Key(d) if d in ("text", "list", "int", "float", "bool") else Key(d, "any")
               for k, d in dims.items()}
     return parse_table(table, schema, where)
 
@@ -257,8 +260,10 @@ _TYPE_OK = {
     "list": lambda v: isinstance(v, list),
     "int": lambda v: isinstance(v, int) and not isinstance(v, bool),
     "float": _is_number,
+    "bool": lambda v: isinstance(v, bool),
 }
-_TYPE_NAME = {"text": "a string", "list": "a list", "int": "an integer", "float": "a number"}
+_TYPE_NAME = {"text": "a string", "list": "a list", "int": "an integer", "float": "a number",
+              "bool": "true or false"}
 
 
 def _key_hint(name: str, dim: str) -> str:
@@ -432,6 +437,12 @@ class Scenario:
     actuation : Actuation or None — from ``[actuation]`` (``mode = "tension"``, ``f_min_n``,
         ``f_max_n``, ``routing``)
     gains : {controller: {gain: value}} — from ``[controller.NAME]`` tables
+    plant : RobotParams or None — the plant when it differs from the controllers' model
+        ``robot`` (``[plant]``: ``mass_scale``, ``stiffness_scale``, see
+        :func:`scale_robot`); None: the plant is ``robot``
+    dob : DisturbanceObserver or None — from ``[dob]`` (``bandwidth_hz``, default
+        :data:`hrcr.controllers.dob.DEFAULT_BANDWIDTH_HZ`; ``enabled = false`` turns it
+        off), added to every controller
     coordinates : str — ``angles`` or ``curvature`` ([robot] coordinates; q0, q_target
         are in these coordinates); ``rotational_ke`` of [robot] goes into ``robot``
     """
@@ -452,6 +463,8 @@ class Scenario:
     sensor: Any = None
     actuation: Any = None
     gains: dict[str, dict[str, Any]] = field(default_factory=dict)
+    plant: RobotParams | None = None
+    dob: Any = None
     coordinates: str = "angles"
 
     def robot_model(self):
@@ -459,6 +472,13 @@ class Scenario:
         from .robot import ContinuumRobot
 
         return ContinuumRobot(self.robot, self.coordinates)
+
+    def plant_model(self):
+        """The plant's :class:`~hrcr.robot.ContinuumRobot` (``[plant]``; by default the
+        same robot as :meth:`robot_model`)."""
+        from .robot import ContinuumRobot
+
+        return ContinuumRobot(self.plant or self.robot, self.coordinates)
 
     def with_duration(self, t_final: float) -> Scenario:
         """A copy with another duration (for shortened studies)."""
@@ -568,6 +588,24 @@ def scenario_from_dict(
     actuation = (_parse_actuation(tables["actuation"], where) if "actuation" in tables
                  else None)
     gains = _parse_gains(tables.get("controller", {}), where, nq)
+    plant = None
+    if "plant" in tables:
+        pt = _parse_table(tables["plant"], _PLANT, f"{where} [plant]")
+        for key, v in pt.items():
+            if not v > 0:
+                raise ValueError(f"{where} [plant]: {key} = {v!r} is invalid: allowed range "
+                                 "is (0, inf)")
+        plant = scale_robot(robot, pt.get("mass_scale", 1.0), pt.get("stiffness_scale", 1.0))
+    dob = None
+    if "dob" in tables:
+        from .controllers.dob import DEFAULT_BANDWIDTH_HZ, DisturbanceObserver
+
+        dt_ = _parse_table(tables["dob"], _DOB, f"{where} [dob]")
+        if dt_.get("enabled", True):
+            try:
+                dob = DisturbanceObserver(dt_.get("bandwidth", DEFAULT_BANDWIDTH_HZ))
+            except ValueError as exc:
+                raise ValueError(f"{where} [dob]: {exc}") from None
     if kind == "csv":
         p = Path(parsed["path"]["file"])
         if base_dir is not None and not p.is_absolute():
@@ -583,8 +621,26 @@ def scenario_from_dict(
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
         source=source, loads=tuple(loads), sensor=sensor, gains=gains, actuation=actuation,
-        coordinates=coordinates,
+        coordinates=coordinates, plant=plant, dob=dob,
     )
+
+
+def scale_robot(params: RobotParams, mass_scale: float = 1.0, stiffness_scale: float = 1.0
+                ) -> RobotParams:
+    """The robot with every mass scaled by ``mass_scale`` (backbone and cable densities,
+    disk masses and inertias) and every Young's modulus by ``stiffness_scale``."""
+    from dataclasses import replace
+
+    def mat(m):
+        return replace(m, density=m.density * mass_scale,
+                       youngs_modulus=m.youngs_modulus * stiffness_scale)
+
+    if mass_scale == 1.0 and stiffness_scale == 1.0:
+        return params
+    secs = tuple(replace(s, backbone=mat(s.backbone), cable=mat(s.cable),
+                         disk_mass=s.disk_mass * mass_scale,
+                         disk_inertia=s.disk_inertia * mass_scale) for s in params.sections)
+    return replace(params, sections=secs)
 
 
 def builtin_scenarios() -> list[str]:

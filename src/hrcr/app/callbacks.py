@@ -75,7 +75,8 @@ RUN_OUTPUTS = 8
 def on_run(n_clicks, scenario, controller, *values):
     """Run callback. ``values``: the robot fields (:data:`ROBOT_IDS`), the gain fields
     (:data:`GAIN_IDS`), then the actuation fields (:data:`ACTUATION_IDS`; default torque
-    mode when left out). Returns (3D figure, response figure, animation payload,
+    mode when left out), then the DOB checkbox (optional). Returns (3D figure, response
+    figure, animation payload,
     metrics, message, run id, frame slider max, frame slider marks)."""
     nu = _no_update()
     if not n_clicks:
@@ -83,7 +84,9 @@ def on_run(n_clicks, scenario, controller, *values):
     nr, ng = len(ROBOT_IDS), len(GAIN_IDS)
     robot_vals = values[:nr]
     gain_vals = values[nr:nr + ng]
-    act_vals = values[nr + ng:] or [ACTUATION_DEFAULTS[k] for k in ACTUATION_IDS]
+    na = len(ACTUATION_IDS)
+    act_vals = values[nr + ng:nr + ng + na] or [ACTUATION_DEFAULTS[k] for k in ACTUATION_IDS]
+    dob = bool(values[nr + ng + na]) if len(values) > nr + ng + na else False
     try:
         params = robot_params(*robot_vals)
         prefix = f"gain-{controller}-"
@@ -91,7 +94,7 @@ def on_run(n_clicks, scenario, controller, *values):
                  if gid.startswith(prefix)}
         actuation = actuation_for(*act_vals)
         t0 = time.perf_counter()
-        run_ = simulate_run(scenario, controller, gains, params, actuation)
+        run_ = simulate_run(scenario, controller, gains, params, actuation, dob=dob)
         fig3d, payload = animation_payload(run_)
         resp = response_figure(run_)
         header, rows, caption = metrics_table(run_)

@@ -110,6 +110,8 @@ def layout():
             ], id="act-fields", style={"display": "none"}),
         ], id="act-card", style={"borderTop": "1px solid #eee", "marginTop": "6px",
                                  "paddingTop": "4px"}),
+        _field("disturbance observer", dcc.Checklist(
+            id="dob", value=[], options=[{"label": " DOB (10 Hz)", "value": "on"}])),
         html.Div([html.Button("Run", id="run-btn", n_clicks=0,
                               style={"fontWeight": "bold", "marginTop": "8px"})]),
     ], className="card", id="sim-card")

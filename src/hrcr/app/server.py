@@ -166,7 +166,7 @@ def create_app(*, warm: bool = True):
         Output("frame-slider", "max"), Output("frame-slider", "marks"),
         Input("run-btn", "n_clicks"), State("scenario", "value"), State("controller", "value"),
         *robot_states, *[State(g, "value") for g in GAIN_IDS],
-        *[State(a, "value") for a in ACTUATION_IDS],
+        *[State(a, "value") for a in ACTUATION_IDS], State("dob", "value"),
         prevent_initial_call=True,
     )(on_run)
     app.callback(Output("tension-graph", "figure"), Output("tension-box", "style"),

@@ -54,12 +54,19 @@ _RUNS: OrderedDict[str, Run] = OrderedDict()
 
 
 def simulate_run(scenario: str, controller: str, gains: dict, params: RobotParams,
-                 actuation=None) -> Run:
+                 actuation=None, dob: bool = False) -> Run:
     """Simulate ``scenario`` with ``controller`` on the robot (with ``actuation``, an
-    :class:`~hrcr.actuation.Actuation`, when given); keep it for the page."""
+    :class:`~hrcr.actuation.Actuation`, when given; with the disturbance observer at its
+    default bandwidth when ``dob``); keep it for the page."""
+    from dataclasses import replace
+
     from ..studies import run_scenario
 
     sc = scenario_for(scenario, params, actuation)
+    if dob:
+        from ..controllers.dob import DisturbanceObserver
+
+        sc = replace(sc, dob=sc.dob or DisturbanceObserver())
     robot = robot_for(params)
     kw = controller_gains(controller, gains)
     t0 = time.perf_counter()
