@@ -211,12 +211,13 @@ def _dob_rate(DA, Ac, q, qd, W, tau, zdot):
 def _actuation(tau, lim):
     """Stage 4: clip τ to the limits in place; returns True if any element was clipped."""
     clipped = False
+    hi, lo = lim.tau_hi, lim.tau_lo
     for r in range(tau.shape[0]):
-        if tau[r] > lim.tau_hi[r]:
-            tau[r] = lim.tau_hi[r]
+        if tau[r] > hi[r]:
+            tau[r] = hi[r]
             clipped = True
-        elif tau[r] < lim.tau_lo[r]:
-            tau[r] = lim.tau_lo[r]
+        elif tau[r] < lo[r]:
+            tau[r] = lo[r]
             clipped = True
     return clipped
 
@@ -293,22 +294,26 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     n = q.shape[0]
     regime = 0
     clipped = False
+    # the work arrays as locals: a NamedTuple field read inside a loop costs reference
+    # counting on every iteration
+    rq, rqd, rqdd = W.rq, W.rqd, W.rqdd
+    Mc, hc, Gc, wsc = W.Mc, W.hc, W.Gc, W.wsc
+    Dc, Dp = Ac.damping, Ap.damping
     for j in range(n):
         if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
             return 1 + 16 * j, regime
     # 1 reference
     for j in range(n):
-        W.rq[j] = ref[ir, 0, j]
-        W.rqd[j] = ref[ir, 1, j]
-        W.rqdd[j] = ref[ir, 2, j]
+        rq[j] = ref[ir, 0, j]
+        rqd[j] = ref[ir, 1, j]
+        rqdd[j] = ref[ir, 2, j]
     if sampled:
         for j in range(zdot.shape[0]):
             zdot[j] = 0.0
     else:
         # 2 sensor (ideal: the true state) and 3 controller
-        eval_fast_ws(q, qd, Ac, W.Mc, W.hc, W.Gc, W.wsc)
-        regime = law(t, g, q, qd, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping,
-                     W.law_work, tau, zdot)
+        eval_fast_ws(q, qd, Ac, Mc, hc, Gc, wsc)
+        regime = law(t, g, q, qd, rq, rqd, rqdd, z, Mc, hc, Gc, Dc, W.law_work, tau, zdot)
         for j in range(n):
             if not math.isfinite(tau[j]):
                 return 6 + 16 * j, regime
@@ -321,8 +326,9 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
         if AA.tension:
             st = allocate_ws(q, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app,
                              W.alloc)
+            tau_app = W.tau_app
             for j in range(n):
-                tau[j] = W.tau_app[j]
+                tau[j] = tau_app[j]
             regime = regime * 5 + st + 1
         if DA.enabled:
             _dob_rate(DA, Ac, q, qd, W, tau, zdot)
@@ -335,30 +341,32 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     if same and not sampled and not clipped and not loaded:
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
-            qdd[r] = applied[r] - W.hc[r] - W.Gc[r] - Ac.damping[r] * qd[r]
-        return 0 if cho_solve_ws(W.Mc, qdd, W.wsc[WS_CHOLESKY]) else 3, regime
+            qdd[r] = applied[r] - hc[r] - Gc[r] - Dc[r] * qd[r]
+        return 0 if cho_solve_ws(Mc, qdd, wsc[WS_CHOLESKY]) else 3, regime
     # 6 plant terms
+    Mp, hp, Gp = W.Mp, W.hp, W.Gp
     if same and not sampled:
         if loaded:
             for r in range(n):
-                W.hp[r] = W.hc[r]
-                W.Gp[r] = W.Gc[r]
+                hp[r] = hc[r]
+                Gp[r] = Gc[r]
                 for c in range(n):
-                    W.Mp[r, c] = W.Mc[r, c]
-            Mq, hq, Gq = W.Mp, W.hp, W.Gp
+                    Mp[r, c] = Mc[r, c]
+            Mq, hq, Gq = Mp, hp, Gp
         else:
-            Mq, hq, Gq = W.Mc, W.hc, W.Gc
+            Mq, hq, Gq = Mc, hc, Gc
     else:
-        eval_fast_ws(q, qd, Ap, W.Mp, W.hp, W.Gp, W.wsp)
-        Mq, hq, Gq = W.Mp, W.hp, W.Gp
+        eval_fast_ws(q, qd, Ap, Mp, hp, Gp, W.wsp)
+        Mq, hq, Gq = Mp, hp, Gp
     # 5 loads
     if loaded:
         regime = regime * 1000003 + _loads(t, q, qd, Ap, LA, W, Mq, hq, Gq)
+        fext = W.fext
         for r in range(n):
-            qdd[r] = applied[r] + W.fext[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+            qdd[r] = applied[r] + fext[r] - hq[r] - Gq[r] - Dp[r] * qd[r]
     else:
         for r in range(n):
-            qdd[r] = applied[r] - hq[r] - Gq[r] - Ap.damping[r] * qd[r]
+            qdd[r] = applied[r] - hq[r] - Gq[r] - Dp[r] * qd[r]
     return 0 if cho_solve_ws(Mq, qdd, W.wsp[WS_CHOLESKY]) else 3, regime
 
 
@@ -419,23 +427,25 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, d
 @njit(cache=True)
 def _keep(W, tau, AA, sampled):
     """Keep the first stage's tensions and applied τ for the saved row."""
-    for j in range(W.f.shape[0]):
-        W.f_save[j] = W.f[j]
+    f, f_save, tau_save = W.f, W.f_save, W.tau_save
+    for j in range(f.shape[0]):
+        f_save[j] = f[j]
     src = W.tau_app if (sampled and AA.tension) else tau
     for j in range(tau.shape[0]):
-        W.tau_save[j] = src[j]
+        tau_save[j] = src[j]
 
 
 @njit(cache=True)
 def _check(q, qd, z, tau, lim):
     """Divergence checks after a step: (status, coordinate) or (0, 0)."""
     n = q.shape[0]
+    bounded, qb, qdb, tb = lim.bounded, lim.q_bound, lim.qd_bound, lim.tau_bound
     for j in range(n):
         if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
             return 1, j
-        if abs(qd[j]) > lim.qd_bound:
+        if abs(qd[j]) > qdb:
             return 2, j
-        if lim.bounded[j] and abs(q[j]) > lim.q_bound:
+        if bounded[j] and abs(q[j]) > qb:
             return 4, j
     for j in range(z.shape[0]):
         if not math.isfinite(z[j]):
@@ -443,7 +453,7 @@ def _check(q, qd, z, tau, lim):
     for j in range(n):
         if not math.isfinite(tau[j]):
             return 6, j
-        if abs(tau[j]) > lim.tau_bound:
+        if abs(tau[j]) > tb:
             return 5, j
     return 0, 0
 
