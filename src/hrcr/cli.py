@@ -246,7 +246,10 @@ def _cmd_reproduce(args) -> int:
     print(f"time: startup (imports and compiled-code cache; compilation on a cold cache) "
           f"{startup:.2f} s, model build and "
           f"references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, figures "
-          f"{t['plot_s']:.2f} s; total {time.perf_counter() - t0:.2f} s")
+          f"{t['plot_s']:.2f} s"
+          + (f", PCC accuracy {t['pcc_s']:.2f} s" if "pcc_s" in t else "")
+          + (f", robustness {t['robustness_s']:.2f} s" if "robustness_s" in t else "")
+          + f"; total {time.perf_counter() - t0:.2f} s")
     return 0
 
 

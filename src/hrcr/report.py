@@ -351,7 +351,9 @@ def reproduce(
     finally:
         pool.close()
     tick("figures" if figures else "report")
+    t0 = time.perf_counter()
     pcc = pcc_accuracy(out if figures else None)
+    timings["pcc_s"] = time.perf_counter() - t0
     tick("how good is PCC")
 
     # --- robustness (issue 10): a small sample of every uncertainty ----------------------
@@ -607,7 +609,8 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
     # --- timing -----------------------------------------------------------------------------
     t = summary["timings_s"]
     rep.h(1, "Run time")
-    rob_t = (f", robustness section {t['robustness_s']:.2f} s" if "robustness_s" in t else "")
+    rob_t = (f", PCC accuracy {t['pcc_s']:.2f} s" if "pcc_s" in t else "") + (
+        f", robustness section {t['robustness_s']:.2f} s" if "robustness_s" in t else "")
     rep.p(f"model build and references {t['build_s']:.2f} s, simulation {t['simulate_s']:.2f} s, "
           f"figures {t['plot_s']:.2f} s{rob_t}, total {t['total_s']:.2f} s.")
     return rep

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -63,6 +64,10 @@ from .sensors import Sensor, SensorArrays
 from .trajectories import Reference
 
 __all__ = ["DivergenceError", "Result", "simulate", "simulate_batch"]
+
+# the loop receives the control law as a first-class function (numba calls the feature
+# experimental; hrcr tests it): no console warning when it compiles
+warnings.filterwarnings("ignore", message="First-class function type feature is experimental")
 
 #: |q̇| above this (rad/s) is divergence
 DEFAULT_QD_BOUND = 1e3
