@@ -494,12 +494,12 @@ def _cables_elastic_curvature(q, A, M, G):
 @njit(cache=True)
 def make_fast_workspace(n):
     """Work arrays for :func:`eval_fast_ws` (item :data:`WS_CHOLESKY` is an (n, n) array for
-    :func:`cho_solve_ws`; the last item is :func:`make_workspace`'s tuple)."""
+    :func:`cho_solve_ws`). Kept small on purpose: every array in it is passed, by value,
+    through each compiled call of the closed loop."""
     return (np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)),
             np.empty((3, 3)), np.empty((3, 3)), np.empty(PT_SIZE), np.empty(FR_SIZE),
             np.empty(MO_SIZE), np.zeros((1, n)), np.zeros((1, n)), np.empty(CB_SIZE),
-            np.empty((n, n)), np.empty(K_SIZE), np.empty(K_FIRST + 6), np.empty(BI_SIZE),
-            make_workspace(n))
+            np.empty((n, n)), np.empty(K_SIZE), np.empty(K_FIRST + 6), np.empty(BI_SIZE))
 
 
 @njit(cache=True, inline='always')
@@ -744,13 +744,15 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     frame, with the sums over the section's mass points taken at its quadrature nodes
     and disks (:func:`_local_sums`: the nodes of :func:`eval_model_ws`, no per-point
     Jacobians) and the exact rotational energy added per section. Angles with the exact
-    rotational energy are evaluated point by point by :func:`eval_model_ws` (``ws``'s
-    last item), so that callers need not know.
+    rotational energy are evaluated point by point by :func:`eval_model_ws`, so that
+    callers need not know.
     """
-    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I, mws = ws
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I = ws
     curv = A.coords == 1
     if A.rot_exact != 0 and not curv:
-        return eval_model_ws(q, qd, A, M, h, G, Cdummy, False, mws)
+        # angles with the exact rotational energy: point by point, in a work space of its
+        # own (allocated here, so that the common paths carry a small one)
+        return eval_model_ws(q, qd, A, M, h, G, Cdummy, False, make_workspace(q.shape[0]))
     n = q.shape[0]
     N = n // 2
     L = A.length
