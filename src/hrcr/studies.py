@@ -19,7 +19,8 @@ from .io import write_atomic
 from .metrics import result_step_metrics
 from .robot import ContinuumRobot
 from .scenario import Scenario
-from .simulate import Result, simulate
+from .simulate import DEFAULT_MEMORY_LIMIT, Result, simulate
+from .simulate import run_memory as sim_run_memory
 from .trajectories import StepReference
 
 __all__ = [
@@ -49,18 +50,15 @@ def reference_for(scenario: Scenario, robot: ContinuumRobot):
     return ref, None
 
 
-#: the largest run :func:`run_scenario` starts (bytes of arrays held at once)
-MAX_RUN_BYTES = 4 * 2**30
+#: the largest run :func:`run_scenario` starts (bytes): :func:`hrcr.simulate.simulate`'s limit
+MAX_RUN_BYTES = DEFAULT_MEMORY_LIMIT
 
 
 def run_memory(n_q: int, n_states: int, t_final: float, dt: float, refine: int = 8) -> float:
-    """Bytes a closed-loop RK4 run holds: the reference at every (refined) half step,
-    3 × (2·refine·steps + 1) × 2N, twice (evaluated and packed), and the result, ~8 + S
-    arrays of (steps + 1) × 2N plus the tips."""
-    steps = t_final / dt
-    ref = 2 * 3 * (2 * refine * steps + 1) * n_q
-    res = (steps + 1) * ((7 + n_states) * n_q + 3 * (n_q // 2 + 1) + 1)
-    return 8.0 * (ref + res)
+    """Bytes a closed-loop RK4 run allocates (:func:`hrcr.simulate.run_memory`, the
+    estimate ``simulate`` itself checks), for ``n_states`` states per coordinate."""
+    steps = int(round(t_final / dt))
+    return float(sim_run_memory(n_q, n_q // 2, n_states * n_q, steps, 1, refine))
 
 
 def check_run_size(scenario: Scenario, dt: float, n_q: int, n_states: int = 2) -> None:
