@@ -653,3 +653,31 @@ def test_large_batches_run_in_parallel_with_the_same_result(rng):
     big = r.forward_dynamics(Q, QD, TAU)
     small = np.array([r.forward_dynamics(q, qd, t) for q, qd, t in zip(Q, QD, TAU, strict=True)])
     np.testing.assert_array_equal(big, small)
+
+
+@pytest.mark.parametrize("n_sections", [1, 2, 5])
+def test_flattened_model_round_trip_and_fast_forward_path(n_sections, robot, rng, make_q):
+    """The flattened model (one buffer + layout, what the one-configuration fast path of
+    forward_dynamics passes) is the same ModelArrays, and the fast path gives the batch
+    path's q̈ bit for bit; a non-finite input still names itself."""
+    from hrcr.dynamics.model import flatten, model_view
+
+    r = robot
+    A = r.arrays
+    B = model_view(*flatten(A))
+    for name, a, b in zip(A._fields, A, B, strict=True):
+        if isinstance(a, np.ndarray):
+            assert b.shape == a.shape and np.array_equal(a, b), name
+        else:
+            assert a == b, name
+    q = make_q(rng, n_sections, batch=(4,))
+    qd = rng.normal(size=q.shape)
+    tau = rng.normal(size=q.shape)
+    batch = r.forward_dynamics(q, qd, tau)
+    for k in range(4):
+        one = r.forward_dynamics(q[k].copy(), qd[k].copy(), tau[k].copy())
+        assert one.shape == (2 * n_sections,) and np.array_equal(one, batch[k])
+    bad = q[0].copy()
+    bad[0] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        r.forward_dynamics(bad, qd[0].copy(), tau[0].copy())

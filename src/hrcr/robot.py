@@ -25,6 +25,8 @@ from .dynamics.model import (
     batch_forward,
     batch_forward_parallel,
     batch_terms,
+    flatten,
+    forward_one,
     pack,
 )
 from .params import RobotParams, paper, paper_consistent
@@ -33,6 +35,13 @@ __all__ = ["ContinuumRobot"]
 
 #: batches at least this large run ``forward_dynamics`` on all of numba's threads
 PARALLEL_MIN_BATCH = 256
+_F64 = np.dtype(np.float64)
+
+
+def _one(x, n: int) -> bool:
+    """Whether x is one contiguous (n,) float64 array (``forward_dynamics``'s fast path)."""
+    return x.__class__ is np.ndarray and x.shape == (n,) and x.dtype == _F64 \
+        and x.strides == (8,)
 
 
 class ContinuumRobot:
@@ -383,6 +392,15 @@ class ContinuumRobot:
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
+        flat = self.__dict__.get("_flat")
+        if flat is not None and flat[0] is self.arrays and _one(q, flat[3]) \
+                and _one(qd, flat[3]) and _one(tau, flat[3]):
+            # fast path: one configuration, (2N,) float64 arrays, the model flattened
+            qdd = forward_one(q, qd, tau, flat[1], flat[2])
+            if qdd[0] == qdd[0]:  # all NaN if an input was not finite: named below
+                return qdd
+        elif not self._quadrature:
+            self.__dict__["_flat"] = (self.arrays, *flatten(self.arrays), self.n_q)
         Q, shape = kin.as_batch(q, self.n_q)
         A = self._arrays_for(Q) if self._quadrature else self.arrays
         full = shape + (self.n_q,)

@@ -45,6 +45,7 @@ import numba
 import numpy as np
 from numba import njit, prange, typed
 
+from ._borrow import borrowed
 from .actuation import (
     Actuation,
     allocate_ws,
@@ -55,7 +56,7 @@ from .controllers.base import Controller
 from .controllers.dob import DOBArrays, no_dob
 from .controllers.law import compiled_law
 from .controllers.python import PythonController
-from .dynamics.model import WS_CHOLESKY, cho_solve_ws, eval_fast_ws, make_fast_workspace
+from .dynamics.model import cho_solve_ws, cholesky_work, eval_fast_ws, make_fast_workspace
 from .kinematics import chain, chain_buffers, point
 from .loads import LoadArrays, describe_loads, pack_loads, profile_eval
 from .result import Result
@@ -119,8 +120,8 @@ class Limits(NamedTuple):
 class Work(NamedTuple):
     """Work arrays of one closed loop (allocated once per run)."""
 
-    wsc: tuple
-    wsp: tuple
+    wsc: np.ndarray  # the controller model's work space (make_fast_workspace)
+    wsp: np.ndarray  # the plant's
     Mc: np.ndarray
     hc: np.ndarray
     Gc: np.ndarray
@@ -151,7 +152,7 @@ class Work(NamedTuple):
     dob_M: np.ndarray  # (n, n)
     dob_h: np.ndarray  # (n,)
     dob_G: np.ndarray  # (n,)
-    dob_ws: tuple  # model workspace of the observer
+    dob_ws: np.ndarray  # model work space of the observer
 
 
 @njit(cache=True)
@@ -246,13 +247,13 @@ def _loads(t, q, qd, Ap, LA, W, M, h, G):
     Rp, Pp, Om, Vp, u, w, ud, wd = W.chain
     x, J, Jd, f = W.x, W.J, W.Jd, W.vec
     if K > 0 or pay > 0.0:
-        chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd)
+        chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, Ap.coords)
     for k in range(K):
         pk = profile_eval(LA.f_kind[k], LA.f_par[k], LA.f_vec[k], LA.f_tab_t, LA.f_tab_v,
                           LA.f_lo[k], LA.f_hi[k], t, f)
         piece = piece * 7 + pk
         point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, LA.f_sec[k], LA.f_s[k], x, J, Jd,
-              W.scratch)
+              W.scratch, Ap.coords)
         for c in range(n):
             fext[c] += J[0, c] * f[0] + J[1, c] * f[1] + J[2, c] * f[2]
     dv = W.dvec
@@ -263,7 +264,8 @@ def _loads(t, q, qd, Ap, LA, W, M, h, G):
         for c in range(n):
             fext[c] += dv[c]
     if pay > 0.0:
-        point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, N - 1, L[N - 1], x, J, Jd, W.scratch)
+        point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, N - 1, L[N - 1], x, J, Jd, W.scratch,
+              Ap.coords)
         g = Ap.gravity
         for a in range(3):
             acc = 0.0
@@ -347,7 +349,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
         # plant = controller model: the same M, h, G (evaluated once per stage)
         for r in range(n):
             qdd[r] = applied[r] - hc[r] - Gc[r] - Dc[r] * qd[r]
-        return 0 if cho_solve_ws(Mc, qdd, wsc[WS_CHOLESKY]) else 3, regime
+        return 0 if cho_solve_ws(Mc, qdd, cholesky_work(wsc, n)) else 3, regime
     # 6 plant terms
     Mp, hp, Gp = W.Mp, W.hp, W.Gp
     if same and not sampled:
@@ -372,61 +374,78 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     else:
         for r in range(n):
             qdd[r] = applied[r] - hq[r] - Gq[r] - Dp[r] * qd[r]
-    return 0 if cho_solve_ws(Mq, qdd, W.wsp[WS_CHOLESKY]) else 3, regime
+    return 0 if cho_solve_ws(Mq, qdd, cholesky_work(W.wsp, n)) else 3, regime
 
 
-@njit(cache=True)
+# the stage as the RK4 step runs it: inlined there (once, in the loop over the four stages,
+# itself inlined once in the loop over steps); a call elsewhere
+_stage_inlined = njit(cache=True, inline="always")(_stage.py_func)
+#: RK4: the stages' offsets (fractions of h) and weights
+_RK4_C = (0.0, 0.5, 0.5, 1.0)
+_RK4_W = (1.0, 2.0, 2.0, 1.0)
+
+
+@njit(cache=True, inline="always")
 def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, di, h, lim, W, K,
               out, tau):
     """One RK4 step of size h from (q, q̇, z) at time t, reference index i0 (midpoint
     i0 + di, end i0 + 2·di); the new state goes to ``out`` = (q, q̇, z). ``tau`` receives
     the first stage's torque. Returns (status of the first failing stage or 0,
-    regime_changed)."""
-    k1v, k2v, k3v, k4v, k1z, k2z, k3z, k4z, tq, tv, tz, tau_s = K
+    regime_changed).
+
+    The four stages run in one loop around one (inlined) :func:`_stage`: stage s is
+    evaluated at (q + c_s h v_{s−1}, q̇ + c_s h q̈_{s−1}, z + c_s h ż_{s−1}) and its
+    rates are summed with the weights 1, 2, 2, 1.
+    """
+    kv, kz, tq, tv, tz, tau_s, sv, sa, sz = K
     qn, qdn, zn = out
     n = q.shape[0]
     nz = z.shape[0]
     if sampled:
         for j in range(n):
             tau_s[j] = tau[j]
-    ok1, r1 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, lim, W, k1v,
-                     k1z, tau)
-    _keep(W, tau, AA, sampled)
-    h2 = 0.5 * h
     for j in range(n):
-        tq[j] = q[j] + h2 * qd[j]
-        tv[j] = qd[j] + h2 * k1v[j]
+        tq[j] = q[j]
+        tv[j] = qd[j]
+        sv[j] = 0.0
+        sa[j] = 0.0
     for j in range(nz):
-        tz[j] = z[j] + h2 * k1z[j]
-    ok2, r2 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + h2, tq, tv, tz, ref, i0 + di,
-                     lim,
-                     W, k2v, k2z, tau_s)
+        tz[j] = z[j]
+        sz[j] = 0.0
+    st = 0
+    r0 = 0
+    changed = False
+    for s in range(4):
+        c = _RK4_C[s]
+        if s > 0:
+            # the state of stage s from the rates of stage s − 1 (in kv, kz; tv is its q̇)
+            for j in range(n):
+                tq[j] = q[j] + c * h * tv[j]
+                tv[j] = qd[j] + c * h * kv[j]
+            for j in range(nz):
+                tz[j] = z[j] + c * h * kz[j]
+        ir = i0 + (0 if s == 0 else (di if s < 3 else 2 * di))
+        ok, r = _stage_inlined(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + c * h, tq, tv,
+                               tz, ref, ir, lim, W, kv, kz, tau if s == 0 else tau_s)
+        if s == 0:
+            _keep(W, tau, AA, sampled)
+            r0 = r
+        elif r != r0:
+            changed = True
+        if ok and not st:
+            st = ok
+        w = _RK4_W[s]
+        for j in range(n):
+            sv[j] += w * tv[j]
+            sa[j] += w * kv[j]
+        for j in range(nz):
+            sz[j] += w * kz[j]
     for j in range(n):
-        k2q = tv[j]
-        tq[j] = q[j] + h2 * k2q
-        tv[j] = qd[j] + h2 * k2v[j]
-        qn[j] = qd[j] + 2.0 * k2q  # running sum of the q̇ stages
+        qn[j] = q[j] + h / 6.0 * sv[j]
+        qdn[j] = qd[j] + h / 6.0 * sa[j]
     for j in range(nz):
-        tz[j] = z[j] + h2 * k2z[j]
-    ok3, r3 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + h2, tq, tv, tz, ref, i0 + di,
-                     lim,
-                     W, k3v, k3z, tau_s)
-    for j in range(n):
-        k3q = tv[j]
-        tq[j] = q[j] + h * k3q
-        tv[j] = qd[j] + h * k3v[j]
-        qn[j] += 2.0 * k3q
-    for j in range(nz):
-        tz[j] = z[j] + h * k3z[j]
-    ok4, r4 = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + h, tq, tv, tz, ref, i0 + 2 * di,
-                     lim, W, k4v, k4z, tau_s)
-    for j in range(n):
-        qn[j] = q[j] + h / 6.0 * (qn[j] + tv[j])
-        qdn[j] = qd[j] + h / 6.0 * (k1v[j] + 2.0 * k2v[j] + 2.0 * k3v[j] + k4v[j])
-    for j in range(nz):
-        zn[j] = z[j] + h / 6.0 * (k1z[j] + 2.0 * k2z[j] + 2.0 * k3z[j] + k4z[j])
-    st = ok1 if ok1 else (ok2 if ok2 else (ok3 if ok3 else ok4))
-    return st, not (r1 == r2 and r2 == r3 and r3 == r4)
+        zn[j] = z[j] + h / 6.0 * sz[j]
+    return st, changed
 
 
 @njit(cache=True)
@@ -505,18 +524,21 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
 
 
 @njit(cache=True)
-def _save_row(si, q, qd, z, W, ybuf, use, Q, QD, Z, TAU, QM, FT):
+def _save_row(si, q, qd, z, tau_save, f_save, ybuf, use, Q, QD, Z, TAU, QM, FT):
     """Write the saved row ``si`` (state, applied τ, tensions, measurement); returns si + 1."""
     n = q.shape[0]
-    Q[si] = q
-    QD[si] = qd
-    Z[si] = z
-    TAU[si] = W.tau_save
-    if FT.shape[0]:
-        FT[si] = W.f_save
+    for r in range(n):
+        Q[si, r] = q[r]
+        QD[si, r] = qd[r]
+        TAU[si, r] = tau_save[r]
+    for r in range(z.shape[0]):
+        Z[si, r] = z[r]
+    for r in range(FT.shape[1] if FT.shape[0] else 0):
+        FT[si, r] = f_save[r]
     if QM.shape[0]:
-        QM[si, :n] = ybuf[use, 0]
-        QM[si, n:] = ybuf[use, 1]
+        for r in range(n):
+            QM[si, r] = ybuf[use, 0, r]
+            QM[si, n + r] = ybuf[use, 1, r]
     return si + 1
 
 
@@ -532,18 +554,45 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     saturation switching, a fuzzy set boundary crossed, a load step: the stages' regime)
     is redone as m substeps, so the O(h²) error of a kink inside a step shrinks by m².
     Returns (status, fail_step, fail_coord, n_refined, rows_written, samples_taken).
+
+    The loop itself (:func:`_loop`) works on borrowed views (:mod:`hrcr._borrow`) of
+    everything it is given and of the work arrays allocated here: no reference counting
+    in the loop. The owners stay alive until it returns.
     """
     n = q.shape[0]
     nz = z.shape[0]
     W = _make_work(n, AA.cab.beta.shape[0])
-    for j in range(f0.shape[0]):
-        W.f[j] = f0[j]  # held tensions carried over from a previous segment
-    K = (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(nz), np.empty(nz),
-         np.empty(nz), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(n))
+    K = (np.empty(n), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(n),
+         np.empty(n), np.empty(n), np.empty(nz))
     out = (np.empty(n), np.empty(n), np.empty(nz))
     sub = (np.empty(n), np.empty(n), np.empty(nz))
     tau_sub = np.empty(n)
     zdot = np.empty(nz)
+    res = _loop(law, borrowed(g), borrowed(Ac), borrowed(Ap), same, borrowed(LA),
+                borrowed(SA), borrowed(AA), borrowed(DA), borrowed(q), borrowed(qd),
+                borrowed(z), borrowed(tau), borrowed(ref), dt, k0, nsteps, k_end, save_every,
+                m, borrowed(lim), borrowed(Q), borrowed(QD), borrowed(Z), borrowed(TAU),
+                borrowed(QM), borrowed(FT), si0, borrowed(ybuf), js0, borrowed(f0),
+                borrowed(W), borrowed(K), borrowed(out), borrowed(sub), borrowed(tau_sub),
+                borrowed(zdot))
+    _alive(W, K, out, sub, tau_sub, zdot)  # the owners are freed after this use
+    return res
+
+
+@njit(cache=True)
+def _alive(*owners):
+    """A use of ``owners`` (keeps them alive up to this point)."""
+    return len(owners)
+
+
+@njit(cache=True)
+def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
+          save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, W, K, out, sub,
+          tau_sub, zdot):
+    """The body of :func:`_run`, on borrowed arrays."""
+    n = q.shape[0]
+    for j in range(f0.shape[0]):
+        W.f[j] = f0[j]  # held tensions carried over from a previous segment
     sampled = SA.sampled != 0
     period = SA.period
     if sampled and k0 == 0 and (SA.sigma_q.sum() > 0.0 or SA.sigma_qd.sum() > 0.0):
@@ -552,6 +601,8 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     js = js0
     use = 0
     refined = 0
+    qs, qds, zs = sub
+    qn, qdn, zn = out
     for kk in range(nsteps + 1):
         k = k0 + kk
         t = k * dt
@@ -563,48 +614,61 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
         if kk == nsteps:
             if k == k_end:
                 st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, lim,
-                               W, K[0], K[4], tau)
+                               W, K[0], K[1], tau)
                 if st:
                     return st & 15, k, st >> 4, refined, si, js
                 _keep(W, tau, AA, sampled)
                 if k % save_every == 0:
-                    si = _save_row(si, q, qd, z, W, ybuf, use, Q, QD, Z, TAU, QM, FT)
+                    si = _save_row(si, q, qd, z, W.tau_save, W.f_save, ybuf, use, Q, QD, Z, TAU,
+                                   QM, FT)
             break
-        st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, m,
-                                dt, lim, W, K, out, tau)
+        # the step; if its stages straddle a kink of the law or of the loads, it is redone
+        # as m substeps (j = 0 … m − 1) from the copy (qs, q̇s, zs). One call site, so the
+        # inlined step is compiled once.
+        j = -1
+        while True:
+            full = j < 0
+            st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled,
+                                    t if full else t + j * dt / m, q if full else qs,
+                                    qd if full else qds, z if full else zs, ref,
+                                    i0 if full else i0 + 2 * j, m if full else m // m,
+                                    dt if full else dt / m, lim, W, K, out,
+                                    tau if full else tau_sub)
+            if st:
+                return st & 15, k, st >> 4, refined, si, js
+            if full:
+                if k % save_every == 0:
+                    si = _save_row(si, q, qd, z, W.tau_save, W.f_save, ybuf, use, Q, QD, Z,
+                                   TAU, QM, FT)
+                if not (changed and m > 1):
+                    _copy3(qn, qdn, zn, q, qd, z)
+                    break
+                refined += 1
+                _copy3(q, qd, z, qs, qds, zs)
+                for r in range(n):
+                    tau_sub[r] = tau[r]
+            else:
+                _copy3(qn, qdn, zn, qs, qds, zs)
+            j += 1
+            if j == m:
+                _copy3(qs, qds, zs, q, qd, z)
+                break
+        st, jc = _check(q, qd, z, W.tau_save, lim)
         if st:
-            return st & 15, k, st >> 4, refined, si, js
-        if k % save_every == 0:
-            si = _save_row(si, q, qd, z, W, ybuf, use, Q, QD, Z, TAU, QM, FT)
-        if changed and m > 1:
-            refined += 1
-            qs, qds, zs = sub
-            qs[:] = q
-            qds[:] = qd
-            zs[:] = z
-            for j in range(n):
-                tau_sub[j] = tau[j]
-            for j in range(m):
-                st, _ = _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + j * dt / m, qs,
-                                  qds, zs, ref, i0 + 2 * j, 1, dt / m, lim, W, K, out, tau_sub)
-                if st:
-                    return st & 15, k, st >> 4, refined, si, js
-                qs[:] = out[0]
-                qds[:] = out[1]
-                zs[:] = out[2]
-            q[:] = qs
-            qd[:] = qds
-            z[:] = zs
-        else:
-            q[:] = out[0]
-            qd[:] = out[1]
-            z[:] = out[2]
-        st, j = _check(q, qd, z, W.tau_save, lim)
-        if st:
-            return st, k + 1, j, refined, si, js
+            return st, k + 1, jc, refined, si, js
     for j in range(f0.shape[0]):
         f0[j] = W.f[j]
     return 0, k0 + nsteps, 0, refined, si, js
+
+
+@njit(cache=True, inline="always")
+def _copy3(a, b, c, a_to, b_to, c_to):
+    """(a_to, b_to, c_to) ← (a, b, c), element by element."""
+    for r in range(a.shape[0]):
+        a_to[r] = a[r]
+        b_to[r] = b[r]
+    for r in range(c.shape[0]):
+        c_to[r] = c[r]
 
 
 @njit(cache=True, parallel=True)

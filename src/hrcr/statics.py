@@ -112,7 +112,7 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
     for j in range(ndir):
         if want_H:
             e[j] = 1.0
-        chain(q, e, L, Rp, Pp, Om, Vp, u, w, ud, wd)
+        chain(q, e, L, Rp, Pp, Om, Vp, u, w, ud, wd, A.coords)
         for i in range(N):
             ncols = 2 * (i + 1)
             if j >= ncols and j > 0:  # section i's points do not depend on q_j
@@ -121,7 +121,8 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
                 mg = A.pts_mg[i, m] * gscale
                 if mg == 0.0:
                     continue
-                point(e, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, A.pts_s[i, m], x, J, Jd, scratch)
+                point(e, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, A.pts_s[i, m], x, J, Jd, scratch,
+                      A.coords)
                 if j == 0:
                     V -= mg * (g[0] * x[0] + g[1] * x[1] + g[2] * x[2])
                 for c in range(ncols):
@@ -133,7 +134,7 @@ def statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, want_H, ws):
             i = lsec[p]
             if j >= 2 * (i + 1) and j > 0:
                 continue
-            point(e, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, ls[p], x, J, Jd, scratch)
+            point(e, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, i, ls[p], x, J, Jd, scratch, A.coords)
             F0 = lF[p, 0] * gscale
             F1 = lF[p, 1] * gscale
             F2 = lF[p, 2] * gscale

@@ -41,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from .._borrow import borrowed, matrix_view
 from .._kernels import (
     CB_GRAD,
     CB_HESS,
@@ -94,10 +95,8 @@ from ._generated import (
     section_moments,
 )
 
-__all__ = ["WS_CHOLESKY", "ModelArrays", "pack"]
+__all__ = ["ModelArrays", "pack"]
 
-#: index of the (n, n) Cholesky work array in :func:`make_fast_workspace`'s tuple
-WS_CHOLESKY = 12
 #: layout of the exact rotational sums of :func:`_local_sums` (base-frame components):
 #: Σ I (upper triangle), Σ I u_j (j, axis), Σ u_j·I u_k (00, 01, 11), Σ τ, Σ u_j·τ
 RS_I = 0
@@ -158,6 +157,71 @@ class ModelArrays(NamedTuple):
     rot_exact: int = 0
     pts_ib: np.ndarray = np.zeros((1, 1))
     pts_ia: np.ndarray = np.zeros((1, 1))
+
+
+def flatten(A: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
+    """``A`` as one float64 buffer and an int64 layout ``(F, 4)`` — per field: offset,
+    ndim (−1 for an integer field, whose value is the offset), rows, columns — which
+    :func:`model_view` turns back into ``A`` inside compiled code without copying.
+
+    Two arrays instead of nineteen: what a call from Python has to type and unbox
+    (``robot.forward_dynamics`` on one configuration is dominated by that otherwise).
+    """
+    parts = []
+    lay = np.zeros((len(A), 4), dtype=np.int64)
+    off = 0
+    for k, v in enumerate(A):
+        if isinstance(v, np.ndarray):
+            a = np.ascontiguousarray(v, dtype=np.float64)
+            lay[k] = (off, a.ndim, a.shape[0], a.shape[1] if a.ndim == 2 else 1)
+            parts.append(a.ravel())
+            off += a.size
+        else:
+            lay[k] = (int(v), -1, 0, 0)
+    return np.concatenate(parts), lay
+
+
+@njit(cache=True, inline='always')
+def _v1(buf, lay, k):
+    return buf[lay[k, 0]:lay[k, 0] + lay[k, 2]]
+
+
+@njit(cache=True, inline='always')
+def _v2(buf, lay, k):
+    return matrix_view(buf, lay[k, 0], lay[k, 2], lay[k, 3])
+
+
+@njit(cache=True)
+def model_view(buf, lay):
+    """The :class:`ModelArrays` that :func:`flatten` packed into (buf, lay): views of
+    ``buf``, which must outlive them."""
+    return ModelArrays(_v1(buf, lay, 0), _v2(buf, lay, 1), _v2(buf, lay, 2), _v2(buf, lay, 3),
+                       _v1(buf, lay, 4), _v1(buf, lay, 5), _v2(buf, lay, 6), _v2(buf, lay, 7),
+                       _v1(buf, lay, 8), _v1(buf, lay, 9), _v1(buf, lay, 10), _v1(buf, lay, 11),
+                       _v1(buf, lay, 12), _v2(buf, lay, 13), _v2(buf, lay, 14), lay[15, 0],
+                       lay[16, 0], _v2(buf, lay, 17), _v2(buf, lay, 18))
+
+
+@njit(cache=True)
+def forward_one(q, qd, tau, buf, lay):
+    """q̈ (n,) at one configuration from a flattened model (:func:`flatten`), for
+    ``robot.forward_dynamics`` called from Python; all NaN if an input is not finite
+    (the caller then reports which), ValueError if M is not positive definite."""
+    n = q.shape[0]
+    qdd = np.empty(n)
+    for j in range(n):
+        if not (np.isfinite(q[j]) and np.isfinite(qd[j]) and np.isfinite(tau[j])):
+            qdd[:] = np.nan
+            return qdd
+    A = model_view(buf, lay)
+    # one allocation for M, h, G and the evaluator's work space
+    work = np.empty(n * n + 2 * n + _fast_layout(n)[-1])
+    M = matrix_view(work, 0, n, n)
+    h = work[n * n:n * n + n]
+    G = work[n * n + n:n * n + 2 * n]
+    if not forward_dynamics_ws(q, qd, tau, borrowed(A), M, h, G, qdd, work[n * n + 2 * n:]):
+        raise ValueError("mass matrix is not positive definite")
+    return qdd
 
 
 def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
@@ -491,15 +555,51 @@ def _cables_elastic_curvature(q, A, M, G):
     return pe
 
 
+@njit(cache=True, inline='always')
+def _fast_layout(n):
+    """Offsets (float64 units) of the arrays of the fast work space, and its size."""
+    o_jv = 0
+    o_jw = o_jv + 3 * n
+    o_al = o_jw + 3 * n
+    o_wl = o_al + 3 * n
+    o_r = o_wl + 3 * n
+    o_rn = o_r + 9
+    o_pt = o_rn + 9
+    o_fr = o_pt + PT_SIZE
+    o_mo = o_fr + FR_SIZE
+    o_cb = o_mo + MO_SIZE
+    o_chol = o_cb + CB_SIZE
+    o_k = o_chol + n * n
+    o_kg = o_k + K_SIZE
+    o_i = o_kg + K_FIRST + 6
+    size = o_i + BI_SIZE
+    return o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i, size
+
+
 @njit(cache=True)
 def make_fast_workspace(n):
-    """Work arrays for :func:`eval_fast_ws` (item :data:`WS_CHOLESKY` is an (n, n) array for
-    :func:`cho_solve_ws`). Kept small on purpose: every array in it is passed, by value,
-    through each compiled call of the closed loop."""
-    return (np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)), np.zeros((3, n)),
-            np.empty((3, 3)), np.empty((3, 3)), np.empty(PT_SIZE), np.empty(FR_SIZE),
-            np.empty(MO_SIZE), np.zeros((1, n)), np.zeros((1, n)), np.empty(CB_SIZE),
-            np.empty((n, n)), np.empty(K_SIZE), np.empty(K_FIRST + 6), np.empty(BI_SIZE))
+    """The work space of :func:`eval_fast_ws` for n coordinates: one float64 array, which
+    :func:`_fast_views` cuts into the evaluator's arrays (and :func:`cholesky_work` into
+    the (n, n) factor of :func:`cho_solve_ws`). One array, because every array the
+    closed loop hands to a compiled call is passed by value."""
+    return np.zeros(_fast_layout(n)[-1])
+
+
+@njit(cache=True, inline='always')
+def cholesky_work(ws, n):
+    """The (n, n) Cholesky work array inside a :func:`make_fast_workspace` work space."""
+    return matrix_view(ws, _fast_layout(n)[10], n, n)
+
+
+@njit(cache=True, inline='always')
+def _fast_views(ws, n):
+    o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i, size = \
+        _fast_layout(n)
+    return (matrix_view(ws, o_jv, 3, n), matrix_view(ws, o_jw, 3, n),
+            matrix_view(ws, o_al, 3, n), matrix_view(ws, o_wl, 3, n),
+            matrix_view(ws, o_r, 3, 3), matrix_view(ws, o_rn, 3, 3), ws[o_pt:o_fr],
+            ws[o_fr:o_mo], ws[o_mo:o_cb], ws[o_cb:o_chol], matrix_view(ws, o_chol, n, n),
+            ws[o_k:o_kg], ws[o_kg:o_i], ws[o_i:size])
 
 
 @njit(cache=True, inline='always')
@@ -747,7 +847,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     rotational energy are evaluated point by point by :func:`eval_model_ws`, so that
     callers need not know.
     """
-    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, _, _, out, Cdummy, K, Kg, I = ws
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, out, Cdummy, K, Kg, I = _fast_views(ws, q.shape[0])
     curv = A.coords == 1
     if A.rot_exact != 0 and not curv:
         # angles with the exact rotational energy: point by point, in a work space of its
@@ -1015,12 +1115,13 @@ def forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws):
     eval_fast_ws(q, qd, A, M, h, G, ws)
     for r in range(q.shape[0]):
         qdd[r] = tau[r] - h[r] - G[r] - A.damping[r] * qd[r]
-    return cho_solve_ws(M, qdd, ws[WS_CHOLESKY])
+    return cho_solve_ws(M, qdd, cholesky_work(ws, q.shape[0]))
 
 
 @njit(cache=True)
 def batch_terms(Q, QD, A, want_C):
     """M (B, n, n), h (B, n), G (B, n), C (B, n, n) or empty, PE (B,)."""
+    A = borrowed(A)  # held by the caller; no reference counting per configuration
     B, n = Q.shape
     Ms = np.empty((B, n, n))
     hs = np.empty((B, n))
@@ -1040,6 +1141,7 @@ def batch_terms(Q, QD, A, want_C):
 @njit(cache=True)
 def batch_forward(Q, QD, TAU, A):
     """q̈ for a batch (B, n); raises on a non-SPD mass matrix."""
+    A = borrowed(A)  # held by the caller; no reference counting per configuration
     B, n = Q.shape
     out = np.empty((B, n))
     M = np.empty((n, n))
@@ -1053,6 +1155,22 @@ def batch_forward(Q, QD, TAU, A):
     return out
 
 
+@njit(cache=True)
+def _forward_range(Q, QD, TAU, A, out, lo, hi):
+    """q̈ of configurations lo … hi − 1 into ``out``; the first whose M is not SPD, or −1."""
+    A = borrowed(A)  # held by the caller; no reference counting per configuration
+    n = Q.shape[1]
+    M = np.empty((n, n))
+    h = np.empty(n)
+    G = np.empty(n)
+    ws = make_fast_workspace(n)
+    bad = -1
+    for b in range(lo, hi):
+        if not forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws) and bad < 0:
+            bad = b
+    return bad
+
+
 @njit(cache=True, parallel=True)
 def batch_forward_parallel(Q, QD, TAU, A, n_chunks):
     """:func:`batch_forward` over ``n_chunks`` threads (one work space per chunk).
@@ -1064,14 +1182,7 @@ def batch_forward_parallel(Q, QD, TAU, A, n_chunks):
     bad = np.full(n_chunks, -1, dtype=np.int64)
     size = (B + n_chunks - 1) // n_chunks
     for c in prange(n_chunks):
-        M = np.empty((n, n))
-        h = np.empty(n)
-        G = np.empty(n)
-        ws = make_fast_workspace(n)
-        for b in range(c * size, min(B, (c + 1) * size)):
-            if not forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws):
-                if bad[c] < 0:
-                    bad[c] = b
+        bad[c] = _forward_range(Q, QD, TAU, A, out, c * size, min(B, (c + 1) * size))
     first = -1
     for c in range(n_chunks):
         if bad[c] >= 0 and (first < 0 or bad[c] < first):
