@@ -16,6 +16,7 @@ try:
 except ImportError:  # running from a clone without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
+from hrcr._borrow import borrowed
 from hrcr.dynamics.model import eval_fast_ws, forward_dynamics_ws, make_fast_workspace
 
 
@@ -31,7 +32,9 @@ def best(fn, repeat: int = 5) -> tuple[float, float]:
 
 @njit(cache=True)
 def eval_loop(Q, QD, A, reps=1):
-    """``reps`` evaluations of M, h, G (``eval_fast_ws``) at each row of (Q, QD)."""
+    """``reps`` evaluations of M, h, G (``eval_fast_ws``) at each row of (Q, QD), the
+    model arrays borrowed as the closed loop borrows them (:mod:`hrcr._borrow`)."""
+    A = borrowed(A)
     n = Q.shape[1]
     M = np.empty((n, n))
     h = np.empty(n)
@@ -46,7 +49,9 @@ def eval_loop(Q, QD, A, reps=1):
 
 @njit(cache=True)
 def fd_loop(Q, QD, TAU, A, reps=1):
-    """``reps`` forward-dynamics solves (``forward_dynamics_ws``) at each row."""
+    """``reps`` forward-dynamics solves (``forward_dynamics_ws``) at each row (model
+    arrays borrowed)."""
+    A = borrowed(A)
     n = Q.shape[1]
     M = np.empty((n, n))
     h = np.empty(n)

@@ -72,7 +72,7 @@ def main(argv=None) -> None:
 
     # 1. single runs
     q = sc.step["q_target"]
-    print("\n1. one 10 s step, default settings (best / median of 5)")
+    print("\n1. one 10 s step, default settings (best / median of 15)")
     print(f"{'ctrl':<5}{'wall ms':>9}{'x real time':>13}{'target':>9}{'floor ms':>10}"
           f"{'loop/floor':>12}")
     for name in ("pid", "smc", "flc"):
@@ -84,7 +84,8 @@ def main(argv=None) -> None:
         Qs, QDs = np.ascontiguousarray(res.q), np.ascontiguousarray(res.qd)
         eval_loop(Qs[:2], QDs[:2], robot.arrays, 1)
         floor, _ = best(lambda Qs=Qs, QDs=QDs, reps=reps: eval_loop(Qs, QDs, robot.arrays, reps))
-        w, wmed = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0))
+        w, wmed = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
+                       repeat=15)
         print(f"{name:<5}{w * 1e3:9.2f}{T / w:13.0f}{RT_TARGET[name]:9.0f}{floor * 1e3:10.2f}"
               f"{w / floor:12.2f}  {verdict(T / w >= RT_TARGET[name])} (median "
               f"{T / wmed:.0f}x)")
@@ -118,8 +119,8 @@ def main(argv=None) -> None:
         ctrl = make(name, robot)
         simulate(robot, ctrl, ref, t_final=T, q0=q0, actuation=act)
         wt, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
-                                                actuation=act))
-        w0, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0))
+                                                actuation=act), repeat=15)
+        w0, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0), repeat=15)
         print(f"\n2b. {name} in tension mode {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms: "
               f"allocation costs {100 * (wt / w0 - 1):.1f} % of the run (target <= 10 %: "
               f"{verdict(wt / w0 - 1 <= 0.10)})")

@@ -390,6 +390,55 @@ def _points_batch(Q, QD, L, sec, s, want_jac, coords):
 
 
 @njit(cache=True)
+def _tips_batch(Q, L, coords):
+    """Section tips (B, N, 3) of a batch: the frames composed along the chain, positions
+    only — the arithmetic of :func:`chain` and :func:`point`, without velocity terms, so
+    the same numbers bit for bit."""
+    B = Q.shape[0]
+    N = L.shape[0]
+    X = np.empty((B, N, 3))
+    pt = np.empty(PT_SIZE)
+    fr = np.empty(FR_SIZE)
+    R = np.empty((3, 3))
+    Rn = np.empty((3, 3))
+    for b in range(B):
+        P0 = 0.0
+        P1 = 0.0
+        P2 = 0.0
+        for a in range(3):
+            for c in range(3):
+                R[a, c] = 1.0 if a == c else 0.0
+        for k in range(N):
+            th, ph = section_coords(Q[b], k, coords)
+            point_kernel(coords, th, ph, L[k], L[k], pt)
+            frame_kernel(coords, th, ph, fr)
+            r0 = 0.0
+            r1 = 0.0
+            r2 = 0.0
+            for c in range(3):
+                r0 += R[0, c] * pt[PT_P + c]
+                r1 += R[1, c] * pt[PT_P + c]
+                r2 += R[2, c] * pt[PT_P + c]
+            # the tip as point() sums it, the next origin as chain() does
+            X[b, k, 0] = P0 + R[0, 0] * pt[PT_P] + R[0, 1] * pt[PT_P + 1] + R[0, 2] * pt[PT_P + 2]
+            X[b, k, 1] = P1 + R[1, 0] * pt[PT_P] + R[1, 1] * pt[PT_P + 1] + R[1, 2] * pt[PT_P + 2]
+            X[b, k, 2] = P2 + R[2, 0] * pt[PT_P] + R[2, 1] * pt[PT_P + 1] + R[2, 2] * pt[PT_P + 2]
+            P0 += r0
+            P1 += r1
+            P2 += r2
+            for a in range(3):
+                for c in range(3):
+                    acc = 0.0
+                    for d in range(3):
+                        acc += R[a, d] * fr[FR_R + 3 * d + c]
+                    Rn[a, c] = acc
+            for a in range(3):
+                for c in range(3):
+                    R[a, c] = Rn[a, c]
+    return X
+
+
+@njit(cache=True)
 def _frames_batch(Q, L, sec, s, coords):
     """Rotations (B, P, 3, 3) of the backbone frames at arc lengths s of sections sec."""
     B = Q.shape[0]
@@ -474,10 +523,9 @@ def point_jacobians(
 
 def section_tips(q: np.ndarray, lengths: np.ndarray, coordinates: str = "angles") -> np.ndarray:
     """Tip positions O_i of every section in frame 0, (..., N, 3) m (eq. 5–6)."""
-    L = np.asarray(lengths, dtype=np.float64)
-    N = L.shape[0]
-    x, _, _ = point_jacobians(q, L, np.arange(N), L, jacobian=False, coordinates=coordinates)
-    return x
+    L = np.ascontiguousarray(lengths, dtype=np.float64)
+    Q, shape = as_batch(q, 2 * L.shape[0])
+    return _tips_batch(Q, L, coordinates_code(coordinates)).reshape(shape + (L.shape[0], 3))
 
 
 def backbone_points(q: np.ndarray, lengths: np.ndarray, n: int = 50,

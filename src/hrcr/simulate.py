@@ -311,9 +311,9 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
             return 1 + 16 * j, regime
     # 1 reference
     for j in range(n):
-        rq[j] = ref[ir, 0, j]
-        rqd[j] = ref[ir, 1, j]
-        rqdd[j] = ref[ir, 2, j]
+        rq[j] = ref[0][ir, j]
+        rqd[j] = ref[1][ir, j]
+        rqdd[j] = ref[2][ir, j]
     if sampled:
         for j in range(zdot.shape[0]):
             zdot[j] = 0.0
@@ -503,9 +503,9 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
     ym = ybuf[use, 0]
     ydm = ybuf[use, 1]
     for j in range(n):
-        W.rq[j] = ref[ir, 0, j]
-        W.rqd[j] = ref[ir, 1, j]
-        W.rqdd[j] = ref[ir, 2, j]
+        W.rq[j] = ref[0][ir, j]
+        W.rqd[j] = ref[1][ir, j]
+        W.rqdd[j] = ref[2][ir, j]
     eval_fast_ws(ym, ydm, Ac, W.Mc, W.hc, W.Gc, W.wsc)
     law(t, g, ym, ydm, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping, W.law_work, tau,
         zdot)
@@ -549,9 +549,10 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     (q, q̇, z, τ) are updated in place, rows are written to Q, QD, Z, TAU (and the
     measurements to QM) from row si0 on at every ``save_every``-th global step.
 
-    ``ref`` is (2·m·k_end + 1, 3, n): the reference every dt/(2m). A step whose four
-    stages do not all lie on the same smooth piece of the control law or of the loads (a
-    saturation switching, a fuzzy set boundary crossed, a load step: the stages' regime)
+    ``ref`` is (q_d, q̇_d, q̈_d), each (2·m·k_end + 1, n): the reference every dt/(2m). A
+    step whose four stages do not all lie on the same smooth piece of the control law or
+    of the loads (a saturation switching, a fuzzy set boundary crossed, a load step: the
+    stages' regime)
     is redone as m substeps, so the O(h²) error of a kink inside a step shrinks by m².
     Returns (status, fail_step, fail_coord, n_refined, rows_written, samples_taken).
 
@@ -709,10 +710,7 @@ def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 @njit(cache=True)
 def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim):
     W = _make_work(n, AA.cab.beta.shape[0])
-    ref = np.empty((1, 3, n))
-    ref[0, 0] = rq
-    ref[0, 1] = rqd
-    ref[0, 2] = rqdd
+    ref = (rq.reshape((1, n)), rqd.reshape((1, n)), rqdd.reshape((1, n)))
     out = np.empty(2 * n + nz)
     qdd = np.empty(n)
     zdot = np.empty(nz)
@@ -822,8 +820,8 @@ def _initial_state(reference: Reference, n: int, q0, qd0) -> tuple[np.ndarray, n
 def _reference_grid(reference: Reference, nsteps: int, dt: float, m: int, t_final: float):
     th = np.arange(2 * m * nsteps + 1) * (0.5 * dt / m)
     th[-1] = min(th[-1], t_final)
-    rq, rqd, rqdd = reference.evaluate(th)
-    return np.ascontiguousarray(np.stack([rq, rqd, rqdd], axis=1)), rq, rqd, rqdd
+    rq, rqd, rqdd = (np.ascontiguousarray(a, dtype=np.float64) for a in reference.evaluate(th))
+    return (rq, rqd, rqdd), rq, rqd, rqdd
 
 
 def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, states,
@@ -1060,7 +1058,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
         if len(buf) > int(SA.delay) + 1:
             buf.pop(0)
         i0 = 2 * m * k
-        r = (ref[i0, 0].copy(), ref[i0, 1].copy(), ref[i0, 2].copy())
+        r = (ref[0][i0].copy(), ref[1][i0].copy(), ref[2][i0].copy())
         cmd = controller(k * dt, ym.copy(), ydm.copy(), r)
         steps = min(period, nsteps - k)
         first = rows
@@ -1178,7 +1176,8 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
         if counter["n"] % 256 == 0 and time.perf_counter() - start > time_budget_s:
             raise _Stop(8, t, "all", f"more than time_budget_s = {time_budget_s:g} s of "
                         "integration (stiff or diverging)")
-        rq, rqd, rqdd = (a[0] for a in reference.evaluate(np.array([t])))
+        rq, rqd, rqdd = (np.ascontiguousarray(a[0], dtype=np.float64)
+                         for a in reference.evaluate(np.array([t])))
         out, _, st = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim)
         if st:
             code, j = st & 15, st >> 4
@@ -1211,7 +1210,8 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
         Y, t_out = sol.y.T, sol.t
     Q, QD, Z = Y[:, :n], Y[:, n:2 * n], Y[:, 2 * n:]
     TAU = np.empty_like(Q)
-    rq, rqd, rqdd = reference.evaluate(t_out) if len(t_out) else (Q, Q, Q)
+    rq, rqd, rqdd = ((np.ascontiguousarray(a, dtype=np.float64) for a in reference.evaluate(t_out))
+                     if len(t_out) else (Q, Q, Q))
     for k in range(len(t_out)):
         _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
                             rqdd[k], lim)
