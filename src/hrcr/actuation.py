@@ -454,7 +454,7 @@ def _top_down(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
     return sat
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     """Least-norm cable tensions for a generalised force, for use inside compiled loops.
 
@@ -493,7 +493,17 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
             mu[k, 1] = tau[2 * k + 1]
             cs[k, 0] = 1.0
             cs[k, 1] = 0.0
-        return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
+    else:
+        status = _angle_moments(q, tau, N, theta_tol, mu, tp, cs)
+    return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
+
+
+@njit(cache=True)
+def _angle_moments(q, tau, N, theta_tol, mu, tp, cs):
+    """Angles: the section moments μ (N, 2) the generalised force τ asks for (projected
+    where the map is singular, see :func:`allocate_ws`) and cos, sin of Φ_k into ``cs``;
+    returns the SINGULAR flag or 0."""
+    status = 0
     # at a straight section k, τ_φk = τ_φ(k+1) (τ_φ(N+1) = 0) for every tension: project
     # tau onto that (least squares: the mean over each chain of equal φ torques)
     for r in range(2 * N):
@@ -531,10 +541,10 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
         tt = tP / th if abs(th) > theta_tol else 0.0
         mu[k, 0] = tp[2 * k] * c - tt * s
         mu[k, 1] = tp[2 * k] * s + tt * c
-    return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
+    return status
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status):
     """Tensions for the section moments μ (N, 2), from the tip down, and the generalised
     force they produce (``cs``: cos, sin of Φ_k in angles; unused in curvature)."""
@@ -590,6 +600,26 @@ def _jacobian_batch(Q, cab):
 
 
 @njit(cache=True)
+def _lengths_speeds_batch(Q, QD, cab):
+    """Cable lengths (B, C) and speeds l̇ = (∂l/∂q) q̇ (B, C) of a batch, without the
+    (B, C, 2N) Jacobian."""
+    B, n = Q.shape
+    C = cab.beta.shape[0]
+    lengths = np.empty((B, C))
+    speeds = np.empty((B, C))
+    J = np.empty((C, n))
+    for b in range(B):
+        cable_lengths_ws(Q[b], cab, lengths[b])
+        cable_jacobian_ws(Q[b], cab, J)
+        for c in range(C):
+            acc = 0.0
+            for r in range(n):
+                acc += J[c, r] * QD[b, r]
+            speeds[b, c] = acc
+    return lengths, speeds
+
+
+@njit(cache=True)
 def _torque_batch(Q, F, cab):
     out = np.empty_like(Q)
     mu = np.empty((cab.length.shape[0], 2))
@@ -619,6 +649,12 @@ def lengths_batch(Q: np.ndarray, cab: CableArrays) -> np.ndarray:
 def jacobian_batch(Q: np.ndarray, cab: CableArrays) -> np.ndarray:
     """∂l/∂q (B, C, 2N) m/rad of a (B, 2N) batch."""
     return _jacobian_batch(Q, cab)
+
+
+def lengths_speeds_batch(Q: np.ndarray, QD: np.ndarray, cab: CableArrays
+                         ) -> tuple[np.ndarray, np.ndarray]:
+    """Cable lengths (B, C) m and speeds (B, C) m/s of a (B, 2N) batch of states."""
+    return _lengths_speeds_batch(Q, QD, cab)
 
 
 def torque_batch(Q: np.ndarray, F: np.ndarray, cab: CableArrays) -> np.ndarray:

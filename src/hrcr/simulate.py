@@ -50,6 +50,7 @@ from .actuation import (
     Actuation,
     allocate_ws,
     cable_torque_ws,
+    lengths_speeds_batch,
     make_allocate_workspace,
 )
 from .controllers.base import Controller
@@ -1115,9 +1116,9 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
         res.tau_ext = external_torque(robot, loads, t, Q, QD)
     if FT is not None:
         res.tensions = FT
-        res.cable_lengths = robot.cable_lengths(Q, routing=actuation.routing)
-        J = robot.cable_jacobian(Q, routing=actuation.routing)
-        res.cable_speeds = np.einsum("tcj,tj->tc", J, QD)
+        res.cable_lengths, res.cable_speeds = lengths_speeds_batch(
+            np.ascontiguousarray(Q), np.ascontiguousarray(QD),
+            robot.cable_arrays(actuation.routing))
     return res
 
 
