@@ -116,7 +116,9 @@ def test_run_circle_with_smc(page):
     thumb.focus()
     page.keyboard.press("Home")
     page.wait_for_function("window.hrcr.state().frame === 0")
-    assert "t = 0.00 s" in page.inner_text("#anim-time")
+    # the time label is redrawn on the next animation frame after the state changes
+    page.wait_for_function(
+        "document.querySelector('#anim-time').innerText.includes('t = 0.00 s')")
     assert not page.page_errors
 
 
