@@ -11,6 +11,7 @@ from __future__ import annotations
 import datetime as _dt
 import html
 import json
+import math
 import platform
 import time
 from collections.abc import Callable
@@ -165,8 +166,10 @@ class FigurePool:
 
 def default_workers() -> int:
     """Processes for the report's figures (this one included): the CPUs this process may
-    use that are idle (by the 1-minute load average), 1 to 4. On a busy machine extra
-    processes only add their start-up, so the figures are then drawn here (1)."""
+    use that are at least half idle (by the 1-minute load average), 1 to 4.
+    On a busy machine extra processes only add their start-up, so the figures are then
+    drawn here (1). (On the 2-CPU development machine, whose load average idles near 0.9,
+    two processes take 13 s for a warm reproduce and one 18 s.)"""
     import os
 
     try:
@@ -177,7 +180,7 @@ def default_workers() -> int:
         idle = n - os.getloadavg()[0]
     except (AttributeError, OSError):
         idle = n
-    return max(1, min(4, n, int(idle + 0.5)))
+    return max(1, min(4, n, math.ceil(idle + 0.5)))
 
 
 class Report:
@@ -345,29 +348,32 @@ def reproduce(
     try:
         (summary_step, step_res, step_sc, _robot, step_figs, track, track_figs, scenarios,
          cables) = _run_all(out, t_scale, figures, tick, timings, pool)
+        # the drawing processes go on with the queued figures while this one computes the
+        # PCC accuracy and the robustness section; they are waited for at the end
+        t0 = time.perf_counter()
+        pcc = pcc_accuracy(out if figures else None)
+        timings["pcc_s"] = time.perf_counter() - t0
+        tick("how good is PCC")
+
+        # --- robustness (issue 10): a small sample of every uncertainty ------------------
+        from .robustness import REPRODUCE_SAMPLES, robustness_study, robustness_tables
+
+        n_rob = REPRODUCE_SAMPLES if robustness_samples is None else int(robustness_samples)
+        robust = None
+        if n_rob > 0:
+            t0 = time.perf_counter()
+            study = robustness_study(out / "robustness", n_samples=n_rob,
+                                     scenarios=("step",), coordinates=("angles",), seeds=(0,),
+                                     t_scale=t_scale)
+            robust = robustness_tables(study)
+            timings["robustness_s"] = time.perf_counter() - t0
+            tick("robustness")
         t0 = time.perf_counter()
         pool.wait()
         timings["plot_s"] += time.perf_counter() - t0
     finally:
         pool.close()
     tick("figures" if figures else "report")
-    t0 = time.perf_counter()
-    pcc = pcc_accuracy(out if figures else None)
-    timings["pcc_s"] = time.perf_counter() - t0
-    tick("how good is PCC")
-
-    # --- robustness (issue 10): a small sample of every uncertainty ----------------------
-    from .robustness import REPRODUCE_SAMPLES, robustness_study, robustness_tables
-
-    n_rob = REPRODUCE_SAMPLES if robustness_samples is None else int(robustness_samples)
-    robust = None
-    if n_rob > 0:
-        t0 = time.perf_counter()
-        study = robustness_study(out / "robustness", n_samples=n_rob, scenarios=("step",),
-                                 coordinates=("angles",), seeds=(0,), t_scale=t_scale)
-        robust = robustness_tables(study)
-        timings["robustness_s"] = time.perf_counter() - t0
-        tick("robustness")
 
     summary = {
         "provenance": {

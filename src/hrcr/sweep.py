@@ -389,7 +389,8 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
     vals = spec.samples()[0] if spec.samples().size else np.zeros(0)
     for sc, co in itertools.product([s for s, _, _ in spec.scenarios], spec.coordinates):
         try:
-            _build(spec, sc, spec.controllers[0], spec.dob[-1], vals, spec.seeds[0], co)
+            _build(spec, sc, spec.controllers[0], spec.dob[-1], vals, spec.seeds[0], co,
+                   reference=False)
         except (ValueError, KeyError, IndexError, TypeError) as exc:
             raise ValueError(f"{where}: {exc}") from None
     return spec
@@ -528,8 +529,10 @@ def _to_curvature(doc: dict) -> None:
 
 
 def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: np.ndarray,
-           seed: int, coordinates: str = "angles"):
-    """(plant, controller, group key, reference, q0, loads, sensor, scenario) of one run."""
+           seed: int, coordinates: str = "angles", reference: bool = True):
+    """(plant, controller, group key, reference, q0, loads, sensor, scenario) of one run
+    (the reference None unless ``reference``: a tracking scenario's is an IK solve along
+    its path, which checking a spec's keys does not need)."""
     from .controllers import make
     from .loads import TipPayload
     from .robot import ContinuumRobot
@@ -594,7 +597,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},
                      [s.length for s in model.params.sections], controller])
     ref = cache.get(("ref", gk))
-    if ref is None:
+    if ref is None and reference:
         from .studies import reference_for
 
         ref = cache[("ref", gk)] = reference_for(sc, model)
