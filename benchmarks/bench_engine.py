@@ -118,9 +118,13 @@ def main(argv=None) -> None:
     for name in ("pid", "smc"):
         ctrl = make(name, robot)
         simulate(robot, ctrl, ref, t_final=T, q0=q0, actuation=act)
-        wt, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
-                                                actuation=act), repeat=15)
-        w0, _ = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0), repeat=15)
+        # interleaved, so that both see the same machine (its speed drifts over seconds)
+        wt = w0 = np.inf
+        for _ in range(15):
+            wt = min(wt, best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
+                                                         actuation=act), repeat=1)[0])
+            w0 = min(w0, best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
+                              repeat=1)[0])
         print(f"\n2b. {name} in tension mode {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms: "
               f"allocation costs {100 * (wt / w0 - 1):.1f} % of the run (target <= 10 %: "
               f"{verdict(wt / w0 - 1 <= 0.10)})")
@@ -146,10 +150,10 @@ def main(argv=None) -> None:
     # 4. forward dynamics
     z4 = np.zeros(4)
     robot.forward_dynamics(q, z4, z4)
-    n = 20000
-    one, _ = best(lambda: [robot.forward_dynamics(q, z4, z4) for _ in range(n)])
+    n = 5000
+    one, _ = best(lambda: [robot.forward_dynamics(q, z4, z4) for _ in range(n)], repeat=15)
     one /= n
-    kern, _ = best(lambda: eval_loop(q[None], z4[None], robot.arrays, n))
+    kern, _ = best(lambda: eval_loop(q[None], z4[None], robot.arrays, n), repeat=15)
     kern /= n
     Qb = rng.uniform(-2, 2, (20000, 4))
     Zb = np.zeros_like(Qb)

@@ -69,6 +69,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .kinematics import reduce_angle
+
 __all__ = [
     "EXACT",
     "ROUTINGS",
@@ -176,7 +178,7 @@ def cable_lengths_ws(q, cab, out):
         acc = 0.0
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
-            Phi += np.fmod(q[2 * k + 1], _TWO_PI)
+            Phi += reduce_angle(q[2 * k + 1])
             if k >= cab.first[c]:
                 if cab.coords:
                     acc += cab.length[k] - cab.alpha[k] * (q[2 * k] * cab.cos_beta[c]
@@ -195,7 +197,7 @@ def cable_jacobian_ws(q, cab, J):
             J[c, r] = 0.0
         Phi = 0.0
         for k in range(cab.sec[c] + 1):
-            Phi += np.fmod(q[2 * k + 1], _TWO_PI)
+            Phi += reduce_angle(q[2 * k + 1])
             if k >= cab.first[c] and cab.coords:
                 J[c, 2 * k] = -cab.alpha[k] * cab.cos_beta[c]
                 J[c, 2 * k + 1] = -cab.alpha[k] * cab.sin_beta[c]
@@ -230,7 +232,7 @@ def torque_from_moments_ws(q, mu, tau):
     N = mu.shape[0]
     Phi = 0.0
     for k in range(N):
-        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
+        Phi += reduce_angle(q[2 * k + 1])
         c = np.cos(Phi)
         s = np.sin(Phi)
         tau[2 * k] = mu[k, 0] * c + mu[k, 1] * s
@@ -250,7 +252,7 @@ def torque_jacobian_from_moments_ws(q, mu, D):
             D[r, c] = 0.0
     Phi = 0.0
     for k in range(N):
-        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
+        Phi += reduce_angle(q[2 * k + 1])
         c = np.cos(Phi)
         s = np.sin(Phi)
         a = mu[k, 0] * c + mu[k, 1] * s  # μ·e_r
@@ -498,7 +500,7 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _angle_moments(q, tau, N, theta_tol, mu, tp, cs):
     """Angles: the section moments μ (N, 2) the generalised force τ asks for (projected
     where the map is singular, see :func:`allocate_ws`) and cos, sin of Φ_k into ``cs``;
@@ -531,7 +533,7 @@ def _angle_moments(q, tau, N, theta_tol, mu, tp, cs):
     # section moments μ_k from the projected τ
     Phi = 0.0
     for k in range(N):
-        Phi += np.fmod(q[2 * k + 1], _TWO_PI)
+        Phi += reduce_angle(q[2 * k + 1])
         c = np.cos(Phi)
         s = np.sin(Phi)
         cs[k, 0] = c

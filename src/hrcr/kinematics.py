@@ -79,8 +79,9 @@ def _cross(a, b, out):
 
 @njit(cache=True, inline='always')
 def reduce_angle(x):
-    """x mod 2π by fmod: exact, x itself when |x| < 2π, finite for any finite x."""
-    return np.fmod(x, TWO_PI)
+    """x mod 2π by fmod: exact, x itself when |x| < 2π (returned without the call),
+    finite for any finite x."""
+    return x if -TWO_PI < x < TWO_PI else np.fmod(x, TWO_PI)
 
 
 @njit(cache=True, inline='always')
