@@ -680,6 +680,9 @@ def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, DAs, Q0, QD0, Z0, ref, dt,
     fail step, fail coordinate, refined steps and rows written of each run."""
     B = Q0.shape[0]
     n = Q0.shape[1]
+    # int64 zeros, not literals: a literal 0 would compile _run (and its loop) a second
+    # time, for Literal[int](0), instead of reusing the single runs' compiled code
+    zero = np.int64(0)
     for c in prange(B):
         b = np.int64(c)  # prange's index is unsigned; typed lists take a signed one
         q = Q0[b].copy()
@@ -689,10 +692,9 @@ def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, DAs, Q0, QD0, Z0, ref, dt,
         ybuf = np.zeros((nbuf, 2, n))
         f0 = np.zeros(AAs[b].cab.beta.shape[0])
         st, kf, jf, nr, rows, _ = _run(law, G[b], Acs[b], Aps[b], same[b], LAs[b], SAs[b],
-                                       AAs[b], DAs[b], q, qd, z, tau, ref, dt, 0, nsteps,
-                                       nsteps,
-                                       save_every, m, lim, Q[b], QD[b], Z[b], TAU[b], QM[b],
-                                       FT[b], 0, ybuf, 0, f0)
+                                       AAs[b], DAs[b], q, qd, z, tau, ref, dt, zero, nsteps,
+                                       nsteps, save_every, m, lim, Q[b], QD[b], Z[b], TAU[b],
+                                       QM[b], FT[b], zero, ybuf, zero, f0)
         info[b, 0] = st
         info[b, 1] = kf
         info[b, 2] = jf
@@ -716,8 +718,11 @@ def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim):
     qdd = np.empty(n)
     zdot = np.empty(nz)
     tau = np.empty(n)
-    st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, False, t, y[:n].copy(), y[n:2 * n].copy(),
-                   y[2 * n:].copy(), ref, 0, lim, W, qdd, zdot, tau)
+    # a boolean and an int64, not the literals False and 0: _stage is then compiled once,
+    # for the loop and for this
+    st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, np.bool_(False), t, y[:n].copy(),
+                   y[n:2 * n].copy(), y[2 * n:].copy(), ref, np.int64(0), lim, W, qdd, zdot,
+                   tau)
     out[:n] = y[n:2 * n]
     out[n:2 * n] = qdd
     out[2 * n:] = zdot
