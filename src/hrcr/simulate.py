@@ -1,8 +1,8 @@
 """Closed-loop simulation: plant + controller, integrated together, one entry point.
 
 ``simulate(robot, controller, reference, t_final=..., dt=...)`` returns a
-:class:`~hrcr.result.Result`; ``simulate_batch`` runs many variants in one compiled call
-over numba's threads. The plant is
+:class:`~hrcr.result.Result`; ``simulate_batch`` runs many variants on numba's thread
+count of threads, each in the same compiled loop (which releases the GIL). The plant is
 
     M(q)q̈ + V(q, q̇)q̇ + G(q) + Dq̇ = τ_act + Σ_k J_kᵀ(q) F_k(t) + τ_d(t)
 
@@ -39,11 +39,12 @@ import math
 import time
 import warnings
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit, prange, typed
+from numba import njit
 
 from ._borrow import borrowed
 from .actuation import (
@@ -543,7 +544,7 @@ def _save_row(si, q, qd, z, tau_save, f_save, ybuf, use, Q, QD, Z, TAU, QM, FT):
     return si + 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
          save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0):
     """Integrate from global step k0 for ``nsteps`` steps (the run ends at step k_end);
@@ -671,35 +672,6 @@ def _copy3(a, b, c, a_to, b_to, c_to):
         b_to[r] = b[r]
     for r in range(c.shape[0]):
         c_to[r] = c[r]
-
-
-@njit(cache=True, parallel=True)
-def _run_batch(law, G, Acs, Aps, same, LAs, SAs, AAs, DAs, Q0, QD0, Z0, ref, dt, nsteps, save_every,
-               m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info):
-    """:func:`_run` for B runs over numba's threads; ``info`` (B, 5) receives status,
-    fail step, fail coordinate, refined steps and rows written of each run."""
-    B = Q0.shape[0]
-    n = Q0.shape[1]
-    # int64 zeros, not literals: a literal 0 would compile _run (and its loop) a second
-    # time, for Literal[int](0), instead of reusing the single runs' compiled code
-    zero = np.int64(0)
-    for c in prange(B):
-        b = np.int64(c)  # prange's index is unsigned; typed lists take a signed one
-        q = Q0[b].copy()
-        qd = QD0[b].copy()
-        z = Z0[b].copy()
-        tau = np.zeros(n)
-        ybuf = np.zeros((nbuf, 2, n))
-        f0 = np.zeros(AAs[b].cab.beta.shape[0])
-        st, kf, jf, nr, rows, _ = _run(law, G[b], Acs[b], Aps[b], same[b], LAs[b], SAs[b],
-                                       AAs[b], DAs[b], q, qd, z, tau, ref, dt, zero, nsteps,
-                                       nsteps, save_every, m, lim, Q[b], QD[b], Z[b], TAU[b],
-                                       QM[b], FT[b], zero, ybuf, zero, f0)
-        info[b, 0] = st
-        info[b, 1] = kf
-        info[b, 2] = jf
-        info[b, 3] = nr
-        info[b, 4] = rows
 
 
 @compiled_law
@@ -1257,7 +1229,8 @@ def simulate_batch(
     memory_limit: float = 8 * 1024**3,
     meta: dict | None = None,
 ) -> list[Result]:
-    """B closed-loop runs in one compiled call over numba's threads.
+    """B closed-loop runs on numba's thread count of threads (:func:`batch_threads`), each
+    in the single runs' compiled loop with the GIL released.
 
     Each run b is ``simulate(robots[b], controllers[b], reference, q0=q0[b], loads=loads[b],
     sensor=sensor[b], ...)`` and its result is identical to that call's. A run that
@@ -1395,16 +1368,9 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     G = np.ascontiguousarray(np.array([c.packed() for c in controllers], dtype=np.float64))
     same = np.array([c.model is p or c.model.params == p.params
                      for c, p in zip(controllers, plants, strict=True)])
-    Acs, Aps, LAs, SAs, AAs, DAs = (typed.List(), typed.List(), typed.List(), typed.List(),
-                                    typed.List(), typed.List())
-    for c, p, ld, s in zip(controllers, plants, loads, sensors, strict=True):
-        Acs.append(c.model.arrays)
-        Aps.append(p.arrays)
-        LAs.append(pack_loads(ld, p))
-        SAs.append(s.pack(n, dt))
-        AAs.append(actuation.pack(p))
-    for d in dobs:
-        DAs.append(d[0])
+    LAs = [pack_loads(ld, p) for ld, p in zip(loads, plants, strict=True)]
+    SAs = [s.pack(n, dt) for s in sensors]
+    AAs = [actuation.pack(p) for p in plants]
     C = AAs[0].cab.beta.shape[0]
     ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
     S = nsteps // save_every + 1
@@ -1415,8 +1381,24 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     FT = np.empty((B, S if actuation.tension else 0, C))
     info = np.zeros((B, 5), dtype=np.int64)
     nbuf = max(int(s.delay_samples) for s in sensors) + 1
-    _run_batch(controllers[0].law, G, Acs, Aps, same, LAs, SAs, AAs, DAs, Q0, QD0, Z0, ref,
-               float(dt), nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, nbuf, info)
+
+    def one(b: int) -> None:
+        # the single runs' compiled loop (_run releases the GIL): the same numbers
+        st, kf, jf, nr, rows, _ = _run(
+            controllers[b].law, G[b], controllers[b].model.arrays, plants[b].arrays,
+            bool(same[b]), LAs[b], SAs[b], AAs[b], dobs[b][0], Q0[b].copy(), QD0[b].copy(),
+            Z0[b].copy(), np.zeros(n), ref, float(dt), 0, nsteps, nsteps, save_every, m, lim,
+            Q[b], QD[b], Z[b], TAU[b], QM[b], FT[b], 0, np.zeros((nbuf, 2, n)), 0,
+            np.zeros(C))
+        info[b] = (st, kf, jf, nr, rows)
+
+    workers = min(B, batch_threads())
+    if workers <= 1:
+        for b in range(B):
+            one(b)
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(one, range(B)))
     out = []
     names = coordinate_names(robot0.n_sections, robot0.coordinates)
     for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
