@@ -554,8 +554,8 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     ``ref`` is (q_d, q̇_d, q̈_d), each (2·m·k_end + 1, n): the reference every dt/(2m). A
     step whose four stages do not all lie on the same smooth piece of the control law or
     of the loads (a saturation switching, a fuzzy set boundary crossed, a load step: the
-    stages' regime)
-    is redone as m substeps, so the O(h²) error of a kink inside a step shrinks by m².
+    stages' regime) is redone as m substeps, so the O(h²) error of a kink inside a step
+    shrinks by m².
     Returns (status, fail_step, fail_coord, n_refined, rows_written, samples_taken).
 
     The loop itself (:func:`_loop`) works on borrowed views (:mod:`hrcr._borrow`) of
