@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from .._borrow import matrix_view
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController
 from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws
@@ -82,9 +83,10 @@ def flc_law(g, e, edot, qdd_d, z, a, zdot):
     """a_j = FLC(e_j, ė_j) for every coordinate; g from :meth:`FuzzyLogic.packed`; the rule
     table is Table 1 (a compile-time constant). Returns the regime: every min/max choice of
     the inference (the output is smooth while it stays the same)."""
-    e_mf = g[3:23].reshape((5, 4))
-    edot_mf = g[23:43].reshape((5, 4))
-    u_mf = g[43:63].reshape((5, 4))
+    # (5, 4) views of g without numba's reshape call (it costs more than a rule here)
+    e_mf = matrix_view(g, 3, 5, 4)
+    edot_mf = matrix_view(g, 23, 5, 4)
+    u_mf = matrix_view(g, 43, 5, 4)
     fws = np.empty(235)
     iws = np.empty(26, dtype=np.int64)
     regime = 0
