@@ -31,15 +31,17 @@ def best(fn, repeat: int = 5) -> tuple[float, float]:
 
 
 @njit(cache=True)
+def _model_work(n):
+    """M (n, n), h, G, q̈ (n,) and the evaluator's work space."""
+    return np.empty((n, n)), np.empty(n), np.empty(n), np.empty(n), make_fast_workspace(n)
+
+
+@njit(cache=True)
 def eval_loop(Q, QD, A, reps=1):
     """``reps`` evaluations of M, h, G (``eval_fast_ws``) at each row of (Q, QD), the
     model arrays borrowed as the closed loop borrows them (:mod:`hrcr._borrow`)."""
     A = borrowed(A)
-    n = Q.shape[1]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    ws = make_fast_workspace(n)
+    M, h, G, _, ws = _model_work(Q.shape[1])
     acc = 0.0
     for k in range(Q.shape[0]):
         for _ in range(reps):
@@ -52,12 +54,7 @@ def fd_loop(Q, QD, TAU, A, reps=1):
     """``reps`` forward-dynamics solves (``forward_dynamics_ws``) at each row (model
     arrays borrowed)."""
     A = borrowed(A)
-    n = Q.shape[1]
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    qdd = np.empty(n)
-    ws = make_fast_workspace(n)
+    M, h, G, qdd, ws = _model_work(Q.shape[1])
     acc = 0.0
     for k in range(Q.shape[0]):
         for _ in range(reps):

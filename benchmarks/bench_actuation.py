@@ -40,12 +40,14 @@ except ImportError:  # running from a clone without installing
 from _bench import best, eval_loop, fd_loop
 from scipy.optimize import lsq_linear, root
 
+from hrcr._borrow import borrowed
 from hrcr.actuation import allocate_ws, make_allocate_workspace
 from hrcr.statics import default_start, equilibrium, static_hessian
 
 
 @njit(cache=True)
 def _alloc_loop(Q, TAU, cab, lo, hi, F, T):
+    cab = borrowed(cab)  # as the closed loop passes it (and as eval_loop passes the model)
     work = make_allocate_workspace(cab.length.shape[0], cab.beta.shape[0])
     s = 0
     for k in range(Q.shape[0]):

@@ -10,11 +10,11 @@ a subprocess, a few minutes more). Nothing is asserted; PASS/FAIL is printed.
    (4 RK4 stages × steps × one ``eval_fast_ws``, timed here) — the loop's own overhead.
    The floor evaluates the model at the run's own states (near θ = 0 the exact moments
    use their series, which cost more than at the 80° target).
-2b. Tension actuation: the same step with ``Actuation("tension")`` against torque mode
-   (the allocation's share of a closed-loop run; target ≤ 10 %).
 2. A batch of ``--runs`` step runs with random gains (±30 %) on numba's threads (target
    1000 runs ≤ 8 s on 2 threads): runs/s and the speed-up over single ``simulate`` calls
    (200 of them timed, scaled).
+2b. Tension actuation: the same step with ``Actuation("tension")`` against torque mode
+   (the allocation's share of a closed-loop run; target ≤ 10 %).
 3. A Python controller (the same PID written in Python, sampled every step) against the
    compiled PID: its cost per sample.
 4. ``robot.forward_dynamics``: one call from Python (target ≤ 5 µs) and batched per

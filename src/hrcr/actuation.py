@@ -97,7 +97,6 @@ SATURATED = 1
 SINGULAR = 2
 ROUTINGS = ("through", "paper")
 #: φ is reduced mod 2π in the kernels (the model is periodic in φ; φ = 1e308 stays finite)
-_TWO_PI = 2.0 * math.pi
 
 
 class CableArrays(NamedTuple):

@@ -392,15 +392,15 @@ class ContinuumRobot:
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
-        flat = self.__dict__.get("_flat")
-        if flat is not None and flat[0] is self.arrays and _one(q, flat[3]) \
-                and _one(qd, flat[3]) and _one(tau, flat[3]):
-            # fast path: one configuration, (2N,) float64 arrays, the model flattened
+        n = self.n_q
+        if _one(q, n) and _one(qd, n) and _one(tau, n) and not self._quadrature:
+            # fast path: one configuration, (2N,) float64 arrays, the model flattened once
+            flat = self.__dict__.get("_flat")
+            if flat is None or flat[0] is not self.arrays:
+                flat = self.__dict__["_flat"] = (self.arrays, *flatten(self.arrays))
             qdd = forward_one(q, qd, tau, flat[1], flat[2])
             if qdd[0] == qdd[0]:  # all NaN if an input was not finite: named below
                 return qdd
-        elif not self._quadrature:
-            self.__dict__["_flat"] = (self.arrays, *flatten(self.arrays), self.n_q)
         Q, shape = kin.as_batch(q, self.n_q)
         A = self._arrays_for(Q) if self._quadrature else self.arrays
         full = shape + (self.n_q,)

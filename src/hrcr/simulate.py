@@ -303,8 +303,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     n = q.shape[0]
     regime = 0
     clipped = False
-    # the work arrays as locals: a NamedTuple field read inside a loop costs reference
-    # counting on every iteration
+    # the work arrays as locals (one field read each, not one per loop iteration)
     rq, rqd, rqdd = W.rq, W.rqd, W.rqdd
     Mc, hc, Gc, wsc = W.Mc, W.hc, W.Gc, W.wsc
     Dc, Dp = Ac.damping, Ap.damping
@@ -798,8 +797,7 @@ def _initial_state(reference: Reference, n: int, q0, qd0) -> tuple[np.ndarray, n
 def _reference_grid(reference: Reference, nsteps: int, dt: float, m: int, t_final: float):
     th = np.arange(2 * m * nsteps + 1) * (0.5 * dt / m)
     th[-1] = min(th[-1], t_final)
-    rq, rqd, rqdd = (np.ascontiguousarray(a, dtype=np.float64) for a in reference.evaluate(th))
-    return (rq, rqd, rqdd), rq, rqd, rqdd
+    return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in reference.evaluate(th))
 
 
 def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, states,
@@ -959,7 +957,8 @@ def simulate(
         SA = sensor.pack(n, dt)
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
                       memory_limit, t_final, dt)
-        ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
+        ref = _reference_grid(reference, nsteps, dt, m, t_final)
+        rq, rqd, rqdd = ref
         S = nsteps // save_every + 1
         Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, n))
         Z = np.empty((S, z0.size))
@@ -1366,13 +1365,14 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     nz = z0s[0].size
     Z0 = np.ascontiguousarray(np.array(z0s).reshape(B, nz))
     G = np.ascontiguousarray(np.array([c.packed() for c in controllers], dtype=np.float64))
-    same = np.array([c.model is p or c.model.params == p.params
-                     for c, p in zip(controllers, plants, strict=True)])
+    same = [c.model is p or c.model.params == p.params
+            for c, p in zip(controllers, plants, strict=True)]
     LAs = [pack_loads(ld, p) for ld, p in zip(loads, plants, strict=True)]
     SAs = [s.pack(n, dt) for s in sensors]
     AAs = [actuation.pack(p) for p in plants]
     C = AAs[0].cab.beta.shape[0]
-    ref, rq, rqd, rqdd = _reference_grid(reference, nsteps, dt, m, t_final)
+    ref = _reference_grid(reference, nsteps, dt, m, t_final)
+    rq, rqd, rqdd = ref
     S = nsteps // save_every + 1
     sampled = any(not s.ideal for s in sensors)
     Q, QD, TAU = np.empty((B, S, n)), np.empty((B, S, n)), np.empty((B, S, n))
@@ -1386,7 +1386,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
         # the single runs' compiled loop (_run releases the GIL): the same numbers
         st, kf, jf, nr, rows, _ = _run(
             controllers[b].law, G[b], controllers[b].model.arrays, plants[b].arrays,
-            bool(same[b]), LAs[b], SAs[b], AAs[b], dobs[b][0], Q0[b].copy(), QD0[b].copy(),
+            same[b], LAs[b], SAs[b], AAs[b], dobs[b][0], Q0[b].copy(), QD0[b].copy(),
             Z0[b].copy(), np.zeros(n), ref, float(dt), 0, nsteps, nsteps, save_every, m, lim,
             Q[b], QD[b], Z[b], TAU[b], QM[b], FT[b], 0, np.zeros((nbuf, 2, n)), 0,
             np.zeros(C))
@@ -1413,7 +1413,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
         qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
         info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
         ft = FT[b, :rows] if actuation.tension else None
-        out.append(_result(p, c, reference, loads[b], sensors[b], actuation, bool(same[b]),
+        out.append(_result(p, c, reference, loads[b], sensors[b], actuation, same[b],
                            torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
                            QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft, rq[sel], rqd[sel],
                            rqdd[sel], state_names, names, stat))
