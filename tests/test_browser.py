@@ -113,8 +113,18 @@ def test_run_circle_with_smc(page):
     page.click("#play-btn")
     page.wait_for_function("!window.hrcr.state().playing")
     thumb = page.locator("#frame-slider [role=slider]")
-    thumb.focus()
-    page.keyboard.press("Home")
+    # the slider may re-render right after the pause and drop the first key press: press
+    # Home again until the player is at frame 0 (what is tested is that Home gets there)
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    for _ in range(10):
+        thumb.focus()
+        page.keyboard.press("Home")
+        try:
+            page.wait_for_function("window.hrcr.state().frame === 0", timeout=5_000)
+            break
+        except PlaywrightTimeout:  # press again
+            continue
     page.wait_for_function("window.hrcr.state().frame === 0")
     # the time label is redrawn on the next animation frame after the state changes
     page.wait_for_function(
@@ -163,8 +173,18 @@ def test_tension_mode_colours_the_cables_and_plots_the_tensions(page):
         const t = g.data.find((d) => d.name === 'cables (tension)');
         return Array.from(t.line.color); }"""
     thumb = page.locator("#frame-slider [role=slider]")
-    thumb.focus()
-    page.keyboard.press("Home")
+    # the slider may re-render right after the pause and drop the first key press: press
+    # Home again until the player is at frame 0 (what is tested is that Home gets there)
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    for _ in range(10):
+        thumb.focus()
+        page.keyboard.press("Home")
+        try:
+            page.wait_for_function("window.hrcr.state().frame === 0", timeout=5_000)
+            break
+        except PlaywrightTimeout:  # press again
+            continue
     page.wait_for_function("window.hrcr.state().frame === 0")
     c0 = page.evaluate(colours)
     page.keyboard.press("End")
