@@ -67,6 +67,28 @@ def page():
         stop()
 
 
+def _press_until(pg, selector: str, keys: list[str], condition: str, arg=None) -> None:
+    """Focus the first element matching *selector*, press *keys*, until *condition* holds.
+
+    A Dash slider may be re-rendered right after a callback (a pause, a mode switch) and
+    the focused element replaced, so a key press is sometimes lost: focus the current
+    element and press again (up to 10 times, 5 s each) before the final, long wait. What
+    is tested is that the keys get there, not that the first press does.
+    """
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    for _ in range(10):
+        pg.locator(selector).first.focus()
+        for key in keys:
+            pg.keyboard.press(key)
+        try:
+            pg.wait_for_function(condition, arg=arg, timeout=5_000)
+            return
+        except PlaywrightTimeout:  # press again
+            continue
+    pg.wait_for_function(condition, arg=arg)
+
+
 def _choose(pg, dropdown_id: str, option: str) -> None:
     pg.click(f"#{dropdown_id}")
     pg.get_by_role("option", name=option, exact=True).click()
@@ -112,20 +134,8 @@ def test_run_circle_with_smc(page):
     # pause and scrub: the frame follows the slider, no round trip needed
     page.click("#play-btn")
     page.wait_for_function("!window.hrcr.state().playing")
-    thumb = page.locator("#frame-slider [role=slider]")
-    # the slider may re-render right after the pause and drop the first key press: press
-    # Home again until the player is at frame 0 (what is tested is that Home gets there)
-    from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
-    for _ in range(10):
-        thumb.focus()
-        page.keyboard.press("Home")
-        try:
-            page.wait_for_function("window.hrcr.state().frame === 0", timeout=5_000)
-            break
-        except PlaywrightTimeout:  # press again
-            continue
-    page.wait_for_function("window.hrcr.state().frame === 0")
+    _press_until(page, "#frame-slider [role=slider]", ["Home"],
+                 "window.hrcr.state().frame === 0")
     # the time label is redrawn on the next animation frame after the state changes
     page.wait_for_function(
         "document.querySelector('#anim-time').innerText.includes('t = 0.00 s')")
@@ -172,20 +182,8 @@ def test_tension_mode_colours_the_cables_and_plots_the_tensions(page):
     colours = """() => { const g = document.querySelector('#robot-3d .js-plotly-plot');
         const t = g.data.find((d) => d.name === 'cables (tension)');
         return Array.from(t.line.color); }"""
-    thumb = page.locator("#frame-slider [role=slider]")
-    # the slider may re-render right after the pause and drop the first key press: press
-    # Home again until the player is at frame 0 (what is tested is that Home gets there)
-    from playwright.sync_api import TimeoutError as PlaywrightTimeout
-
-    for _ in range(10):
-        thumb.focus()
-        page.keyboard.press("Home")
-        try:
-            page.wait_for_function("window.hrcr.state().frame === 0", timeout=5_000)
-            break
-        except PlaywrightTimeout:  # press again
-            continue
-    page.wait_for_function("window.hrcr.state().frame === 0")
+    _press_until(page, "#frame-slider [role=slider]", ["Home"],
+                 "window.hrcr.state().frame === 0")
     c0 = page.evaluate(colours)
     page.keyboard.press("End")
     page.wait_for_function("(F) => window.hrcr.state().frame === F - 1",
@@ -214,12 +212,8 @@ def test_kinematics_slider_moves_the_tip(page):
     tip = page.locator("#kin-tip")
     page.wait_for_function("document.querySelector('#kin-tip').innerText.includes('tip')")
     before = tip.inner_text()
-    thumb = page.locator("#kin-sliders [role=slider]").first
-    thumb.focus()
-    for _ in range(5):
-        page.keyboard.press("ArrowRight")
-    page.wait_for_function("(b) => document.querySelector('#kin-tip').innerText !== b",
-                           arg=before)
+    _press_until(page, "#kin-sliders [role=slider]", ["ArrowRight"] * 5,
+                 "(b) => document.querySelector('#kin-tip').innerText !== b", arg=before)
     assert tip.inner_text().startswith("tip position: x = ")
     assert "cable 1" in page.inner_text("#kin-cables")
     _not_blank(page.locator("#kin-graph").screenshot())
