@@ -869,11 +869,15 @@ class Actuation:
     def tension(self) -> bool:
         return self.mode == "tension"
 
-    def pack(self, robot) -> ActuationArrays:
+    def pack(self, robot, proj: np.ndarray | None = None) -> ActuationArrays:
+        """The compiled loop's form. ``robot`` is the one whose coordinates the controller
+        commands (the plant, or with ``proj`` the controller's model, whose τ reaches the
+        plant as ``proj``ᵀτ: :func:`hrcr.fidelity.measurement_map`)."""
         cab = robot.cable_arrays(self.routing)
         C = cab.beta.shape[0]
+        P = np.zeros((0, 0)) if proj is None else np.ascontiguousarray(proj, dtype=np.float64)
         return ActuationArrays(np.int64(1 if self.tension else 0), cab, np.full(C, self.f_min),
-                               np.full(C, self.f_max), float(self.theta_tol))
+                               np.full(C, self.f_max), float(self.theta_tol), P)
 
     def describe(self) -> dict:
         if not self.tension:
@@ -890,3 +894,6 @@ class ActuationArrays(NamedTuple):
     f_min: np.ndarray  # (C,) N
     f_max: np.ndarray  # (C,) N
     theta_tol: float
+    #: (n_c, n_p) the controller's coordinates of the plant's (a plant with more arcs,
+    #: :func:`hrcr.fidelity.measurement_map`); (0, 0): the same coordinates
+    proj: np.ndarray

@@ -25,7 +25,9 @@ import numpy as np
 
 from .kinematics import as_batch
 
-__all__ = ["model_configuration", "model_velocity", "plant_configuration", "plant_torque"]
+__all__ = ["check_fidelity_pair", "closed_loop_rates", "measurement_map",
+           "model_configuration", "model_velocity", "plant_configuration", "plant_torque",
+           "split_map", "stable_step"]
 
 
 def _check(plant, model) -> None:
@@ -111,3 +113,106 @@ def plant_torque(plant, model, q: np.ndarray, q_model: np.ndarray, tau_model: np
     _check(plant, model)
     a = allocate(model, q_model, tau_model, f_min=f_min, f_max=f_max, routing=routing)
     return plant.cable_torque(q, a.tensions, routing), a.tensions
+
+
+# --- the fidelity gap in the closed loop (curvature coordinates) ------------------------
+
+
+def check_fidelity_pair(plant, model) -> None:
+    """Raise ValueError unless ``plant`` (k arcs per section) may run under a controller
+    designed on ``model`` (one arc per section) in :func:`hrcr.simulate.simulate`: the same
+    physical sections and cables, both in curvature coordinates."""
+    _check(plant, model)
+    if model.n_sections != model.n_physical_sections:
+        raise ValueError(
+            f"the controller's model has {model.n_sections} arcs for "
+            f"{model.n_physical_sections} sections: a plant finer than the controller's "
+            "model needs a model with one arc per section")
+    if plant.coordinates != "curvature" or model.coordinates != "curvature":
+        raise ValueError(
+            f"plant coordinates = {plant.coordinates!r}, model coordinates = "
+            f"{model.coordinates!r}: a plant with more arcs than the controller's model runs in "
+            "curvature coordinates only (ContinuumRobot(params, coordinates='curvature'), "
+            "rotational_ke = 'exact'); in angles φ of a near-straight arc is undefined")
+
+
+def measurement_map(plant, model) -> np.ndarray:
+    """P (2N_model, 2N_plant): the model coordinates the controller measures, κ_section =
+    Σ κ_arc over the section's arcs (curvature coordinates, κ the bending-angle vector).
+
+    Why this measurement: in curvature coordinates every cable's length is linear in the
+    κ of the arcs it passes, l = Σ_arcs (l_a − r (κ_x cos β + κ_y sin β)), so a section's
+    cable lengths (the motor encoders of a cable-driven robot) determine exactly Σ κ_arc
+    of the section and nothing else. By the same virtual work, the generalised force of
+    the section's tensions is the same on each of its arcs: a model command τ acts on the
+    plant as Pᵀτ, exactly (the cable map of the plant is Pᵀ times the model's).
+    """
+    check_fidelity_pair(plant, model)
+    P = np.zeros((model.n_q, plant.n_q))
+    for a, p in enumerate(plant.params.section_of_arc):
+        P[2 * p, 2 * a] = 1.0
+        P[2 * p + 1, 2 * a + 1] = 1.0
+    return P
+
+
+def split_map(plant, model) -> np.ndarray:
+    """E (2N_plant, 2N_model): a model configuration (κ per section) as the plant's with
+    equal curvature along each section, κ_arc = κ_section · L_arc / L_section; P E = I
+    (:func:`measurement_map`). Used for initial states given in model coordinates."""
+    check_fidelity_pair(plant, model)
+    E = np.zeros((plant.n_q, model.n_q))
+    Lc = model.lengths
+    for a, p in enumerate(plant.params.section_of_arc):
+        w = plant.params.sections[a].length / Lc[p]
+        E[2 * a, 2 * p] = w
+        E[2 * a + 1, 2 * p + 1] = w
+    return E
+
+
+
+#: the largest |λ|·dt at which RK4 is taken to be stable here: a quarter of its limit on
+#: the imaginary axis (2√2). The linearisation at rest misses the transient's velocity
+#: terms: the 2-arc paper-consistent plant under the PID (max |λ| 725 1/s at straight)
+#: diverged at dt = 1.67 ms (|λ|dt = 1.2) and runs at 1 ms, the same to 1e-6 rad as at 0.1
+RK4_LAMBDA_DT = 0.7
+
+
+def closed_loop_rates(plant, controller, q: np.ndarray | None = None) -> np.ndarray:
+    """Eigenvalues (1/s) of the closed loop of ``plant`` under ``controller`` (designed on
+    a model with fewer arcs), linearised at rest at the plant configuration q (default
+    straight) with the reference held there: the Jacobian of (q̇, q̈) over (q, q̇), by
+    central differences of q̈ = M_p⁻¹(Pᵀτ(Pq, Pq̇) − V_p q̇ − G_p − D q̇). The
+    controller's internal states (an integral term) are held at their initial values.
+
+    Why it matters: the controller acts on the sections' Σκ with the model's inertia, but
+    the plant can change a section's Σκ by bending its light distal arcs alone, so the
+    loop's effective gains there are the model's inertia over the arc's — for the PID on
+    the paper-consistent robot with 5 arcs per section about 1270 times the model's, a
+    real mode at ~1e4 1/s that RK4 at the controller's 5 ms step does not survive.
+    """
+    P = measurement_map(plant, controller.model)
+    n = plant.n_q
+    q = np.zeros(n) if q is None else np.asarray(q, dtype=np.float64)
+    y = P @ q
+    zero = np.zeros(controller.n_q)
+
+    def qdd(x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        tau = controller.torque(P @ x, P @ v, y, zero, zero)
+        return plant.forward_dynamics(x, v, P.T @ tau)
+
+    eps = 1e-6
+    J = np.zeros((2 * n, 2 * n))
+    J[:n, n:] = np.eye(n)
+    v0 = np.zeros(n)
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = eps
+        J[n:, j] = (qdd(q + e, v0) - qdd(q - e, v0)) / (2 * eps)
+        J[n:, n + j] = (qdd(q, e) - qdd(q, -e)) / (2 * eps)
+    return np.linalg.eigvals(J)
+
+
+def stable_step(plant, controller, q: np.ndarray | None = None) -> float:
+    """The largest RK4 step (s) taken as stable for the closed loop of a finer plant:
+    :data:`RK4_LAMBDA_DT` / max |λ| of :func:`closed_loop_rates`."""
+    return RK4_LAMBDA_DT / float(np.max(np.abs(closed_loop_rates(plant, controller, q))))

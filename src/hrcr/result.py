@@ -37,6 +37,10 @@ class Result:
     q_meas, qd_meas : (T, 2N) or None — what the controller saw (a non-ideal sensor)
     tau_ext : (T, 2N) N·m or None — Σ J_kᵀF_k + τ_d of the loads (payload weight excluded)
     tensions, cable_lengths, cable_speeds : (T, C) N, m, m/s or None — tension actuation
+    q_plant, qd_plant : (T, 2N_plant) rad, rad/s or None — a plant with more arcs than the
+        controller's model (:mod:`hrcr.fidelity`): its state, coordinates named in
+        ``plant_coordinates``; q, q̇ are then the controller's coordinates of it (the
+        sections' Σκ), and ``tips`` the plant's physical section tips
     """
 
     t: np.ndarray
@@ -60,6 +64,9 @@ class Result:
     tensions: np.ndarray | None = None
     cable_lengths: np.ndarray | None = None
     cable_speeds: np.ndarray | None = None
+    q_plant: np.ndarray | None = None
+    qd_plant: np.ndarray | None = None
+    plant_coordinates: list[str] = field(default_factory=list)
 
     def tension_metrics(self) -> dict:
         """Peak and RMS tension, time at a limit (:func:`hrcr.actuation.tension_metrics`)."""
@@ -134,7 +141,7 @@ class Result:
             if arr.shape != want:
                 raise ValueError(f"{source}: array {f.name!r} has shape {arr.shape}: expected "
                                  f"{want} ({f.layout} layout, T = {T} rows)")
-        for attr in ("coordinates", "state_names"):
+        for attr in NAME_LISTS:
             names = getattr(self, attr)
             if not all(isinstance(n, str) for n in names):
                 raise ValueError(f"{source}: {attr} = {show(names)} is invalid: allowed are "
@@ -159,8 +166,7 @@ class Result:
                 buf,
                 **{f.name: np.asarray(getattr(self, f.name), dtype=np.float64)
                    for f in self._present()},
-                state_names=np.array(self.state_names, dtype=str),
-                coordinates=np.array(self.coordinates, dtype=str),
+                **{attr: np.array(getattr(self, attr), dtype=str) for attr in NAME_LISTS},
                 meta=np.array(json.dumps(self.meta)),
                 status=np.array(self.status),
                 message=np.array(self.message),
@@ -176,7 +182,7 @@ class Result:
     def csv_columns(self) -> tuple[list[str], np.ndarray]:
         """Column names and the (T, K) table of :meth:`to_csv`."""
         self.check()
-        for attr in ("coordinates", "state_names"):
+        for attr in NAME_LISTS:
             names = getattr(self, attr)
             for n in names:
                 if not n or any(ch in n for ch in ',"\n\r#') or n != n.strip():
@@ -204,8 +210,7 @@ class Result:
             "rows": len(self.t),
             "arrays": {f.name: list(np.shape(getattr(self, f.name))[1:])
                        for f in self._present()},
-            "coordinates": list(self.coordinates),
-            "state_names": list(self.state_names),
+            **{attr: list(getattr(self, attr)) for attr in NAME_LISTS},
         }
 
     def to_csv(self) -> str:
@@ -266,8 +271,7 @@ class Result:
                 meta = json.loads(str(d["meta"]))
                 return cls(
                     **arrays,
-                    state_names=[str(s) for s in d["state_names"]],
-                    coordinates=[str(s) for s in d["coordinates"]],
+                    **{attr: [str(s) for s in d[attr]] for attr in NAME_LISTS if attr in keys},
                     meta=meta if isinstance(meta, dict) else {},
                     status=str(d["status"]) if "status" in keys else "ok",
                     message=str(d["message"]) if "message" in keys else "",
@@ -292,8 +296,8 @@ class Result:
             info = json.loads(first[2:])
             rows = int(info["rows"])
             shapes = {k: tuple(int(n) for n in v) for k, v in info["arrays"].items()}
-            coords = [str(c) for c in info["coordinates"]]
-            states = [str(c) for c in info["state_names"]]
+            names = {attr: [str(c) for c in info[attr]] for attr in NAME_LISTS
+                     if attr in info or attr != "plant_coordinates"}
             meta = info.get("meta", {})
             status = str(info.get("status", "ok"))
             message = str(info.get("message", ""))
@@ -309,7 +313,7 @@ class Result:
                 sum(int(np.prod(v, dtype=float)) for v in shapes.values()) > 10**6:
             raise _NotResult("its layout line has impossible sizes")
         # a shell with zero rows gives the column names of the layout
-        shell = cls(**{f.name: None for f in FIELDS}, state_names=states, coordinates=coords)
+        shell = cls(**{f.name: None for f in FIELDS}, **names)
         present = [f for f in FIELDS if f.name in shapes]
         for f in present:
             setattr(shell, f.name, np.zeros((0, *shapes[f.name])))
@@ -335,7 +339,7 @@ class Result:
             w = int(np.prod(shapes[f.name], dtype=int))
             out[f.name] = table[:, k:k + w].reshape((rows, *shapes[f.name]))
             k += w
-        return cls(**out, state_names=states, coordinates=coords,
+        return cls(**out, **names,
                    meta=meta if isinstance(meta, dict) else {}, status=status, message=message)
 
 
@@ -354,7 +358,7 @@ class ArrayField:
     ----------
     name : str — the Result attribute
     layout : str — ``time`` (T,); ``named`` (T, K) with K names in ``names`` (an
-        attribute: ``coordinates`` or ``state_names``); ``points`` (T, P, 3), columns
+        attribute: one of :data:`NAME_LISTS`); ``points`` (T, P, 3), columns
         ``<label><p>_<x|y|z><unit>``; ``xyz`` (T, 3), columns ``<label><x|y|z><unit>``;
         ``indexed`` (T, K), columns ``<label><k><unit>`` (k = 1…K)
     label, unit : str — CSV column prefix and suffix
@@ -418,6 +422,10 @@ FIELDS: tuple[ArrayField, ...] = (
     ArrayField("tensions", "indexed", "tension_cable", "_N", optional=True),
     ArrayField("cable_lengths", "indexed", "length_cable", "_m", optional=True),
     ArrayField("cable_speeds", "indexed", "speed_cable", "_m_s", optional=True),
+    ArrayField("q_plant", "named", "q_plant_", "_rad", "plant_coordinates", optional=True),
+    ArrayField("qd_plant", "named", "qd_plant_", "_rad_s", "plant_coordinates", optional=True),
 )
+#: the name lists of a Result (column names of its ``named`` arrays)
+NAME_LISTS = ("coordinates", "state_names", "plant_coordinates")
 #: names of the arrays every result has (the non-optional :data:`FIELDS`)
 Result._ARRAYS = tuple(f.name for f in FIELDS if not f.optional)

@@ -155,19 +155,37 @@ class Work(NamedTuple):
     dob_h: np.ndarray  # (n,)
     dob_G: np.ndarray  # (n,)
     dob_ws: np.ndarray  # model work space of the observer
+    yq: np.ndarray  # (n_c,) rad — the controller's coordinates of the plant's q (proj)
+    yqd: np.ndarray  # (n_c,) rad/s — … and of q̇
+    tau_p: np.ndarray  # (n,) N·m — the controller's τ on the plant's coordinates (Pᵀτ)
 
 
 @njit(cache=True)
-def _make_work(n, C):
-    N = n // 2
-    return Work(make_fast_workspace(n), make_fast_workspace(n), np.empty((n, n)), np.empty(n),
-                np.empty(n), np.empty((n, n)), np.empty(n), np.empty(n),
-                np.empty(max(4 * n, 8)), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+def _make_work(n, nc, C):
+    """Work arrays for a plant of n coordinates under a controller of nc (= n unless the
+    plant has more arcs) and C cables."""
+    N, Nc = n // 2, nc // 2
+    return Work(make_fast_workspace(nc), make_fast_workspace(n), np.empty((nc, nc)),
+                np.empty(nc), np.empty(nc), np.empty((n, n)), np.empty(n), np.empty(n),
+                np.empty(max(4 * nc, 8)), np.empty(nc), np.empty(nc), np.empty(nc), np.empty(n),
                 np.empty(3), np.empty(n), np.empty(3), np.zeros((3, n)), np.zeros((3, n)),
-                np.empty(21), chain_buffers(N), np.zeros(C), np.zeros(C), np.zeros(n),
-                np.zeros(n), np.zeros((N, 2)), make_allocate_workspace(N, C), np.zeros(n),
-                np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros(n), np.zeros(n),
-                make_fast_workspace(n))
+                np.empty(21), chain_buffers(N), np.zeros(C), np.zeros(C), np.zeros(nc),
+                np.zeros(nc), np.zeros((Nc, 2)), make_allocate_workspace(Nc, C), np.zeros(nc),
+                np.zeros(nc), np.zeros(nc), np.zeros((nc, nc)), np.zeros(nc), np.zeros(nc),
+                make_fast_workspace(nc), np.zeros(nc), np.zeros(nc), np.zeros(n))
+
+
+@njit(cache=True)
+def _project(P, q, qd, y, yd):
+    """(y, ẏ) ← (P q, P q̇): the controller's coordinates of the plant's state."""
+    for r in range(P.shape[0]):
+        a = 0.0
+        b = 0.0
+        for c in range(P.shape[1]):
+            a += P[r, c] * q[c]
+            b += P[r, c] * qd[c]
+        y[r] = a
+        yd[r] = b
 
 
 # --- compiled stages -----------------------------------------------------------------
@@ -301,6 +319,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     coordinate; regime identifies the smooth piece of the law and of the loads.
     """
     n = q.shape[0]
+    nc = tau.shape[0]  # the controller's coordinates (n, or fewer for a finer plant)
     regime = 0
     clipped = False
     # the work arrays as locals (one field read each, not one per loop iteration)
@@ -310,8 +329,13 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     for j in range(n):
         if not (math.isfinite(q[j]) and math.isfinite(qd[j])):
             return 1 + 16 * j, regime
+    proj = AA.proj.shape[0] > 0
+    y, yd = q, qd  # what the controller's coordinates are of the plant's state
+    if proj:
+        _project(AA.proj, q, qd, W.yq, W.yqd)
+        y, yd = W.yq, W.yqd
     # 1 reference
-    for j in range(n):
+    for j in range(nc):
         rq[j] = ref[0][ir, j]
         rqd[j] = ref[1][ir, j]
         rqdd[j] = ref[2][ir, j]
@@ -320,31 +344,40 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
             zdot[j] = 0.0
     else:
         # 2 sensor (ideal: the true state) and 3 controller
-        eval_fast_ws(q, qd, Ac, Mc, hc, Gc, wsc)
-        regime = law(t, g, q, qd, rq, rqd, rqdd, z, Mc, hc, Gc, Dc, W.law_work, tau, zdot)
-        for j in range(n):
+        eval_fast_ws(y, yd, Ac, Mc, hc, Gc, wsc)
+        regime = law(t, g, y, yd, rq, rqd, rqdd, z, Mc, hc, Gc, Dc, W.law_work, tau, zdot)
+        for j in range(nc):
             if not math.isfinite(tau[j]):
                 return 6 + 16 * j, regime
         if DA.enabled:
-            _dob_estimate(DA, q, qd, z, W, tau)
+            _dob_estimate(DA, y, yd, z, W, tau)
         # 4 actuation
         clipped = _actuation(tau, lim)
         if clipped:
             regime = regime * 31 + 7
         if AA.tension:
-            st = allocate_ws(q, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app,
+            st = allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app,
                              W.alloc)
             tau_app = W.tau_app
-            for j in range(n):
+            for j in range(nc):
                 tau[j] = tau_app[j]
             regime = regime * 5 + st + 1
         if DA.enabled:
-            _dob_rate(DA, Ac, q, qd, W, tau, zdot)
+            _dob_rate(DA, Ac, y, yd, W, tau, zdot)
     applied = tau
     if sampled and AA.tension:
-        # held tensions act through the plant's true cable map
-        cable_torque_ws(q, W.f, AA.cab, W.tau_app, W.mu)
+        # held tensions act through the plant's true cable map (with proj: the model's at
+        # the plant's section sums, then Pᵀ below, which is the plant's map exactly)
+        cable_torque_ws(y, W.f, AA.cab, W.tau_app, W.mu)
         applied = W.tau_app
+    if proj:
+        tau_p, P = W.tau_p, AA.proj
+        for r in range(n):
+            acc = 0.0
+            for c in range(nc):
+                acc += P[c, r] * applied[c]
+            tau_p[r] = acc
+        applied = tau_p
     loaded = LA.f_sec.shape[0] > 0 or LA.d_vec.shape[0] > 0 or LA.payload[0] > 0.0
     if same and not sampled and not clipped and not loaded:
         # plant = controller model: the same M, h, G (evaluated once per stage)
@@ -403,7 +436,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, d
     n = q.shape[0]
     nz = z.shape[0]
     if sampled:
-        for j in range(n):
+        for j in range(tau.shape[0]):
             tau_s[j] = tau[j]
     for j in range(n):
         tq[j] = q[j]
@@ -475,7 +508,7 @@ def _check(q, qd, z, tau, lim):
     for j in range(z.shape[0]):
         if not math.isfinite(z[j]):
             return 1, n + j
-    for j in range(n):
+    for j in range(tau.shape[0]):
         if not math.isfinite(tau[j]):
             return 6, j
         if abs(tau[j]) > tb:
@@ -488,15 +521,19 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
     """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
     the law (held until the next sample), the states advanced by forward Euler over
     ``hold`` s. ``ybuf`` (delay + 1, 2, n) is the ring buffer of measurements."""
-    n = q.shape[0]
+    n = tau.shape[0]  # the controller's coordinates
     nb = ybuf.shape[0]
     slot = jsample % nb
+    y, yd = q, qd
+    if AA.proj.shape[0] > 0:  # a finer plant: its section sums are measured
+        _project(AA.proj, q, qd, W.yq, W.yqd)
+        y, yd = W.yq, W.yqd
     for j in range(n):
         # numba's per-thread generator (the legacy API is what numba compiles)
         nq = np.random.standard_normal() if SA.sigma_q[j] > 0.0 else 0.0  # noqa: NPY002
         nd = np.random.standard_normal() if SA.sigma_qd[j] > 0.0 else 0.0  # noqa: NPY002
-        ybuf[slot, 0, j] = q[j] + SA.sigma_q[j] * nq
-        ybuf[slot, 1, j] = qd[j] + SA.sigma_qd[j] * nd
+        ybuf[slot, 0, j] = y[j] + SA.sigma_q[j] * nq
+        ybuf[slot, 1, j] = yd[j] + SA.sigma_qd[j] * nd
     use = jsample - SA.delay
     if use < 0:
         use = 0
@@ -531,15 +568,17 @@ def _save_row(si, q, qd, z, tau_save, f_save, ybuf, use, Q, QD, Z, TAU, QM, FT):
     for r in range(n):
         Q[si, r] = q[r]
         QD[si, r] = qd[r]
+    for r in range(tau_save.shape[0]):
         TAU[si, r] = tau_save[r]
     for r in range(z.shape[0]):
         Z[si, r] = z[r]
     for r in range(FT.shape[1] if FT.shape[0] else 0):
         FT[si, r] = f_save[r]
     if QM.shape[0]:
-        for r in range(n):
+        nc = ybuf.shape[2]
+        for r in range(nc):
             QM[si, r] = ybuf[use, 0, r]
-            QM[si, n + r] = ybuf[use, 1, r]
+            QM[si, nc + r] = ybuf[use, 1, r]
     return si + 1
 
 
@@ -562,13 +601,14 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     in the loop. The owners stay alive until it returns.
     """
     n = q.shape[0]
+    nc = tau.shape[0]
     nz = z.shape[0]
-    W = _make_work(n, AA.cab.beta.shape[0])
-    K = (np.empty(n), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(n),
+    W = _make_work(n, nc, AA.cab.beta.shape[0])
+    K = (np.empty(n), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(nc),
          np.empty(n), np.empty(n), np.empty(nz))
     out = (np.empty(n), np.empty(n), np.empty(nz))
     sub = (np.empty(n), np.empty(n), np.empty(nz))
-    tau_sub = np.empty(n)
+    tau_sub = np.empty(nc)
     zdot = np.empty(nz)
     res = _loop(law, borrowed(g), borrowed(Ac), borrowed(Ap), same, borrowed(LA),
                 borrowed(SA), borrowed(AA), borrowed(DA), borrowed(q), borrowed(qd),
@@ -592,7 +632,6 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
           save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, W, K, out, sub,
           tau_sub, zdot):
     """The body of :func:`_run`, on borrowed arrays."""
-    n = q.shape[0]
     for j in range(f0.shape[0]):
         W.f[j] = f0[j]  # held tensions carried over from a previous segment
     sampled = SA.sampled != 0
@@ -647,7 +686,7 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
                     break
                 refined += 1
                 _copy3(q, qd, z, qs, qds, zs)
-                for r in range(n):
+                for r in range(tau.shape[0]):
                     tau_sub[r] = tau[r]
             else:
                 _copy3(qn, qdn, zn, qs, qds, zs)
@@ -683,7 +722,7 @@ def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 @njit(cache=True)
 def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim):
-    W = _make_work(n, AA.cab.beta.shape[0])
+    W = _make_work(n, n, AA.cab.beta.shape[0])
     ref = (rq.reshape((1, n)), rqd.reshape((1, n)), rqdd.reshape((1, n)))
     out = np.empty(2 * n + nz)
     qdd = np.empty(n)
@@ -801,11 +840,16 @@ def _reference_grid(reference: Reference, nsteps: int, dt: float, m: int, t_fina
 
 
 def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, states,
-                        controller_name: str) -> tuple[str, float, str]:
+                        controller_name: str, plant_names=None) -> tuple[str, float, str]:
+    """The message, time and coordinate of a divergence. τ (statuses 5, 6) is named in
+    the controller's coordinates ``names``, the state in the plant's (``plant_names``,
+    default the same), then the controller's states."""
     t_fail = kfail * dt
     if status == 3:
         coord, where = "mass matrix", ""
     else:
+        if status not in (5, 6) and plant_names is not None:
+            names = plant_names
         coord = names[jfail] if jfail < len(names) else states[jfail - len(names)]
         where = f" in {coord}"
     return (f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]}{where}"
@@ -905,8 +949,8 @@ def simulate(
     n = robot.n_q
     if not isinstance(controller, Controller):
         raise TypeError(f"controller must be a Controller, got {type(controller).__name__}")
-    if controller.n_q != n:
-        raise ValueError(f"controller acts on {controller.n_q} coordinates, the robot has {n}")
+    P = _fidelity(robot, controller)
+    nc = controller.n_q
     if on_divergence not in ("raise", "return"):
         raise ValueError(f"on_divergence = {on_divergence!r} is invalid: allowed are 'raise', "
                          "'return'")
@@ -920,22 +964,33 @@ def simulate(
         from dataclasses import replace
 
         sensor = replace(sensor, rate_hz=controller.rate_hz)
-    dt = default_step(controller, sensor) if dt is None else dt
+    dt = default_step(controller, sensor, robot) if dt is None else dt
     nsteps = _check_time(t_final, dt, save_every, refine)
-    lim = _limits(torque_limit, n, robot, q_bound, qd_bound, tau_bound)
-    q0, qd0, _ = _initial_state(reference, n, q0, qd0)
+    lim = _limits(torque_limit, nc, robot, q_bound, qd_bound, tau_bound)
+    if P is None:
+        q0, qd0, _ = _initial_state(reference, n, q0, qd0)
+        y0, yd0 = q0, qd0
+    else:
+        q0, qd0, y0, yd0 = _fidelity_initial_state(reference, robot, controller.model, P, q0,
+                                                   qd0)
     LA = pack_loads(loads, robot)
     actuation = Actuation() if actuation is None else actuation
     if not isinstance(actuation, Actuation):
         raise TypeError(f"actuation must be an Actuation, got {type(actuation).__name__}")
-    AA = actuation.pack(robot)
+    AA = actuation.pack(robot) if P is None else actuation.pack(controller.model, P)
     z0 = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
-    same = controller.model is robot or controller.model.params == robot.params
-    names = coordinate_names(robot.n_sections, robot.coordinates)
+    same = P is None and (controller.model is robot or controller.model.params == robot.params)
+    names = coordinate_names(controller.model.n_sections, robot.coordinates)
     state_names = [f"{s}_{c}" for s in controller.state_names for c in names]
-    DA, z0, dob_names = _dob_setup(controller, q0, qd0, z0, names)
+    DA, z0, dob_names = _dob_setup(controller, y0, yd0, z0, names)
     state_names += dob_names
     python = not controller.compiled
+    if P is not None and (python or method == "adaptive"):
+        raise ValueError(
+            f"a plant with {robot.n_sections} arcs under a controller of "
+            f"{controller.model.n_sections} runs with a compiled controller and method = "
+            "'rk4' only (the adaptive solver and Python controllers take the plant's "
+            "coordinates)")
     if method == "adaptive":
         if python or not sensor.ideal:
             raise ValueError("method = 'adaptive' is invalid with a sampled controller (a "
@@ -954,24 +1009,24 @@ def simulate(
         stat = ("diverged", message[0]) if status else ("ok", "")
     else:
         m = int(refine)
-        SA = sensor.pack(n, dt)
+        SA = sensor.pack(nc, dt)
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
                       memory_limit, t_final, dt)
         ref = _reference_grid(reference, nsteps, dt, m, t_final)
         rq, rqd, rqdd = ref
         S = nsteps // save_every + 1
-        Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, n))
+        Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, nc))
         Z = np.empty((S, z0.size))
-        QM = np.empty((S if SA.sampled else 0, 2 * n))
+        QM = np.empty((S if SA.sampled else 0, 2 * nc))
         C = AA.cab.beta.shape[0]
         FT = np.empty((S if actuation.tension else 0, C))
-        q, qd, z, tau = q0.copy(), qd0.copy(), z0.copy(), np.zeros(n)
+        q, qd, z, tau = q0.copy(), qd0.copy(), z0.copy(), np.zeros(nc)
         if python:
             status, kfail, jfail, n_refined, rows = _run_python(
                 controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nsteps,
                 save_every, m, lim, Q, QD, Z, TAU, QM, FT)
         else:
-            ybuf = np.zeros((int(SA.delay) + 1, 2, n))
+            ybuf = np.zeros((int(SA.delay) + 1, 2, nc))
             status, kfail, jfail, n_refined, rows, _ = _run(
                 controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
                 controller.model.arrays, robot.arrays, same, LA, SA, AA, DA, q, qd, z, tau, ref,
@@ -983,7 +1038,8 @@ def simulate(
         stat = ("ok", "")
         if status:
             msg = _divergence_message(status, kfail, jfail, dt, names, state_names,
-                                      controller.name)
+                                      controller.name,
+                                      coordinate_names(robot.n_sections, robot.coordinates))
             if on_divergence == "raise":
                 raise DivergenceError(*msg)
             stat = ("diverged", msg[0])
@@ -994,7 +1050,53 @@ def simulate(
                 "refined_steps": int(n_refined)}
     return _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit,
                    lim, t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref,
-                   state_names, names, stat)
+                   state_names, names, stat, P)
+
+
+def _fidelity(robot: ContinuumRobot, controller: Controller) -> np.ndarray | None:
+    """None when the controller acts on the plant's coordinates; for a plant with more arcs
+    per section than the controller's model, the measurement map P
+    (:func:`hrcr.fidelity.measurement_map`), after checking the pair."""
+    n, nc = robot.n_q, controller.n_q
+    if nc == n:
+        return None
+    from .fidelity import check_fidelity_pair, measurement_map
+
+    model = controller.model
+    if model.n_physical_sections != robot.n_physical_sections or nc > n:
+        raise ValueError(f"controller acts on {nc} coordinates, the robot has {n}")
+    try:
+        check_fidelity_pair(robot, model)
+    except ValueError as exc:
+        raise ValueError(f"controller acts on {nc} coordinates, the robot (plant) has {n}: "
+                         f"{exc}") from None
+    return measurement_map(robot, model)
+
+
+def _fidelity_initial_state(reference: Reference, plant: ContinuumRobot, model, P, q0, qd0):
+    """(q0, q̇0) of a finer plant and what the controller measures of them. q0 and q̇0 may
+    be given in the plant's coordinates or the model's (then shared over each section's
+    arcs with equal curvature, :func:`hrcr.fidelity.split_map`); the default is the
+    reference at t = 0 so shared, at rest."""
+    from .fidelity import split_map
+
+    n, nc = plant.n_q, model.n_q
+    E = split_map(plant, model)
+    q0c = None if q0 is None else np.asarray(q0, dtype=np.float64)
+    qd0c = np.zeros(nc) if qd0 is None else np.asarray(qd0, dtype=np.float64)
+    r0 = reference.evaluate(np.array([0.0]))
+    m = np.shape(r0[0])[-1]
+    if m != nc:
+        raise ValueError(f"reference has {m} coordinates: the controller's model has {nc}")
+    q0c = r0[0][0].copy() if q0c is None else q0c
+    states = []
+    for name, v in (("q0", q0c), ("qd0", qd0c)):
+        if v.shape not in ((n,), (nc,)) or not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite "
+                             f"values (the plant's coordinates) or ({nc},) (the model's)")
+        states.append(v.copy() if v.shape == (n,) else E @ v)
+    qp, qdp = states
+    return qp, qdp, P @ qp, P @ qdp
 
 
 def _dob_setup(controller: Controller, q0: np.ndarray, qd0: np.ndarray, z0: np.ndarray,
@@ -1055,8 +1157,19 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
 
 def _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit, lim,
             t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref, state_names,
-            names, stat) -> Result:
-    tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
+            names, stat, P=None) -> Result:
+    """The Result of a run. With a finer plant (P, :func:`_fidelity`), q and q̇ are what
+    the controller's coordinates are of the plant's state (P q), the plant's own state is
+    in ``q_plant``/``qd_plant``, the tips are the plant's physical section tips, and the
+    loads' generalised force is given on the model's coordinates (Eᵀτ, E the equal-
+    curvature split, so that the cables' Pᵀτ reads τ)."""
+    if P is None:
+        tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
+        Qc, QDc = Q, QD
+    else:
+        tips = robot.physical_section_tips(Q) if len(Q) else np.zeros(
+            (0, robot.n_physical_sections, 3))
+        Qc, QDc = Q @ P.T, QD @ P.T
     desc = {
         **({"dob": controller.dob.describe()} if controller.dob is not None else {}),
         "controller": controller.describe(),
@@ -1076,20 +1189,30 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
     arcs = robot.params.section_of_arc
     if tuple(arcs) != tuple(range(robot.n_sections)):
         desc["section_of_arc"] = list(arcs)  # which arcs (model sections) form which section
+    if P is not None:
+        desc["plant"] = {"arcs_per_section": list(robot.params.arcs_per_section),
+                         "measured": "kappa per section = sum of its arcs' kappa"}
     desc.update(meta or {})
     desc["reference"] = reference.describe()
     path = getattr(reference, "path", None)
     res = Result(
-        t=t, q=Q, qd=QD, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, tau=TAU, states=Z,
+        t=t, q=Qc, qd=QDc, q_ref=q_ref, qd_ref=qd_ref, qdd_ref=qdd_ref, tau=TAU, states=Z,
         tips=tips, state_names=state_names, coordinates=names, meta=desc,
         tip_ref=None if path is None or not len(t) else path.evaluate(t)[0],
     )
     res.status, res.message = stat
+    if P is not None:
+        res.q_plant, res.qd_plant = Q, QD
+        res.plant_coordinates = coordinate_names(robot.n_sections, robot.coordinates)
     if QM is not None:
-        n = robot.n_q
-        res.q_meas, res.qd_meas = QM[:, :n], QM[:, n:]
+        nc = QM.shape[1] // 2
+        res.q_meas, res.qd_meas = QM[:, :nc], QM[:, nc:]
     if loads and len(t):
         res.tau_ext = external_torque(robot, loads, t, Q, QD)
+        if P is not None:
+            from .fidelity import split_map
+
+            res.tau_ext = res.tau_ext @ split_map(robot, controller.model)
     if FT is not None:
         res.tensions = FT
         res.cable_lengths, res.cable_speeds = lengths_speeds_batch(
@@ -1110,7 +1233,7 @@ def external_torque(robot: ContinuumRobot, loads: Sequence, t: np.ndarray, q: np
 def _external_torque(A, LA, t, Q, QD):
     T, n = Q.shape
     out = np.empty((T, n))
-    W = _make_work(n, 0)
+    W = _make_work(n, n, 0)
     LA0 = LoadArrays(LA.f_sec, LA.f_s, LA.f_vec, LA.f_kind, LA.f_par, LA.f_lo, LA.f_hi,
                      LA.f_tab_t, LA.f_tab_v, LA.d_vec, LA.d_kind, LA.d_par, LA.d_lo, LA.d_hi,
                      LA.d_tab_t, LA.d_tab_v, np.zeros(1))
@@ -1260,40 +1383,48 @@ def simulate_batch(
     if len(plants) != B:
         raise ValueError(f"robots has {len(plants)} entries: expected 1 or {B} (one per "
                          "controller)")
+    for c in controllers:
+        if not isinstance(c, Controller):
+            raise TypeError(f"controllers must be Controllers, got {type(c).__name__}")
+    # a run whose plant has more arcs than its controller's model (hrcr.fidelity) runs on
+    # its own; the others must share the plants' coordinate count
+    fine = [c.n_q != p.n_q for c, p in zip(controllers, plants, strict=True)]
     n = plants[0].n_q
-    if any(p.n_q != n for p in plants):
+    if any(p.n_q != n for p in plants) and not any(fine):
         raise ValueError("robots must all have the same number of sections")
     per_loads = _per_run(loads, B, "loads", is_list=True)
     sensors = _per_run(sensor, B, "sensor", is_list=False)
     sensors = [Sensor() if s is None else s for s in sensors]
-    Q0 = _per_run_array(q0, B, n, "q0")
-    QD0 = _per_run_array(qd0, B, n, "qd0")
-    dts = {default_step(c, s) if dt is None else dt
-           for c, s in zip(controllers, sensors, strict=True)}
+    Q0 = _per_run_rows(q0, B, "q0")
+    QD0 = _per_run_rows(qd0, B, "qd0")
+    dts = {default_step(c, s, p) if dt is None else dt
+           for c, s, p in zip(controllers, sensors, plants, strict=True)}
     if len(dts) > 1:
         raise ValueError(f"controllers have different default steps {sorted(dts)}: pass dt")
     step = dts.pop()
     nsteps = _check_time(t_final, step, save_every, refine)
     m = int(refine)
-    for c in controllers:
-        if not isinstance(c, Controller):
-            raise TypeError(f"controllers must be Controllers, got {type(c).__name__}")
-        if c.n_q != n:
-            raise ValueError(f"a controller acts on {c.n_q} coordinates, the robots have {n}")
+    for c, p, f in zip(controllers, plants, fine, strict=True):
+        if f and c.compiled:
+            _fidelity(p, c)  # raises naming why the pair cannot run
+        elif c.n_q != p.n_q:
+            raise ValueError(f"a controller acts on {c.n_q} coordinates, the robots have "
+                             f"{p.n_q}")
     nz_max = max(c.n_states for c in controllers)
-    _check_memory(run_memory(n, n // 2, nz_max, nsteps, save_every, m, runs=B), memory_limit,
-                  t_final, step)
+    n_max = max(p.n_q for p in plants)
+    _check_memory(run_memory(n_max, n_max // 2, nz_max, nsteps, save_every, m, runs=B),
+                  memory_limit, t_final, step)
     results: list[Result | None] = [None] * B
     groups: dict[object, list[int]] = {}
     for b, c in enumerate(controllers):
-        groups.setdefault((c.law, c.dob is not None) if c.compiled else ("python", b),
+        alone = not c.compiled or fine[b]
+        groups.setdefault(("alone", b) if alone else (c.law, c.dob is not None, plants[b].n_q),
                           []).append(b)
     for key, idx in groups.items():
-        if key[0] == "python":
+        if key[0] == "alone":  # a Python controller, or a plant finer than the model
             b = idx[0]
             results[b] = simulate(plants[b], controllers[b], reference, t_final=t_final,
-                                  dt=step, q0=Q0[b] if q0 is not None else None,
-                                  qd0=QD0[b] if qd0 is not None else None, loads=per_loads[b],
+                                  dt=step, q0=Q0[b], qd0=QD0[b], loads=per_loads[b],
                                   sensor=sensors[b], actuation=actuation,
                                   torque_limit=torque_limit, q_bound=q_bound,
                                   qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every,
@@ -1301,22 +1432,50 @@ def simulate_batch(
             continue
         for b, res in zip(idx, _batch_group(
                 [plants[b] for b in idx], [controllers[b] for b in idx], reference, t_final,
-                step, nsteps, None if q0 is None else Q0[idx],
-                None if qd0 is None else QD0[idx], [per_loads[b] for b in idx],
+                step, nsteps, _rows(Q0, idx, plants[idx[0]].n_q, "q0"),
+                _rows(QD0, idx, plants[idx[0]].n_q, "qd0"),
+                [per_loads[b] for b in idx],
                 [sensors[b] for b in idx], actuation or Actuation(), torque_limit, q_bound,
                 qd_bound, tau_bound, save_every, m, meta), strict=True):
             results[b] = res
     return results  # type: ignore[return-value]
 
 
-def default_step(controller: Controller, sensor: Sensor | None = None) -> float:
+def default_step(controller: Controller, sensor: Sensor | None = None,
+                 plant: ContinuumRobot | None = None) -> float:
     """The plant step when none is given: the controller's ``default_dt``, or, with a
-    sensor rate, the largest step not above it that divides the control period."""
+    sensor rate, the largest step not above it that divides the control period.
+
+    With a ``plant`` that has more arcs than the controller's model (:mod:`hrcr.fidelity`),
+    whose short arcs are stiffer than anything the controller's step was chosen for, the
+    step is first divided by the smallest integer that brings it under the plant's
+    :func:`~hrcr.fidelity.stable_step` (the closed loop's fastest rate, at straight).
+    """
     dt = controller.default_dt
+    if plant is not None and plant.n_q != controller.n_q and controller.compiled:
+        limit = _stable_step(plant, controller)
+        if dt > limit:
+            dt = dt / math.ceil(dt / limit)
     if sensor is None or sensor.rate_hz is None:
         return dt
     period = 1.0 / sensor.rate_hz
     return period / math.ceil(period / dt - 1e-9)
+
+
+_STABLE_STEPS: dict = {}
+
+
+def _stable_step(plant: ContinuumRobot, controller: Controller) -> float:
+    """:func:`hrcr.fidelity.stable_step` at straight, once per plant and controller."""
+    from .fidelity import stable_step
+
+    key = (plant.params, plant.coordinates, controller.model.params, controller.law,
+           controller.packed().tobytes(), controller.dob is not None)
+    if key not in _STABLE_STEPS:
+        if len(_STABLE_STEPS) > 256:
+            _STABLE_STEPS.clear()
+        _STABLE_STEPS[key] = stable_step(plant, controller)
+    return _STABLE_STEPS[key]
 
 
 def _per_run(value, B: int, name: str, *, is_list: bool) -> list:
@@ -1336,15 +1495,28 @@ def _per_run(value, B: int, name: str, *, is_list: bool) -> list:
     return [value] * B
 
 
-def _per_run_array(value, B: int, n: int, name: str) -> np.ndarray:
+def _per_run_rows(value, B: int, name: str) -> list:
+    """One initial state per run (None: the default), from None, (k,) or (B, k); each
+    run's simulation checks its size."""
     if value is None:
-        return np.zeros((B, n))
+        return [None] * B
     arr = np.asarray(value, dtype=np.float64)
-    if arr.shape == (n,):
-        arr = np.broadcast_to(arr, (B, n))
-    if arr.shape != (B, n) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} has shape {arr.shape}: allowed is ({n},) or ({B}, {n}) finite "
+    if arr.ndim == 1:
+        return [arr] * B
+    if arr.ndim != 2 or arr.shape[0] != B:
+        raise ValueError(f"{name} has shape {arr.shape}: allowed is (2N,) or ({B}, 2N) finite "
                          "values")
+    return list(arr)
+
+
+def _rows(rows: list, idx: list[int], n: int, name: str) -> np.ndarray | None:
+    """The (len(idx), n) initial states of a batch group (None: the defaults)."""
+    if all(rows[b] is None for b in idx):
+        return None
+    arr = np.array([rows[b] for b in idx])
+    if arr.shape != (len(idx), n) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} has shape {arr.shape[1:] if arr.ndim == 2 else arr.shape}: "
+                         f"allowed is ({n},) or ({len(idx)}, {n}) finite values")
     return np.ascontiguousarray(arr)
 
 

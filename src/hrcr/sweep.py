@@ -591,7 +591,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     if sensor is not None:
         sensor = replace(sensor, seed=int(seed))
     loads = list(sc.loads) + ([TipPayload(mass=payload)] if payload > 0 else [])
-    dt = sc.dt if sc.dt is not None else default_step(ctrl, sensor)
+    dt = sc.dt if sc.dt is not None else default_step(ctrl, sensor, plant)
     gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},
