@@ -80,3 +80,19 @@ def test_command_errors(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("hrcr: error:") and message in err
+
+
+def test_the_fidelity_gap_runs_in_curvature_coordinates_only(tmp_path):
+    """The ``fidelity`` uncertainty (a plant with 2 arcs per section under the one-arc
+    controllers) runs where the pair can: curvature coordinates; without them it is
+    skipped, not failed."""
+    study = robustness_study(tmp_path / "a", uncertainties=["fidelity"], scenarios=("step",),
+                             coordinates=("angles", "curvature"), t_scale=0.03)
+    rows = study["tables"]["fidelity"]
+    assert len(rows) == 6  # 3 controllers, with and without the DOB, one sample
+    assert {r["coordinates"] for r in rows} == {"curvature"}
+    assert {r["plant.sections.*.arcs"] for r in rows} == {2.0}
+    assert all(r["status"] == "ok" for r in rows), [r["message"] for r in rows]
+    skipped = robustness_study(tmp_path / "b", uncertainties=["fidelity"], scenarios=("step",),
+                               coordinates=("angles",), t_scale=0.03)
+    assert "fidelity" not in skipped["tables"]

@@ -486,7 +486,8 @@ def _cmd_sweep(args) -> int:
 def _add_sweep_parser(sub) -> None:
     p = sub.add_parser("sweep", help="parameter sweep from a spec file to a Parquet table")
     p.add_argument("spec", nargs="?", help="sweep spec (TOML), or a built-in name (mass, "
-                   "stiffness, payload, disturbance_constant, disturbance_sine, noise, delay)")
+                   "stiffness, payload, disturbance_constant, disturbance_sine, noise, delay, "
+                   "fidelity)")
     p.add_argument("--out", help="output .parquet (default hrcr-out/sweeps/<name>.parquet); "
                    "a rerun resumes it")
     p.add_argument("--chunk-size", type=int, help="runs per task (default the spec's)")

@@ -180,9 +180,9 @@ RK4_LAMBDA_DT = 0.7
 def closed_loop_rates(plant, controller, q: np.ndarray | None = None) -> np.ndarray:
     """Eigenvalues (1/s) of the closed loop of ``plant`` under ``controller`` (designed on
     a model with fewer arcs), linearised at rest at the plant configuration q (default
-    straight) with the reference held there: the Jacobian of (q̇, q̈) over (q, q̇), by
-    central differences of q̈ = M_p⁻¹(Pᵀτ(Pq, Pq̇) − V_p q̇ − G_p − D q̇). The
-    controller's internal states (an integral term) are held at their initial values.
+    straight) with the reference held there: of the compiled loop's own right-hand side
+    (:func:`hrcr.simulate.closed_loop_jacobian`: the law, its states and the disturbance
+    observer as they run).
 
     Why it matters: the controller acts on the sections' Σκ with the model's inertia, but
     the plant can change a section's Σκ by bending its light distal arcs alone, so the
@@ -190,26 +190,9 @@ def closed_loop_rates(plant, controller, q: np.ndarray | None = None) -> np.ndar
     the paper-consistent robot with 5 arcs per section about 1270 times the model's, a
     real mode at ~1e4 1/s that RK4 at the controller's 5 ms step does not survive.
     """
-    P = measurement_map(plant, controller.model)
-    n = plant.n_q
-    q = np.zeros(n) if q is None else np.asarray(q, dtype=np.float64)
-    y = P @ q
-    zero = np.zeros(controller.n_q)
+    from .simulate import closed_loop_jacobian
 
-    def qdd(x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        tau = controller.torque(P @ x, P @ v, y, zero, zero)
-        return plant.forward_dynamics(x, v, P.T @ tau)
-
-    eps = 1e-6
-    J = np.zeros((2 * n, 2 * n))
-    J[:n, n:] = np.eye(n)
-    v0 = np.zeros(n)
-    for j in range(n):
-        e = np.zeros(n)
-        e[j] = eps
-        J[n:, j] = (qdd(q + e, v0) - qdd(q - e, v0)) / (2 * eps)
-        J[n:, n + j] = (qdd(q, e) - qdd(q, -e)) / (2 * eps)
-    return np.linalg.eigvals(J)
+    return np.linalg.eigvals(closed_loop_jacobian(plant, controller, q))
 
 
 def stable_step(plant, controller, q: np.ndarray | None = None) -> float:

@@ -7,7 +7,8 @@ measured with the controller's model equal to the plant and no disturbance. This
 reruns that comparison under each uncertainty of the built-in sweeps
 (:func:`hrcr.sweep.builtin_sweeps`: plant mass and stiffness ±30 %, an unknown tip
 payload 0–200 g, a constant and a sinusoidal disturbance torque, sensor noise, a control
-delay of 1–5 ms), on the §7.1 step and the §7.2 paths, in angle and in curvature
+delay of 1–5 ms, and the fidelity gap: a plant with 2 arcs per section,
+:mod:`hrcr.fidelity`), on the §7.1 step and the §7.2 paths, in angle and in curvature
 coordinates, and reports
 
 - per controller (and with the DOB): the median and 95th percentile of the θ1 settling
@@ -80,7 +81,8 @@ def robustness_study(
     n_samples : samples per uncertainty (Latin hypercube, the sweep's seed)
     scenarios : which of each sweep's scenarios to run (default the step and the circle;
         None: all four)
-    coordinates : ``angles`` and/or ``curvature``
+    coordinates : ``angles`` and/or ``curvature`` (a sweep of the plant's arcs, the
+        ``fidelity`` gap, runs in curvature coordinates only: skipped without them)
     seeds : noise seeds (default the sweep's)
     t_scale : scale every duration (0 < s ≤ 1; tests use less)
     backend, workers, scheduler : as :func:`hrcr.sweep.run_sweep`
@@ -110,8 +112,12 @@ def robustness_study(
         if not keep:
             raise ValueError(f"scenarios = {list(scenarios or [])!r} is invalid: the sweep "
                              f"{name!r} has {[s[0] for s in spec.scenarios]}")
-        spec = replace(spec, scenarios=keep, n_samples=n_samples,
-                       coordinates=tuple(coordinates),
+        coords = tuple(coordinates)
+        if spec.fine_plant:  # a plant with more arcs runs in curvature coordinates only
+            coords = tuple(c for c in coords if c == "curvature")
+            if not coords:
+                continue
+        spec = replace(spec, scenarios=keep, n_samples=n_samples, coordinates=coords,
                        seeds=tuple(seeds) if seeds is not None else spec.seeds, _cache={})
         spec = _scale_t(spec, t_scale)
         path = out / f"{name}.parquet"

@@ -722,12 +722,13 @@ def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 @njit(cache=True)
 def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim):
-    W = _make_work(n, n, AA.cab.beta.shape[0])
-    ref = (rq.reshape((1, n)), rqd.reshape((1, n)), rqdd.reshape((1, n)))
+    nc = rq.shape[0]  # the controller's coordinates (fewer than n for a finer plant)
+    W = _make_work(n, nc, AA.cab.beta.shape[0])
+    ref = (rq.reshape((1, nc)), rqd.reshape((1, nc)), rqdd.reshape((1, nc)))
     out = np.empty(2 * n + nz)
     qdd = np.empty(n)
     zdot = np.empty(nz)
-    tau = np.empty(n)
+    tau = np.empty(nc)
     # a boolean and an int64, not the literals False and 0: _stage is then compiled once,
     # for the loop and for this
     st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, np.bool_(False), t, y[:n].copy(),
@@ -1470,12 +1471,49 @@ def _stable_step(plant: ContinuumRobot, controller: Controller) -> float:
     from .fidelity import stable_step
 
     key = (plant.params, plant.coordinates, controller.model.params, controller.law,
-           controller.packed().tobytes(), controller.dob is not None)
+           controller.packed().tobytes(), None if controller.dob is None else
+           controller.dob.describe().__repr__())
     if key not in _STABLE_STEPS:
         if len(_STABLE_STEPS) > 256:
             _STABLE_STEPS.clear()
         _STABLE_STEPS[key] = stable_step(plant, controller)
     return _STABLE_STEPS[key]
+
+
+def closed_loop_jacobian(plant: ContinuumRobot, controller: Controller,
+                         q: np.ndarray | None = None) -> np.ndarray:
+    """∂ẋ/∂x of the compiled closed loop (x = q, q̇, the controller's states), ideal
+    sensor and torque actuation, at rest at the plant configuration q (default straight)
+    with the reference held at what the controller measures there; central differences
+    (step 1e-6) of the loop's own right-hand side, so every compiled law, the disturbance
+    observer and a plant finer than the controller's model are included as they run."""
+    P = _fidelity(plant, controller)
+    n, nc = plant.n_q, controller.n_q
+    q = np.zeros(n) if q is None else np.asarray(q, dtype=np.float64)
+    y = q if P is None else P @ q
+    z0 = np.ascontiguousarray(controller.initial_state(), dtype=np.float64)
+    DA, z0, _ = _dob_setup(controller, y, np.zeros(nc), z0,
+                           coordinate_names(nc // 2, plant.coordinates))
+    AA = Actuation().pack(plant) if P is None else Actuation().pack(controller.model, P)
+    lim = _limits(None, nc, plant, DEFAULT_Q_BOUND, DEFAULT_QD_BOUND, DEFAULT_TAU_BOUND)
+    g = np.ascontiguousarray(controller.packed(), dtype=np.float64)
+    same = P is None and controller.model.params == plant.params
+    LA = pack_loads(None, plant)
+    x0 = np.concatenate([q, np.zeros(n), z0])
+    zero = np.zeros(nc)
+    ry = np.ascontiguousarray(y)
+
+    def f(x):
+        return _rhs(controller.law, g, controller.model.arrays, plant.arrays, same, LA, AA,
+                    DA, 0.0, np.ascontiguousarray(x), n, z0.size, ry, zero, zero, lim)[0]
+
+    eps = 1e-6
+    J = np.empty((x0.size, x0.size))
+    for j in range(x0.size):
+        e = np.zeros(x0.size)
+        e[j] = eps
+        J[:, j] = (f(x0 + e) - f(x0 - e)) / (2 * eps)
+    return J
 
 
 def _per_run(value, B: int, name: str, *, is_list: bool) -> list:

@@ -269,6 +269,13 @@ class SweepSpec:
             u = qmc.LatinHypercube(d=P, seed=self.seed).random(self.n_samples)
         return np.column_stack([p.from_unit(u[:, j]) for j, p in enumerate(self.parameters)])
 
+    @property
+    def fine_plant(self) -> bool:
+        """True if the spec varies the plant's arcs per section (``plant.…arcs``): a plant
+        finer than the controllers' model, which runs in curvature coordinates only."""
+        return any(p.key.startswith("plant.") and p.key.split(".")[-1] == "arcs"
+                   for p in self.parameters)
+
     def runs(self) -> list[tuple[int, str, str, bool, int, int, str]]:
         """Every run as (run_id, scenario, controller, dob, sample, seed, coordinates), in
         table order."""
@@ -495,7 +502,8 @@ def _robot_with(base, edits: list[tuple[list[str], float, str]]):
             scale[parts[0]] = v
         else:
             explicit = True
-            _set_path(d, parts, int(v) if parts[-1] in ("n_disks", "n_cables") else v, key)
+            _set_path(d, parts, int(v) if parts[-1] in ("n_disks", "n_cables", "arcs") else v,
+                      key)
     try:
         robot = robot_from_dict(d) if explicit else base
     except ValueError as exc:
@@ -582,6 +590,14 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
         model = ContinuumRobot(_robot_with(sc.robot, model_edits), sc.coordinates)
         robots = cache[rk] = (plant, model)
     plant, model = robots
+    if plant.n_q != model.n_q:
+        from .fidelity import check_fidelity_pair
+
+        try:
+            check_fidelity_pair(plant, model)
+        except ValueError as exc:
+            keys = [k for _, _, k in plant_edits + model_edits]
+            raise ValueError(f"parameters {keys} ({coordinates} coordinates): {exc}") from None
     ctrl = make(controller, model, **sc.gains.get(controller, {}))
     if sc.dob is not None:
         from .controllers.dob import with_dob
