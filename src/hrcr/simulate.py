@@ -520,7 +520,8 @@ def _check(q, qd, z, tau, lim):
 def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
     """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
     the law (held until the next sample), the states advanced by forward Euler over
-    ``hold`` s. ``ybuf`` (delay + 1, 2, n) is the ring buffer of measurements."""
+    ``hold`` s. ``ybuf`` (delay + 1, 2, n_c) is the ring buffer of measurements (in the
+    controller's coordinates: P q for a finer plant)."""
     n = tau.shape[0]  # the controller's coordinates
     nb = ybuf.shape[0]
     slot = jsample % nb
@@ -820,18 +821,31 @@ def _check_memory(need: int, limit: float, t_final: float, dt: float) -> None:
         )
 
 
-def _initial_state(reference: Reference, n: int, q0, qd0) -> tuple[np.ndarray, np.ndarray,
-                                                                      np.ndarray]:
+def _initial_state(reference: Reference, n: int, q0, qd0, E: np.ndarray | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(q0, q̇0) of a plant of n coordinates; default the reference at t = 0, at rest.
+
+    With E (n, n_c), a plant finer than the controller's model (:func:`_fidelity`), the
+    reference has the model's n_c coordinates and q0, q̇0 may be given in the plant's or
+    in the model's (then shared over each section's arcs with equal curvature, E =
+    :func:`hrcr.fidelity.split_map`).
+    """
+    nr = n if E is None else E.shape[1]
     r0 = reference.evaluate(np.array([0.0]))
     m = np.shape(r0[0])[-1]
-    if m != n:
-        raise ValueError(f"reference has {m} coordinates: the robot has {n}")
+    if m != nr:
+        raise ValueError(f"reference has {m} coordinates: " + (
+            f"the robot has {n}" if E is None else f"the controller's model has {nr}"))
     q0 = r0[0][0].copy() if q0 is None else np.asarray(q0, dtype=np.float64)
-    qd0 = np.zeros(n) if qd0 is None else np.asarray(qd0, dtype=np.float64)
+    qd0 = np.zeros(nr) if qd0 is None else np.asarray(qd0, dtype=np.float64)
+    out = []
     for name, v in (("q0", q0), ("qd0", qd0)):
-        if v.shape != (n,) or not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite values")
-    return q0, qd0, r0
+        if v.shape not in ((n,), (nr,)) or not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite values"
+                             + ("" if E is None else
+                                f" (the plant's coordinates) or ({nr},) (the model's)"))
+        out.append(v if v.shape == (n,) else E @ v)
+    return out[0], out[1]
 
 
 def _reference_grid(reference: Reference, nsteps: int, dt: float, m: int, t_final: float):
@@ -969,11 +983,13 @@ def simulate(
     nsteps = _check_time(t_final, dt, save_every, refine)
     lim = _limits(torque_limit, nc, robot, q_bound, qd_bound, tau_bound)
     if P is None:
-        q0, qd0, _ = _initial_state(reference, n, q0, qd0)
+        q0, qd0 = _initial_state(reference, n, q0, qd0)
         y0, yd0 = q0, qd0
     else:
-        q0, qd0, y0, yd0 = _fidelity_initial_state(reference, robot, controller.model, P, q0,
-                                                   qd0)
+        from .fidelity import split_map
+
+        q0, qd0 = _initial_state(reference, n, q0, qd0, split_map(robot, controller.model))
+        y0, yd0 = P @ q0, P @ qd0
     LA = pack_loads(loads, robot)
     actuation = Actuation() if actuation is None else actuation
     if not isinstance(actuation, Actuation):
@@ -1072,32 +1088,6 @@ def _fidelity(robot: ContinuumRobot, controller: Controller) -> np.ndarray | Non
         raise ValueError(f"controller acts on {nc} coordinates, the robot (plant) has {n}: "
                          f"{exc}") from None
     return measurement_map(robot, model)
-
-
-def _fidelity_initial_state(reference: Reference, plant: ContinuumRobot, model, P, q0, qd0):
-    """(q0, q̇0) of a finer plant and what the controller measures of them. q0 and q̇0 may
-    be given in the plant's coordinates or the model's (then shared over each section's
-    arcs with equal curvature, :func:`hrcr.fidelity.split_map`); the default is the
-    reference at t = 0 so shared, at rest."""
-    from .fidelity import split_map
-
-    n, nc = plant.n_q, model.n_q
-    E = split_map(plant, model)
-    q0c = None if q0 is None else np.asarray(q0, dtype=np.float64)
-    qd0c = np.zeros(nc) if qd0 is None else np.asarray(qd0, dtype=np.float64)
-    r0 = reference.evaluate(np.array([0.0]))
-    m = np.shape(r0[0])[-1]
-    if m != nc:
-        raise ValueError(f"reference has {m} coordinates: the controller's model has {nc}")
-    q0c = r0[0][0].copy() if q0c is None else q0c
-    states = []
-    for name, v in (("q0", q0c), ("qd0", qd0c)):
-        if v.shape not in ((n,), (nc,)) or not np.all(np.isfinite(v)):
-            raise ValueError(f"{name} = {v.tolist()} is invalid: allowed is ({n},) finite "
-                             f"values (the plant's coordinates) or ({nc},) (the model's)")
-        states.append(v.copy() if v.shape == (n,) else E @ v)
-    qp, qdp = states
-    return qp, qdp, P @ qp, P @ qdp
 
 
 def _dob_setup(controller: Controller, q0: np.ndarray, qd0: np.ndarray, z0: np.ndarray,
@@ -1472,7 +1462,7 @@ def _stable_step(plant: ContinuumRobot, controller: Controller) -> float:
 
     key = (plant.params, plant.coordinates, controller.model.params, controller.law,
            controller.packed().tobytes(), None if controller.dob is None else
-           controller.dob.describe().__repr__())
+           repr(controller.dob.describe()))
     if key not in _STABLE_STEPS:
         if len(_STABLE_STEPS) > 256:
             _STABLE_STEPS.clear()
