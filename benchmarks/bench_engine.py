@@ -118,16 +118,20 @@ def main(argv=None) -> None:
     for name in ("pid", "smc"):
         ctrl = make(name, robot)
         simulate(robot, ctrl, ref, t_final=T, q0=q0, actuation=act)
-        # interleaved, so that both see the same machine (its speed drifts over seconds)
-        wt = w0 = np.inf
-        for _ in range(15):
-            wt = min(wt, best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
-                                                         actuation=act), repeat=1)[0])
-            w0 = min(w0, best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
-                              repeat=1)[0])
-        print(f"\n2b. {name} in tension mode {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms: "
-              f"allocation costs {100 * (wt / w0 - 1):.1f} % of the run (target <= 10 %: "
-              f"{verdict(wt / w0 - 1 <= 0.10)})")
+        # interleaved pairs, so that both see the same machine (its speed drifts by ±10 %
+        # over seconds here): the share is the median of the 40 paired ratios
+        pairs = []
+        for _ in range(40):
+            wt = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
+                                                 actuation=act), repeat=1)[0]
+            w0 = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
+                      repeat=1)[0]
+            pairs.append((wt, w0))
+        share = float(np.median([a / b - 1 for a, b in pairs]))
+        wt, w0 = min(p[0] for p in pairs), min(p[1] for p in pairs)
+        print(f"\n2b. {name} in tension mode {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms "
+              f"(best of 40 each): allocation costs {100 * share:.1f} % of the run (median "
+              f"of 40 interleaved pairs; target <= 10 %: {verdict(share <= 0.10)})")
 
     # 3. Python controller
     dt = 5e-3

@@ -17,6 +17,7 @@ from hrcr.actuation import (
     allocate,
     allocate_ws,
     cable_torque_ws,
+    lengths_speeds_batch,
     make_allocate_workspace,
     tension_metrics,
 )
@@ -174,6 +175,24 @@ def test_cable_map_batched_and_heterogeneous(hetero_params, rng, make_q):
     np.testing.assert_allclose(tau, -np.einsum("...cn,...c->...n", J, F), atol=1e-15)
     with pytest.raises(ValueError, match=r"f has shape \(3,\): expected \(\.\.\., 10\)"):
         robot.cable_torque(Q[0, 0], np.ones(3))
+
+
+@pytest.mark.parametrize("coordinates", ["angles", "curvature"])
+@pytest.mark.parametrize("routing", ROUTINGS)
+def test_lengths_and_speeds_of_saved_rows(coordinates, routing, rng, make_q):
+    """The fused kernel behind a result's ``cable_lengths``/``cable_speeds`` equals the
+    lengths and the Jacobian times q̇ (and a central difference of the lengths along q̇)."""
+    p = replace(hrcr.params.paper_consistent(3), rotational_ke="exact")
+    robot = hrcr.ContinuumRobot(p, coordinates=coordinates)
+    Q = np.array(_configs(rng, 3, make_q))
+    QD = rng.normal(0, 2, Q.shape)
+    L, V = lengths_speeds_batch(Q, QD, robot.cable_arrays(routing))
+    np.testing.assert_allclose(L, robot.cable_lengths(Q, routing), rtol=0, atol=1e-15)
+    J = robot.cable_jacobian(Q, routing)
+    np.testing.assert_allclose(V, np.einsum("bcn,bn->bc", J, QD), rtol=0, atol=1e-14)
+    h = 1e-6
+    fd = (robot.cable_lengths(Q + h * QD, routing) - robot.cable_lengths(Q - h * QD, routing))
+    np.testing.assert_allclose(V, fd / (2 * h), rtol=0, atol=1e-8)
 
 
 def test_equal_increments_in_a_section_are_the_null_space(n_sections, rng, make_q):

@@ -92,6 +92,22 @@ def test_step_summary_schema(short_step):
     assert s["pid"]["theta1"]["settling_time_2pct_s"] is None
 
 
+@pytest.mark.parametrize("gains", [(16.0, 8.5, 17.0), (40.0, 3.0, 5.0), (2.0, 9.0, 0.5)])
+def test_pid_step_response_by_partial_fractions_is_python_controls(gains):
+    """The vectorised partial-fraction step response behind ``pid_linear_theory`` equals
+    ``control.step_response`` of the same transfer function (complex and real poles)."""
+    import control
+
+    from hrcr.studies import _pid_step_response
+
+    kp, kd, ki = gains
+    T = np.linspace(0, 20, 20001)
+    y = _pid_step_response(kp, kd, ki, T)
+    _, ref = control.step_response(control.tf([kp, ki], [1.0, kd, kp, ki]), T)
+    np.testing.assert_allclose(y, ref, rtol=0, atol=1e-10)
+    assert _pid_step_response(3.0, 3.0, 1.0, T) is None  # (s + 1)³: a triple pole
+
+
 def test_table4_rows_and_text():
     sc = load_scenario("step")
     res = run_scenario(sc, ["pid", "flc", "smc"])  # full 10 s (≈0.5 s each)

@@ -422,17 +422,25 @@ def _top_down3(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
         if start[i + 1] - i0 != 3:
             return False
         t0, t1 = _target(mu, nu, alpha, start, first, i, N)
-        t = 0.0
-        for j in range(3):
-            v = (2.0 / 3.0) * (t0 * cb[i0 + j] + t1 * sb[i0 + j])
-            f_out[i0 + j] = v
-            t = max(t, f_min[i0 + j] - v)
-        for j in range(3):
-            v = max(f_out[i0 + j] + t, f_min[i0 + j])
-            if v > f_max[i0 + j] * (1.0 + 1e-14):
-                return False
-            f_out[i0 + j] = v
-        _pull(f_out, cb, sb, i0, 3, nu, i)
+        # in scalars (the same operations, in the same order, as _section_lower and _pull)
+        c0, c1, c2 = cb[i0], cb[i0 + 1], cb[i0 + 2]
+        s0, s1, s2 = sb[i0], sb[i0 + 1], sb[i0 + 2]
+        lo0, lo1, lo2 = f_min[i0], f_min[i0 + 1], f_min[i0 + 2]
+        v0 = (2.0 / 3.0) * (t0 * c0 + t1 * s0)
+        v1 = (2.0 / 3.0) * (t0 * c1 + t1 * s1)
+        v2 = (2.0 / 3.0) * (t0 * c2 + t1 * s2)
+        t = max(max(max(0.0, lo0 - v0), lo1 - v1), lo2 - v2)
+        v0 = max(v0 + t, lo0)
+        v1 = max(v1 + t, lo1)
+        v2 = max(v2 + t, lo2)
+        if (v0 > f_max[i0] * (1.0 + 1e-14) or v1 > f_max[i0 + 1] * (1.0 + 1e-14)
+                or v2 > f_max[i0 + 2] * (1.0 + 1e-14)):
+            return False
+        f_out[i0] = v0
+        f_out[i0 + 1] = v1
+        f_out[i0 + 2] = v2
+        nu[i, 0] = v0 * c0 + v1 * c1 + v2 * c2
+        nu[i, 1] = v0 * s0 + v1 * s1 + v2 * s2
     return True
 
 
@@ -603,20 +611,47 @@ def _jacobian_batch(Q, cab):
 @njit(cache=True)
 def _lengths_speeds_batch(Q, QD, cab):
     """Cable lengths (B, C) and speeds l̇ = (∂l/∂q) q̇ (B, C) of a batch, without the
-    (B, C, 2N) Jacobian."""
+    (B, C, 2N) Jacobian: per row, each section's term α_k θ_k cos(β_c − Φ_k) from
+    cos Φ_k, sin Φ_k (one pair per section) and its rate
+    α_k (θ̇_k cos(β_c − Φ_k) + θ_k Φ̇_k sin(β_c − Φ_k)) (curvature: linear in κ, κ̇)."""
     B, n = Q.shape
+    N = n // 2
     C = cab.beta.shape[0]
     lengths = np.empty((B, C))
     speeds = np.empty((B, C))
-    J = np.empty((C, n))
+    cph = np.empty(N)
+    sph = np.empty(N)
+    dph = np.empty(N)
     for b in range(B):
-        cable_lengths_ws(Q[b], cab, lengths[b])
-        cable_jacobian_ws(Q[b], cab, J)
+        q = Q[b]
+        qd = QD[b]
+        if not cab.coords:
+            Phi = 0.0
+            Phid = 0.0
+            for k in range(N):
+                Phi += reduce_angle(q[2 * k + 1])
+                Phid += qd[2 * k + 1]
+                cph[k] = np.cos(Phi)
+                sph[k] = np.sin(Phi)
+                dph[k] = Phid
         for c in range(C):
+            cb = cab.cos_beta[c]
+            sb = cab.sin_beta[c]
             acc = 0.0
-            for r in range(n):
-                acc += J[c, r] * QD[b, r]
-            speeds[b, c] = acc
+            rate = 0.0
+            for k in range(cab.first[c], cab.sec[c] + 1):
+                a = cab.alpha[k]
+                if cab.coords:
+                    acc += cab.length[k] - a * (q[2 * k] * cb + q[2 * k + 1] * sb)
+                    rate -= a * (qd[2 * k] * cb + qd[2 * k + 1] * sb)
+                else:
+                    # cos(β − Φ), sin(β − Φ)
+                    cc = cb * cph[k] + sb * sph[k]
+                    ss = sb * cph[k] - cb * sph[k]
+                    acc += cab.length[k] - a * q[2 * k] * cc
+                    rate -= a * (qd[2 * k] * cc + q[2 * k] * dph[k] * ss)
+            lengths[b, c] = acc
+            speeds[b, c] = rate
     return lengths, speeds
 
 

@@ -466,6 +466,106 @@ def _frames_batch(Q, L, sec, s, coords):
 # --- Python API ------------------------------------------------------------------------
 
 
+@njit(cache=True)
+def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
+    """Newton iterations with damped least-squares steps Jᵀ(JJᵀ + λ²I)⁻¹r on the end tip,
+    in place on q (planar: θ columns only); returns the remaining tip error (m). ``buf``
+    from :func:`chain_buffers` plus (x, J, Jd, scratch, JJᵀ)."""
+    Rp, Pp, Om, Vp, u, w, ud, wd, x, J, Jd, scratch, A = buf
+    n = q.shape[0]
+    N = n // 2
+    qd = np.zeros(n)
+    limit = 8.0 * np.pi  # beyond it a Newton step has run away (unreachable target)
+    r = np.empty(3)
+    for _ in range(max_iter):
+        chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, coords)
+        point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, N - 1, L[N - 1], x, J, Jd, scratch, coords)
+        for a in range(3):
+            r[a] = p[a] - x[a]
+        err = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+        if err < tol:
+            return err
+        if planar:
+            for c in range(1, n, 2):
+                for a in range(3):
+                    J[a, c] = 0.0
+        # (J Jᵀ + λ² I) y = r by Cholesky (3×3, symmetric positive definite)
+        for a in range(3):
+            for b in range(3):
+                acc = damping * damping if a == b else 0.0
+                for c in range(n):
+                    acc += J[a, c] * J[b, c]
+                A[a, b] = acc
+        ok = True
+        for a in range(3):
+            for b in range(a + 1):
+                acc = A[a, b]
+                for c in range(b):
+                    acc -= A[a, c] * A[b, c]
+                if a == b:
+                    if not acc > 0.0:
+                        ok = False
+                        break
+                    A[a, a] = math.sqrt(acc)
+                else:
+                    A[a, b] = acc / A[b, b]
+            if not ok:
+                break
+        if not ok:
+            break
+        for a in range(3):  # forward, then back substitution
+            acc = r[a]
+            for c in range(a):
+                acc -= A[a, c] * r[c]
+            r[a] = acc / A[a, a]
+        for a in range(2, -1, -1):
+            acc = r[a]
+            for c in range(a + 1, 3):
+                acc -= A[c, a] * r[c]
+            r[a] = acc / A[a, a]
+        finite = True
+        for c in range(n):  # the step, into Jd's first row
+            Jd[0, c] = J[0, c] * r[0] + J[1, c] * r[1] + J[2, c] * r[2]
+            finite = finite and math.isfinite(Jd[0, c])
+        if not finite:
+            break
+        big = 0.0
+        for c in range(n):
+            q[c] += Jd[0, c]
+            big = max(big, abs(q[c]))
+        if big > limit:
+            break
+    chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, coords)
+    point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, N - 1, L[N - 1], x, J, Jd, scratch, coords)
+    return math.sqrt((p[0] - x[0]) ** 2 + (p[1] - x[1]) ** 2 + (p[2] - x[2]) ** 2)
+
+
+@njit(cache=True)
+def tip_ik_path(P, q0, L, planar, tol, max_first, max_next, accept, damping, coords):
+    """Tip IK along the points P (K, 3) m, each from the previous solution (the first from
+    q0): the configurations (K, 2N) rad, the errors (K,) m and the index of the first
+    point whose error is not below ``accept`` (K when none)."""
+    K = P.shape[0]
+    n = q0.shape[0]
+    N = n // 2
+    Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
+    buf = (Rp, Pp, Om, Vp, u, w, ud, wd, np.empty(3), np.empty((3, n)), np.empty((3, n)),
+           np.empty(PT_SIZE), np.empty((3, 3)))
+    Q = np.empty((K, n))
+    E = np.empty(K)
+    q = q0.copy()
+    for k in range(K):
+        if not np.all(np.isfinite(q)):
+            E[k] = np.inf
+            return Q, E, k
+        E[k] = _tip_newton(P[k], q, L, planar, tol, max_first if k == 0 else max_next,
+                           damping, coords, buf)
+        Q[k] = q
+        if not E[k] < accept:
+            return Q, E, k
+    return Q, E, K
+
+
 def as_batch(q: np.ndarray, n: int, name: str = "q") -> tuple[np.ndarray, tuple[int, ...]]:
     """Validate a ``(..., n)`` float array; return it as ``(B, n)`` and the batch shape."""
     arr = np.asarray(q, dtype=np.float64)

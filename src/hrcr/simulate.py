@@ -334,7 +334,9 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     if proj:
         _project(AA.proj, q, qd, W.yq, W.yqd)
         y, yd = W.yq, W.yqd
-    # 1 reference
+    # 1 reference (a constant one is a single row)
+    if ref[0].shape[0] == 1:
+        ir = 0
     for j in range(nc):
         rq[j] = ref[0][ir, j]
         rqd[j] = ref[1][ir, j]
@@ -541,6 +543,8 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
     use = use % nb
     ym = ybuf[use, 0]
     ydm = ybuf[use, 1]
+    if ref[0].shape[0] == 1:
+        ir = 0
     for j in range(n):
         W.rq[j] = ref[0][ir, j]
         W.rqd[j] = ref[1][ir, j]
@@ -849,9 +853,23 @@ def _initial_state(reference: Reference, n: int, q0, qd0, E: np.ndarray | None =
 
 
 def _reference_grid(reference: Reference, nsteps: int, dt: float, m: int, t_final: float):
+    """The reference at every half (and refined) step, three (2 m nsteps + 1, n) arrays;
+    a constant reference (``reference.constant``) as one row, which the loop reads at
+    every step."""
+    if reference.constant:
+        return tuple(np.ascontiguousarray(a, dtype=np.float64)
+                     for a in reference.evaluate(np.zeros(1)))
     th = np.arange(2 * m * nsteps + 1) * (0.5 * dt / m)
     th[-1] = min(th[-1], t_final)
     return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in reference.evaluate(th))
+
+
+def _reference_rows(ref: tuple, m: int, save_every: int, rows: int) -> tuple:
+    """The reference at the ``rows`` saved rows of a run on the grid of :func:`_reference_grid`."""
+    if ref[0].shape[0] == 1:
+        return tuple(np.repeat(a, rows, axis=0) for a in ref)
+    sel = slice(0, 2 * m * save_every * rows, 2 * m * save_every)
+    return tuple(a[sel] for a in ref)
 
 
 def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, states,
@@ -1030,7 +1048,6 @@ def simulate(
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
                       memory_limit, t_final, dt)
         ref = _reference_grid(reference, nsteps, dt, m, t_final)
-        rq, rqd, rqdd = ref
         S = nsteps // save_every + 1
         Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, nc))
         Z = np.empty((S, z0.size))
@@ -1061,8 +1078,7 @@ def simulate(
                 raise DivergenceError(*msg)
             stat = ("diverged", msg[0])
         t = np.arange(rows) * dt * save_every
-        sel = slice(0, 2 * m * save_every * rows, 2 * m * save_every)
-        q_ref, qd_ref, qdd_ref = rq[sel], rqd[sel], rqdd[sel]
+        q_ref, qd_ref, qdd_ref = _reference_rows(ref, m, save_every, rows)
         info = {"method": "rk4", "dt_s": dt, "refine": refine,
                 "refined_steps": int(n_refined)}
     return _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit,
@@ -1127,7 +1143,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
         ym, ydm = buf[max(0, len(buf) - 1 - int(SA.delay))]
         if len(buf) > int(SA.delay) + 1:
             buf.pop(0)
-        i0 = 2 * m * k
+        i0 = 2 * m * k if ref[0].shape[0] > 1 else 0
         r = (ref[0][i0].copy(), ref[1][i0].copy(), ref[2][i0].copy())
         cmd = controller(k * dt, ym.copy(), ydm.copy(), r)
         steps = min(period, nsteps - k)
@@ -1572,7 +1588,6 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     AAs = [actuation.pack(p) for p in plants]
     C = AAs[0].cab.beta.shape[0]
     ref = _reference_grid(reference, nsteps, dt, m, t_final)
-    rq, rqd, rqdd = ref
     S = nsteps // save_every + 1
     sampled = any(not s.ideal for s in sensors)
     Q, QD, TAU = np.empty((B, S, n)), np.empty((B, S, n)), np.empty((B, S, n))
@@ -1609,14 +1624,14 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
                                                     state_names, c.name)[0])
         t = np.arange(rows) * dt * save_every
-        sel = slice(0, 2 * m * save_every * rows, 2 * m * save_every)
         qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
         info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
         ft = FT[b, :rows] if actuation.tension else None
         out.append(_result(p, c, reference, loads[b], sensors[b], actuation, same[b],
                            torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
-                           QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft, rq[sel], rqd[sel],
-                           rqdd[sel], state_names, names, stat))
+                           QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft,
+                           *_reference_rows(ref, m, save_every, rows), state_names, names,
+                           stat))
     return out
 
 

@@ -165,12 +165,21 @@ def step_summary(results: dict[str, Result]) -> dict[str, dict[str, dict]]:
 
 def pid_linear_theory(kp: float = 16.0, kd: float = 8.5, ki: float = 17.0) -> dict[str, float]:
     """Step metrics of the exact closed loop of the inverse-dynamics PID with a perfect
-    model: q/q_d = (K_p s + K_i)/(s³ + K_d s² + K_p s + K_i), via python-control."""
+    model: q/q_d = (K_p s + K_i)/(s³ + K_d s² + K_p s + K_i), its step response sampled
+    every 0.1 ms over 20 s and measured by python-control's ``step_info``.
+
+    The response is the partial-fraction sum y(t) = 1 + Σ_i r_i e^{p_i t} over the three
+    poles p_i (residues r_i = (K_p p_i + K_i) / (p_i Π_{j≠i}(p_i − p_j))), vectorised;
+    ``control.step_response`` (a 200,000-step loop, 0.7 s) when poles nearly coincide
+    (their residues grow as 1/gap², so the sum loses digits).
+    ``tests/test_studies.py`` holds the two equal.
+    """
     import control
 
-    sys = control.tf([kp, ki], [1.0, kd, kp, ki])
     T = np.linspace(0, 20, 200001)
-    _, y = control.step_response(sys, T)
+    y = _pid_step_response(kp, kd, ki, T)
+    if y is None:
+        _, y = control.step_response(control.tf([kp, ki], [1.0, kd, kp, ki]), T)
     i2 = control.step_info(y, T, yfinal=1.0, SettlingTimeThreshold=0.02)
     i5 = control.step_info(y, T, yfinal=1.0, SettlingTimeThreshold=0.05)
     return {
@@ -179,6 +188,22 @@ def pid_linear_theory(kp: float = 16.0, kd: float = 8.5, ki: float = 17.0) -> di
         "settling_time_2pct_s": float(i2["SettlingTime"]),
         "settling_time_5pct_s": float(i5["SettlingTime"]),
     }
+
+
+def _pid_step_response(kp: float, kd: float, ki: float, T: np.ndarray) -> np.ndarray | None:
+    """Unit step response of (K_p s + K_i)/(s³ + K_d s² + K_p s + K_i) at times T (s) by
+    partial fractions; None when two poles are within 1e-3 (relative) of each other or
+    one is at 0 (the sum is then ill-conditioned)."""
+    p = np.roots([1.0, kd, kp, ki])
+    scale = max(1.0, float(np.max(np.abs(p))))
+    gaps = [abs(p[i] - p[j]) for i in range(3) for j in range(i + 1, 3)]
+    if min(gaps) < 1e-3 * scale or np.min(np.abs(p)) < 1e-9 * scale:
+        return None
+    y = np.ones_like(T, dtype=complex)
+    for i in range(3):
+        den = p[i] * np.prod([p[i] - p[j] for j in range(3) if j != i])
+        y += (kp * p[i] + ki) / den * np.exp(p[i] * T)
+    return y.real
 
 
 def table4_rows(summary: dict) -> list[dict]:

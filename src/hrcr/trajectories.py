@@ -32,6 +32,9 @@ class Reference(ABC):
 
     #: number of coordinates
     n_q: int
+    #: True when q_d, q̇_d, q̈_d do not depend on t (the simulator then keeps one row of
+    #: them instead of one per step)
+    constant: bool = False
 
     @abstractmethod
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,6 +52,8 @@ class StepReference(Reference):
     ----------
     target : (2N,) array, rad
     """
+
+    constant = True
 
     def __init__(self, target: np.ndarray) -> None:
         tgt = np.asarray(target, dtype=np.float64)
@@ -394,6 +399,10 @@ class JointTrajectory(Reference):
                 "ik_residual_m": self.ik_residual_m, **self.path.describe()}
 
 
+#: λ of the damped least-squares IK steps Jᵀ(JJᵀ + λ²I)⁻¹r (m/rad)
+IK_DAMPING = 1e-9
+
+
 def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: float = 1e-12,
                       max_iter: int = 100, planar: bool = False,
                       accept: float | None = 1e-7) -> tuple[np.ndarray, float]:
@@ -421,7 +430,7 @@ def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: fl
         When the target is not 3 finite values, or the error stays above ``accept``
         (an unreachable target), naming the point and the residual.
     """
-    from .kinematics import damped_pinv_solve
+    from .kinematics import coordinates_code, tip_ik_path
 
     p = np.asarray(target, dtype=np.float64)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -431,25 +440,10 @@ def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: fl
     if q.shape != (robot.n_q,) or not np.all(np.isfinite(q)):
         raise ValueError(f"q_guess = {show(q.tolist())} is invalid: allowed is {robot.n_q} "
                          "finite values (rad)")
-    cols = np.arange(0, robot.n_q, 2) if planar else np.arange(robot.n_q)
-    limit = 8 * np.pi  # beyond it a Newton step has run away (unreachable target)
-    err = np.inf
-    converged = False
-    for _ in range(max_iter):
-        r = p - robot.tip(q)
-        err = float(np.linalg.norm(r))
-        if err < tol:
-            converged = True
-            break
-        J = robot.tip_jacobian(q)[:, cols]
-        step = damped_pinv_solve(J, r, 1e-9)
-        if not np.all(np.isfinite(step)):
-            break
-        q[cols] += step
-        if np.max(np.abs(q)) > limit:
-            break
-    if not converged:  # the error of the configuration returned
-        err = float(np.linalg.norm(p - robot.tip(q)))
+    Q, E, _ = tip_ik_path(p.reshape(1, 3), q, robot.lengths, bool(planar), float(tol),
+                          int(max_iter), int(max_iter), np.inf, IK_DAMPING,
+                          coordinates_code(robot.coordinates))
+    q, err = Q[0], float(E[0])
     if accept is not None and not err <= accept:
         raise ValueError(
             f"IK found no configuration for the tip point {np.round(p, 9).tolist()} m: "
@@ -498,17 +492,16 @@ def joint_trajectory(robot, path: TaskPath, *, q_guess=None, planar: bool = Fals
         raise ValueError(f"q_guess has {q.size} values: the robot has {robot.n_q} coordinates")
     if planar:
         q[1::2] = 0.0
-    Q = np.empty((n + 1, robot.n_q))
-    worst = 0.0
-    for k in range(n + 1):
-        q, err = solve_position_ik(robot, P[k], q, tol=1e-13, max_iter=60 if k == 0 else 12,
-                                   planar=planar, accept=None)
-        if not err < tol:
-            raise ValueError(
-                f"path is outside the workspace: first unreachable point at t = {t[k]:.4g} s, "
-                f"p = {np.round(P[k], 6).tolist()} m (IK error {err:.3g} m > {tol:g} m)"
-            )
-        worst = max(worst, err)
-        Q[k] = q
+    from .kinematics import coordinates_code, tip_ik_path
+
+    # each sample from the previous one (60 iterations for the first, 12 after)
+    Q, E, k = tip_ik_path(np.ascontiguousarray(P), q, robot.lengths, bool(planar), 1e-13, 60,
+                          12, float(tol), IK_DAMPING, coordinates_code(robot.coordinates))
+    if k <= n:
+        raise ValueError(
+            f"path is outside the workspace: first unreachable point at t = {t[k]:.4g} s, "
+            f"p = {np.round(P[k], 6).tolist()} m (IK error {E[k]:.3g} m > {tol:g} m)"
+        )
+    worst = float(np.max(E))
     return JointTrajectory(path, t, Q, worst,
                            "min-norm differential IK" + (" (planar, φ = 0)" if planar else ""))
