@@ -14,7 +14,8 @@ a subprocess, a few minutes more). Nothing is asserted; PASS/FAIL is printed.
    1000 runs ≤ 8 s on 2 threads): runs/s and the speed-up over single ``simulate`` calls
    (200 of them timed, scaled).
 2b. Tension actuation: the same step with ``Actuation("tension")`` against torque mode
-   (the allocation's share of a closed-loop run; target ≤ 10 %).
+   (the allocation's share of a closed-loop run; target ≤ 10 %), without an upper tension
+   limit (the default) and with one that is never reached.
 3. A Python controller (the same PID written in Python, sampled every step) against the
    compiled PID: its cost per sample.
 4. ``robot.forward_dynamics``: one call from Python (target ≤ 5 µs) and batched per
@@ -114,24 +115,28 @@ def main(argv=None) -> None:
     # 2b. tension actuation: the allocation inside the loop
     from hrcr.actuation import Actuation
 
-    act = Actuation("tension", f_min=1.0)
-    for name in ("pid", "smc"):
-        ctrl = make(name, robot)
-        simulate(robot, ctrl, ref, t_final=T, q0=q0, actuation=act)
-        # interleaved pairs, so that both see the same machine (its speed drifts by ±10 %
-        # over seconds here): the share is the median of the 40 paired ratios
-        pairs = []
-        for _ in range(40):
-            wt = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0,
-                                                 actuation=act), repeat=1)[0]
-            w0 = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
-                      repeat=1)[0]
-            pairs.append((wt, w0))
-        share = float(np.median([a / b - 1 for a, b in pairs]))
-        wt, w0 = min(p[0] for p in pairs), min(p[1] for p in pairs)
-        print(f"\n2b. {name} in tension mode {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms "
-              f"(best of 40 each): allocation costs {100 * share:.1f} % of the run (median "
-              f"of 40 interleaved pairs; target <= 10 %: {verdict(share <= 0.10)})")
+    for label, act in (("no upper limit (f_max = inf: exact wherever the map is regular, "
+                        "tensions computed once per step)", Actuation("tension", f_min=1.0)),
+                       ("an upper limit never reached (f_max = 1e5 N: allocation at every "
+                        "RK4 stage)", Actuation("tension", f_min=1.0, f_max=1e5))):
+        print(f"\n2b. tension mode with {label}")
+        for name in ("pid", "smc"):
+            ctrl = make(name, robot)
+            simulate(robot, ctrl, ref, t_final=T, q0=q0, actuation=act)
+            # interleaved pairs, so that both see the same machine (its speed drifts by
+            # ±10 % over seconds here): the share is the median of the 40 paired ratios
+            pairs = []
+            for _ in range(40):
+                wt = best(lambda ctrl=ctrl, act=act: simulate(
+                    robot, ctrl, ref, t_final=T, q0=q0, actuation=act), repeat=1)[0]
+                w0 = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
+                          repeat=1)[0]
+                pairs.append((wt, w0))
+            share = float(np.median([a / b - 1 for a, b in pairs]))
+            wt, w0 = min(p[0] for p in pairs), min(p[1] for p in pairs)
+            print(f"    {name}: {wt * 1e3:.1f} ms vs torque mode {w0 * 1e3:.1f} ms (best of 40 "
+                  f"each): allocation costs {100 * share:.1f} % of the run (median of 40 "
+                  f"interleaved pairs; target <= 10 %: {verdict(share <= 0.10)})")
 
     # 3. Python controller
     dt = 5e-3

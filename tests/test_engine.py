@@ -573,6 +573,31 @@ def test_tension_mode_tracks_like_torque_mode_with_real_tensions():
                                     "routing": "through"}
 
 
+def test_unlimited_tensions_skip_no_physics():
+    """With f_max = ∞ and a regular map the allocation is exact, so the loop computes the
+    tensions only where it keeps them (the first stage of each step) and the plant gets τ
+    itself: the run is the torque-mode run bit for bit, its tensions are ``allocate``'s
+    at the saved rows, and the per-stage allocation (a finite f_max never reached) gives
+    the same motion to rounding."""
+    from hrcr.actuation import Actuation, allocate
+
+    robot = hrcr.ContinuumRobot.paper()
+    ref = StepReference(QT)
+    tq = simulate(robot, PID(robot), ref, t_final=2.0, q0=Q1)
+    tt = simulate(robot, PID(robot), ref, t_final=2.0, q0=Q1,
+                  actuation=Actuation("tension", f_min=1.0))
+    np.testing.assert_array_equal(tt.q, tq.q)
+    np.testing.assert_array_equal(tt.tau, tq.tau)
+    al = allocate(robot, tt.q, tt.tau, f_min=1.0)
+    np.testing.assert_allclose(tt.tensions, al.tensions, rtol=1e-12, atol=1e-9)
+    assert set(al.status.ravel()) == {"exact"}
+    tf = simulate(robot, PID(robot), ref, t_final=2.0, q0=Q1,
+                  actuation=Actuation("tension", f_min=1.0, f_max=1e9))
+    assert tf.tension_metrics()["time_at_max_s"] == 0.0
+    np.testing.assert_allclose(tf.q, tt.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tf.tensions, tt.tensions, rtol=1e-9, atol=1e-6)
+
+
 def test_tension_limits_saturate_and_the_plant_feels_it():
     from hrcr.actuation import Actuation
 

@@ -481,7 +481,8 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     theta_tol : float, rad — |θ_k| ≤ theta_tol counts as straight (singular map).
     f_out : (C,) array, N — output: tensions, f_min ≤ f ≤ f_max.
     tau_out : (2N,) array, N·m — output: the generalised force f_out produces,
-        −(∂l/∂q)ᵀ f_out (equal to tau when the status is exact).
+        −(∂l/∂q)ᵀ f_out; tau itself when the status is exact (the tensions make it
+        exactly: it is returned without the rounding of a recomputation).
     work : tuple — from ``make_allocate_workspace(N, C)``.
 
     Returns
@@ -504,7 +505,19 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
             cs[k, 1] = 0.0
     else:
         status = _angle_moments(q, tau, N, theta_tol, mu, tp, cs)
-    return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status)
+    return _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status, tau)
+
+
+@njit(cache=True, inline="always")
+def regular_map(q, cab, theta_tol):
+    """True where the cable map is regular at q: always in curvature coordinates, in
+    angles when every |θ_k| > theta_tol (no section straight, see :func:`allocate_ws`)."""
+    if cab.coords:
+        return True
+    for k in range(cab.length.shape[0]):
+        if not abs(q[2 * k]) > theta_tol:
+            return False
+    return True
 
 
 @njit(cache=True, inline="always")
@@ -554,9 +567,10 @@ def _angle_moments(q, tau, N, theta_tol, mu, tp, cs):
 
 
 @njit(cache=True, inline="always")
-def _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status):
+def _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status, tau):
     """Tensions for the section moments μ (N, 2), from the tip down, and the generalised
-    force they produce (``cs``: cos, sin of Φ_k in angles; unused in curvature)."""
+    force they produce (``cs``: cos, sin of Φ_k in angles; unused in curvature): the
+    request ``tau`` itself where the allocation is exact and the map regular."""
     N = cab.length.shape[0]
     # sections from the tip down (fast path: three cables each, none at f_max)
     alpha = cab.alpha
@@ -564,9 +578,15 @@ def _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status):
     first = cab.first
     cb = cab.cos_beta
     sb = cab.sin_beta
-    if not _top_down3(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
-        if _top_down(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
-            status |= SATURATED
+    if _top_down3(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
+        if status == 0:
+            # exact and regular: the tensions make the request itself (their pretension is
+            # in the null space), so it is returned without the rounding of a recomputation
+            for r in range(tau.shape[0]):
+                tau_out[r] = tau[r]
+            return status
+    elif _top_down(mu, nu, alpha, start, first, cb, sb, f_min, f_max, f_out):
+        status |= SATURATED
     # the force produced: μ_k = α_k Σ (ν of the sections whose cables span k), then τ
     for k in range(N):
         m0 = 0.0
@@ -672,8 +692,12 @@ def _allocate_batch(Q, TAU, cab, lo, hi, theta_tol):
     T = np.empty_like(Q)
     flags = np.empty(B, dtype=np.int64)
     work = make_allocate_workspace(cab.length.shape[0], C)
+    mu = np.empty((cab.length.shape[0], 2))
     for b in range(B):
         flags[b] = allocate_ws(Q[b], TAU[b], cab, lo, hi, theta_tol, F[b], T[b], work)
+        # the force the tensions make, from the cable map itself (allocate_ws returns the
+        # request when it is exact): the API's residual measures the tensions
+        cable_torque_ws(Q[b], F[b], cab, T[b], mu)
     return F, T, flags
 
 
@@ -912,7 +936,8 @@ class Actuation:
         C = cab.beta.shape[0]
         P = np.zeros((0, 0)) if proj is None else np.ascontiguousarray(proj, dtype=np.float64)
         return ActuationArrays(np.int64(1 if self.tension else 0), cab, np.full(C, self.f_min),
-                               np.full(C, self.f_max), float(self.theta_tol), P)
+                               np.full(C, self.f_max), float(self.theta_tol),
+                               np.int64(1 if math.isinf(self.f_max) else 0), P)
 
     def describe(self) -> dict:
         if not self.tension:
@@ -929,6 +954,9 @@ class ActuationArrays(NamedTuple):
     f_min: np.ndarray  # (C,) N
     f_max: np.ndarray  # (C,) N
     theta_tol: float
+    #: 1 when no cable has an upper limit (f_max = inf): wherever the map is regular the
+    #: allocation is then exact, its tensions make exactly the requested τ
+    unlimited: np.int64
     #: (n_c, n_p) the controller's coordinates of the plant's (a plant with more arcs,
     #: :func:`hrcr.fidelity.measurement_map`); (0, 0): the same coordinates
     proj: np.ndarray

@@ -53,6 +53,7 @@ from .actuation import (
     cable_torque_ws,
     lengths_speeds_batch,
     make_allocate_workspace,
+    regular_map,
 )
 from .controllers.base import Controller
 from .controllers.dob import DOBArrays, no_dob
@@ -310,8 +311,11 @@ def _loads(t, q, qd, Ap, LA, W, M, h, G):
 
 @njit(cache=True)
 def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
-           tau):
+           tau, record=True):
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
+
+    ``record``: this stage's tensions are kept (tension mode; the other RK4 stages skip
+    an allocation that cannot change τ, see the actuation step below).
 
     In sampled mode ``tau`` holds the controller's last output and the controller is not
     evaluated (ż = 0). Returns (status, regime): status 0, or the reason (1 a non-finite
@@ -358,11 +362,20 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
         if clipped:
             regime = regime * 31 + 7
         if AA.tension:
-            st = allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f, W.tau_app,
-                             W.alloc)
-            tau_app = W.tau_app
-            for j in range(nc):
-                tau[j] = tau_app[j]
+            if AA.unlimited and regular_map(y, AA.cab, AA.theta_tol):
+                # no upper limits and a regular map: the allocation is exact, the tensions'
+                # generalised force is τ itself (status exact); they are computed where
+                # they are kept (the first stage of a step, the last row)
+                st = 0
+                if record:
+                    allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f,
+                                W.tau_app, W.alloc)
+            else:
+                st = allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f,
+                                 W.tau_app, W.alloc)
+                tau_app = W.tau_app
+                for j in range(nc):
+                    tau[j] = tau_app[j]
             regime = regime * 5 + st + 1
         if DA.enabled:
             _dob_rate(DA, Ac, y, yd, W, tau, zdot)
@@ -462,7 +475,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, d
                 tz[j] = z[j] + c * h * kz[j]
         ir = i0 + (0 if s == 0 else (di if s < 3 else 2 * di))
         ok, r = _stage_inlined(law, g, Ac, Ap, same, LA, AA, DA, sampled, t + c * h, tq, tv,
-                               tz, ref, ir, lim, W, kv, kz, tau if s == 0 else tau_s)
+                               tz, ref, ir, lim, W, kv, kz, tau if s == 0 else tau_s, s == 0)
         if s == 0:
             _keep(W, tau, AA, sampled)
             r0 = r
