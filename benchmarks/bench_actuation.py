@@ -12,7 +12,9 @@ N = 1, 2, 3, 5):
   An RK4 step evaluates the model four times; with one allocation per step (a controller
   held over the step) the allocation's share of a closed-loop run is
   t_alloc / (t_alloc + 4 t_fd), with one per stage t_alloc / (t_alloc + t_fd). The issue
-  asks for ≤ 10 % of a closed-loop run.
+  asks for ≤ 10 % of a closed-loop run. The loop allocates once per step without upper
+  tension limits (exact wherever the map is regular), at every stage with limits;
+  ``bench_engine.py`` 2b measures both in whole runs.
 * the same allocation by ``scipy.optimize.lsq_linear`` (bounded least squares with a
   small Tikhonov term for the least-norm solution) as the baseline, and the ratio;
 * ms per ``hrcr.statics.equilibrium`` (Python API, from the default start, gravity and a
@@ -82,7 +84,9 @@ def bench_allocation(n: int, rng, K: int = 20000) -> None:
         lsq_linear(np.vstack([A, eps * np.eye(C)]), np.concatenate([TAU[k], np.zeros(C)]),
                    bounds=(lo, hi), method="bvls", tol=1e-12)
     t_l = (time.perf_counter() - t0) / m
-    err = np.max(np.abs(T - TAU)) / np.max(np.abs(TAU))
+    # the force the tensions make, from the cable map (the kernel returns the request when
+    # it is exact)
+    err = np.max(np.abs(robot.cable_torque(Q, F) - TAU)) / np.max(np.abs(TAU))
     print(f"N = {n}: allocate_ws {t_a * 1e6:7.3f} µs/call | eval_fast_ws {t_e * 1e6:7.3f} µs "
           f"(ratio {t_a / t_e:5.3f}) | forward_dynamics_ws {t_f * 1e6:7.3f} µs (ratio "
           f"{t_a / t_f:5.3f}) | share of a closed-loop RK4 run: {t_a / (t_a + 4 * t_f):6.2%} "
