@@ -601,11 +601,12 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
               "−1…1 N·m, or sinusoidal 0–1 N·m at 0.2–2 Hz), or the controller is digital "
               "with sensor noise (200 Hz) or a 1–5 ms delay (1 kHz) — on the §7.1 step, "
               "each controller without and with the generalised-momentum disturbance "
-              "observer (DOB, 10 Hz). This is a small sample (Latin hypercube, "
+              "observer (DOB, 10 Hz). This is a preview, not a distribution: "
               f"{next(iter(rob.values()))['pid']['runs']} runs per uncertainty and "
-              "controller); `hrcr robustness` runs more, on the paths and in curvature "
-              "coordinates too. Settling: θ1, 5 % band; a failed run (diverged, or a "
-              "coordinate that never settles into its band) counts as ∞.")
+              "controller (Latin hypercube; the sample is sized to this report's time "
+              "budget); `hrcr robustness` runs 8 samples per uncertainty, on the paths and "
+              "in curvature coordinates too. Settling: θ1, 5 % band; a failed run (diverged, "
+              "or a coordinate that never settles into its band) counts as ∞.")
         header, rows = table_rows(rob)
         keep = [0, 1, 2, 3, 6]
         rep.table([header[i] for i in keep], [[r[i] for i in keep] for r in rows])

@@ -40,7 +40,7 @@ __all__ = ["claims", "failure_sentence", "format_robustness", "robustness_study"
            "robustness_tables"]
 
 #: the sample size of ``hrcr reproduce``'s robustness section (its time budget)
-REPRODUCE_SAMPLES = 2
+REPRODUCE_SAMPLES = 1
 #: the default sample size of ``hrcr robustness``
 DEFAULT_SAMPLES = 8
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
@@ -1395,6 +1395,36 @@ def simulate_batch(
     -------
     list of B Result
     """
+    jobs, finish = _prepare_batch(
+        robots, controllers, reference, t_final=t_final, dt=dt, q0=q0, qd0=qd0, loads=loads,
+        sensor=sensor, actuation=actuation, torque_limit=torque_limit, q_bound=q_bound,
+        qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every, refine=refine,
+        memory_limit=memory_limit, meta=meta)
+    run_jobs(jobs)
+    return finish()
+
+
+def run_jobs(jobs: Sequence[tuple[float, Callable[[], None]]]) -> None:
+    """Run (cost, job) pairs on :func:`batch_threads` threads, costliest first (so that a
+    long run does not start last and leave the other threads idle). The compiled runs
+    release the GIL; a job's exception is raised here."""
+    order = [job for _, job in sorted(jobs, key=lambda cj: -cj[0])]
+    workers = min(len(order), batch_threads())
+    if workers <= 1:
+        for job in order:
+            job()
+        return
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for f in [pool.submit(job) for job in order]:
+            f.result()
+
+
+def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, loads, sensor,
+                   actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, refine,
+                   memory_limit, meta):
+    """:func:`simulate_batch` in two parts: its runs as (cost, job) pairs for
+    :func:`run_jobs`, and a function that returns the B results once they have run (so
+    that several batches can share one pool of threads)."""
     controllers = list(controllers)
     B = len(controllers)
     if B == 0:
@@ -1435,6 +1465,8 @@ def simulate_batch(
     _check_memory(run_memory(n_max, n_max // 2, nz_max, nsteps, save_every, m, runs=B),
                   memory_limit, t_final, step)
     results: list[Result | None] = [None] * B
+    jobs: list = []
+    finishers: list = []
     groups: dict[object, list[int]] = {}
     for b, c in enumerate(controllers):
         alone = not c.compiled or fine[b]
@@ -1443,22 +1475,36 @@ def simulate_batch(
     for key, idx in groups.items():
         if key[0] == "alone":  # a Python controller, or a plant finer than the model
             b = idx[0]
-            results[b] = simulate(plants[b], controllers[b], reference, t_final=t_final,
-                                  dt=step, q0=Q0[b], qd0=QD0[b], loads=per_loads[b],
-                                  sensor=sensors[b], actuation=actuation,
-                                  torque_limit=torque_limit, q_bound=q_bound,
-                                  qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every,
-                                  refine=refine, on_divergence="return", meta=meta)
+
+            def alone(b=b):
+                results[b] = simulate(
+                    plants[b], controllers[b], reference, t_final=t_final, dt=step, q0=Q0[b],
+                    qd0=QD0[b], loads=per_loads[b], sensor=sensors[b], actuation=actuation,
+                    torque_limit=torque_limit, q_bound=q_bound, qd_bound=qd_bound,
+                    tau_bound=tau_bound, save_every=save_every, refine=refine,
+                    on_divergence="return", meta=meta)
+
+            jobs.append((float(nsteps * plants[b].n_q), alone))
             continue
-        for b, res in zip(idx, _batch_group(
-                [plants[b] for b in idx], [controllers[b] for b in idx], reference, t_final,
-                step, nsteps, _rows(Q0, idx, plants[idx[0]].n_q, "q0"),
-                _rows(QD0, idx, plants[idx[0]].n_q, "qd0"),
-                [per_loads[b] for b in idx],
-                [sensors[b] for b in idx], actuation or Actuation(), torque_limit, q_bound,
-                qd_bound, tau_bound, save_every, m, meta), strict=True):
-            results[b] = res
-    return results  # type: ignore[return-value]
+        gjobs, gfinish = _batch_group(
+            [plants[b] for b in idx], [controllers[b] for b in idx], reference, t_final,
+            step, nsteps, _rows(Q0, idx, plants[idx[0]].n_q, "q0"),
+            _rows(QD0, idx, plants[idx[0]].n_q, "qd0"),
+            [per_loads[b] for b in idx],
+            [sensors[b] for b in idx], actuation or Actuation(), torque_limit, q_bound,
+            qd_bound, tau_bound, save_every, m, meta)
+        jobs.extend(gjobs)
+        finishers.append((idx, gfinish))
+
+    def finish() -> list[Result]:
+        for idx, gfinish in finishers:
+            for b, res in zip(idx, gfinish(), strict=True):
+                results[b] = res
+        return results  # type: ignore[return-value]
+
+    return jobs, finish
+
+
 
 
 def default_step(controller: Controller, sensor: Sensor | None = None,
@@ -1620,13 +1666,16 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             np.zeros(C))
         info[b] = (st, kf, jf, nr, rows)
 
-    workers = min(B, batch_threads())
-    if workers <= 1:
-        for b in range(B):
-            one(b)
-    else:
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            list(pool.map(one, range(B)))
+    cost = float(nsteps * n)
+    return [(cost, (lambda b=b: one(b))) for b in range(B)], (lambda: _group_results(
+        plants, controllers, reference, loads, sensors, actuation, same, torque_limit, lim,
+        t_final, dt, m, save_every, meta, dobs, ref, info, QM, FT, Q, QD, Z, TAU, robot0))
+
+
+def _group_results(plants, controllers, reference, loads, sensors, actuation, same,
+                   torque_limit, lim, t_final, dt, m, save_every, meta, dobs, ref, info, QM,
+                   FT, Q, QD, Z, TAU, robot0) -> list[Result]:
+    """The results of a :func:`_batch_group` once its runs have run."""
     out = []
     names = coordinate_names(robot0.n_sections, robot0.coordinates)
     for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):

@@ -166,7 +166,8 @@ def step_summary(results: dict[str, Result]) -> dict[str, dict[str, dict]]:
 def pid_linear_theory(kp: float = 16.0, kd: float = 8.5, ki: float = 17.0) -> dict[str, float]:
     """Step metrics of the exact closed loop of the inverse-dynamics PID with a perfect
     model: q/q_d = (K_p s + K_i)/(s³ + K_d s² + K_p s + K_i), its step response sampled
-    every 0.1 ms over 20 s and measured by python-control's ``step_info``.
+    every 0.1 ms over 20 s and measured as python-control's ``step_info`` does
+    (:func:`hrcr.metrics.step_info`).
 
     The response is the partial-fraction sum y(t) = 1 + Σ_i r_i e^{p_i t} over the three
     poles p_i (residues r_i = (K_p p_i + K_i) / (p_i Π_{j≠i}(p_i − p_j))), vectorised;
@@ -174,19 +175,21 @@ def pid_linear_theory(kp: float = 16.0, kd: float = 8.5, ki: float = 17.0) -> di
     (their residues grow as 1/gap², so the sum loses digits).
     ``tests/test_studies.py`` holds the two equal.
     """
-    import control
+    from .metrics import step_info
 
     T = np.linspace(0, 20, 200001)
     y = _pid_step_response(kp, kd, ki, T)
     if y is None:
+        import control
+
         _, y = control.step_response(control.tf([kp, ki], [1.0, kd, kp, ki]), T)
-    i2 = control.step_info(y, T, yfinal=1.0, SettlingTimeThreshold=0.02)
-    i5 = control.step_info(y, T, yfinal=1.0, SettlingTimeThreshold=0.05)
+    os2, rise, s2 = step_info(T, y, 1.0, 0.02)
+    _, _, s5 = step_info(T, y, 1.0, 0.05)
     return {
-        "overshoot_pct": float(i2["Overshoot"]),
-        "rise_time_s": float(i2["RiseTime"]),
-        "settling_time_2pct_s": float(i2["SettlingTime"]),
-        "settling_time_5pct_s": float(i5["SettlingTime"]),
+        "overshoot_pct": os2,
+        "rise_time_s": rise,
+        "settling_time_2pct_s": s2,
+        "settling_time_5pct_s": s5,
     }
 
 

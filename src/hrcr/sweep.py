@@ -677,13 +677,20 @@ def _row(spec: SweepSpec, run, values, res, sc) -> dict:
 def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = None) -> dict:
     """Run the given runs of ``spec``; returns the columns {name: list} of their rows.
 
-    Runs that share a reference, step and controller go through one
-    :func:`~hrcr.simulate.simulate_batch` call; only the metrics are kept.
+    Runs that share a reference, step and controller form one
+    :func:`~hrcr.simulate.simulate_batch` batch; the batches' runs share one pool of
+    threads (costliest first); only the metrics are kept.
     ``threads`` sets numba's thread count for this call (None: leave it).
     """
     import numba
 
-    from .simulate import simulate_batch
+    from .simulate import (
+        DEFAULT_Q_BOUND,
+        DEFAULT_QD_BOUND,
+        DEFAULT_TAU_BOUND,
+        _prepare_batch,
+        run_jobs,
+    )
 
     if threads is not None:
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
@@ -695,16 +702,24 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
         _, scen, ctrl, dob, s, seed, coords = run
         built = _build(spec, scen, ctrl, dob, samples[s], seed, coords)
         groups.setdefault(built[2], []).append((run, built))
-    rows = []
+    # every group's runs in one pool of threads (costliest first), then the rows
+    jobs, finishers = [], []
     for items in groups.values():
         b0 = items[0][1]
         sc, ref, dt = b0[6], b0[3], b0[7]
         ref_, q0 = ref
-        results = simulate_batch(
+        gjobs, finish = _prepare_batch(
             [b[0] for _, b in items], [b[1] for _, b in items], ref_, t_final=sc.t_final,
-            dt=dt, q0=q0, loads=[b[4] for _, b in items], sensor=[b[5] for _, b in items],
-            torque_limit=sc.torque_limit, save_every=spec.save_every)
-        for (run, b), res in zip(items, results, strict=True):
+            dt=dt, q0=q0, qd0=None, loads=[b[4] for _, b in items],
+            sensor=[b[5] for _, b in items], actuation=None, torque_limit=sc.torque_limit,
+            q_bound=DEFAULT_Q_BOUND, qd_bound=DEFAULT_QD_BOUND, tau_bound=DEFAULT_TAU_BOUND,
+            save_every=spec.save_every, refine=8, memory_limit=8 * 1024**3, meta=None)
+        jobs.extend(gjobs)
+        finishers.append((items, finish))
+    run_jobs(jobs)
+    rows = []
+    for items, finish in finishers:
+        for (run, b), res in zip(items, finish(), strict=True):
             rows.append(_row(spec, run, samples[run[4]], res, b[6]))
     rows.sort(key=lambda r: r["run_id"])
     return {name: [r.get(name) for r in rows] for name, _ in _columns(spec)}

@@ -99,7 +99,6 @@ def warm_up() -> None:
     controller, the metrics and trajectory modules), so that the first Run is fast."""
     t0 = time.perf_counter()
     try:
-        import control  # noqa: F401  (step metrics)
         import scipy.interpolate  # noqa: F401  (task-space references)
 
         from ..scenario import load_scenario
