@@ -37,11 +37,7 @@ def _model_work(n):
 
 
 @njit(cache=True)
-def eval_loop(Q, QD, A, reps=1):
-    """``reps`` evaluations of M, h, G (``eval_fast_ws``) at each row of (Q, QD), the
-    model arrays borrowed as the closed loop borrows them (:mod:`hrcr._borrow`)."""
-    A = borrowed(A)
-    M, h, G, _, ws = _model_work(Q.shape[1])
+def _eval_rows(Q, QD, A, M, h, G, ws, reps):
     acc = 0.0
     for k in range(Q.shape[0]):
         for _ in range(reps):
@@ -50,14 +46,31 @@ def eval_loop(Q, QD, A, reps=1):
 
 
 @njit(cache=True)
-def fd_loop(Q, QD, TAU, A, reps=1):
-    """``reps`` forward-dynamics solves (``forward_dynamics_ws``) at each row (model
-    arrays borrowed)."""
-    A = borrowed(A)
-    M, h, G, qdd, ws = _model_work(Q.shape[1])
+def eval_loop(Q, QD, A, reps=1):
+    """``reps`` evaluations of M, h, G (``eval_fast_ws``) at each row of (Q, QD), every
+    array borrowed as the closed loop borrows its arrays (:mod:`hrcr._borrow`: no atomic
+    reference counting, which would cost this machine ~10-15 % of an evaluation)."""
+    M, h, G, _, ws = _model_work(Q.shape[1])
+    acc = _eval_rows(borrowed(Q), borrowed(QD), borrowed(A), borrowed(M), borrowed(h),
+                     borrowed(G), borrowed(ws), reps)
+    return acc + M[0, 0] + h[0] + G[0] + ws[0]  # the owners are used after the loop
+
+
+@njit(cache=True)
+def _fd_rows(Q, QD, TAU, A, M, h, G, qdd, ws, reps):
     acc = 0.0
     for k in range(Q.shape[0]):
         for _ in range(reps):
             forward_dynamics_ws(Q[k], QD[k], TAU[k], A, M, h, G, qdd, ws)
             acc += qdd[0]
     return acc
+
+
+@njit(cache=True)
+def fd_loop(Q, QD, TAU, A, reps=1):
+    """``reps`` forward-dynamics solves (``forward_dynamics_ws``) at each row, every array
+    borrowed (as :func:`eval_loop`)."""
+    M, h, G, qdd, ws = _model_work(Q.shape[1])
+    acc = _fd_rows(borrowed(Q), borrowed(QD), borrowed(TAU), borrowed(A), borrowed(M),
+                   borrowed(h), borrowed(G), borrowed(qdd), borrowed(ws), reps)
+    return acc + M[0, 0] + h[0] + G[0] + qdd[0] + ws[0]
