@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._borrow import matrix_view
+from .._borrow import borrowed, matrix_view
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController
 from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws
@@ -87,14 +87,18 @@ def flc_law(g, e, edot, qdd_d, z, a, zdot):
     e_mf = matrix_view(g, 3, 5, 4)
     edot_mf = matrix_view(g, 23, 5, 4)
     u_mf = matrix_view(g, 43, 5, 4)
-    fws = np.empty(235)
-    iws = np.empty(26, dtype=np.int64)
+    own_f = np.empty(235)
+    own_i = np.empty(26, dtype=np.int64)
+    # borrowed (no atomic reference counting in the calls below); the owners live on
+    # to the end of this function
+    fws = borrowed(own_f)
+    iws = borrowed(own_i)
     regime = 0
     for j in range(e.shape[0]):
         a[j] = flc_eval_ws(e[j], edot[j], e_mf, edot_mf, u_mf, RULES, g[0], g[1], g[2], fws,
                            iws)
         regime = regime * 1000003 + iws[20]
-    return regime
+    return regime + 0 * (own_f.shape[0] + own_i.shape[0])
 
 
 @compiled_law
