@@ -573,12 +573,12 @@ def test_tension_mode_tracks_like_torque_mode_with_real_tensions():
                                     "routing": "through"}
 
 
-def test_unlimited_tensions_skip_no_physics():
-    """With f_max = ∞ and a regular map the allocation is exact, so the loop computes the
-    tensions only where it keeps them (the first stage of each step) and the plant gets τ
-    itself: the run is the torque-mode run bit for bit, its tensions are ``allocate``'s
-    at the saved rows, and the per-stage allocation (a finite f_max never reached) gives
-    the same motion to rounding."""
+def test_unlimited_tensions_make_the_torque_mode_run():
+    """With f_max = ∞ and a regular map the allocation is exact, so the plant gets τ itself
+    (the loop then allocates only for the rows it keeps): the run is the torque-mode run
+    bit for bit, its tensions are ``allocate``'s at the saved rows, the per-stage
+    allocation (a finite f_max never reached) gives the same motion to rounding, and from
+    straight, where the angle map is singular, the projected τ acts instead."""
     from hrcr.actuation import Actuation, allocate
 
     robot = hrcr.ContinuumRobot.paper()
@@ -596,6 +596,15 @@ def test_unlimited_tensions_skip_no_physics():
     assert tf.tension_metrics()["time_at_max_s"] == 0.0
     np.testing.assert_allclose(tf.q, tt.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(tf.tensions, tt.tensions, rtol=1e-9, atol=1e-6)
+    # from straight (θ = 0, singular in angles) the φ torques are projected, not applied
+    q_straight = np.zeros(4)
+    ts = simulate(robot, PID(robot), ref, t_final=0.05, q0=q_straight,
+                  actuation=Actuation("tension", f_min=1.0))
+    tqs = simulate(robot, PID(robot), ref, t_final=0.05, q0=q_straight)
+    al0 = allocate(robot, ts.q[0], tqs.tau[0], f_min=1.0)
+    assert al0.status == "singular"
+    np.testing.assert_allclose(ts.tau[0], al0.tau, rtol=1e-12, atol=1e-12)  # what it got
+    assert np.abs(al0.tau - tqs.tau[0]).max() > 1e-6  # not the request
 
 
 def test_tension_limits_saturate_and_the_plant_feels_it():

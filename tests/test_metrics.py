@@ -57,6 +57,17 @@ def test_step_info_is_python_controls(seed, yfinal, band, n, kind):
     _same(step_info(t, y, yfinal, band), _control(t, y, yfinal, band))
 
 
+@pytest.mark.parametrize("yfinal", [1.0, -2.0])
+def test_step_info_on_thresholds_and_nan(yfinal):
+    """Samples exactly on the 10 % / 90 % limits and on the band edge, and NaN samples
+    (counted inside the band, as python-control does)."""
+    t = np.linspace(0.0, 1.0, 11)
+    base = np.array([0.0, 0.1, 0.5, 0.9, 1.2, 1.02, 0.98, 1.0, 1.05, 1.0, 1.0])
+    for y in (base, np.where(np.arange(11) == 6, np.nan, base), base * 0.95):
+        for band in (0.02, 0.05):
+            _same(step_info(t, yfinal * y, yfinal, band), _control(t, yfinal * y, yfinal, band))
+
+
 @pytest.mark.parametrize("name", ["pid", "flc", "smc"])
 def test_step_info_on_the_simulated_step(name):
     sc = load_scenario("step")

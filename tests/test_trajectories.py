@@ -26,6 +26,7 @@ from hrcr.trajectories import (
     WaypointPath,
     joint_trajectory,
     path_from_scenario,
+    solve_position_ik,
     task_reference,
 )
 
@@ -293,6 +294,36 @@ def _first_unreachable(msg: str) -> tuple[float, np.ndarray]:
     m = re.search(r"first unreachable point at t = ([0-9.e+-]+) s, p = \[([^\]]+)\] m", msg)
     assert m, msg
     return float(m.group(1)), np.array([float(x) for x in m.group(2).split(",")])
+
+
+@pytest.mark.parametrize("planar", [False, True])
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_position_ik_converges_for_any_section_count(n, planar):
+    """Reachable tips from a perturbed guess: Newton converges to 1e-9 m for one section
+    too, where J is 3×2 and JJᵀ is singular (the step then solves JᵀJ), planar or not,
+    and the configuration found has that tip."""
+    from hrcr.params import paper_consistent
+
+    robot = ContinuumRobot(paper_consistent(n))
+    rng = np.random.default_rng(10 + n)
+    for _ in range(40):
+        qt = np.zeros(2 * n)
+        qt[0::2] = rng.uniform(0.2, 2.0, n)
+        qt[1::2] = 0.0 if planar else rng.uniform(-np.pi, np.pi, n)
+        guess = qt + rng.normal(0, 0.2, qt.shape)
+        if planar:
+            guess[1::2] = 0.0
+        q, err = solve_position_ik(robot, robot.tip(qt), guess, planar=planar)
+        assert err < 1e-9
+        np.testing.assert_allclose(robot.tip(q), robot.tip(qt), rtol=0, atol=1e-9)
+        if planar:
+            assert np.all(q[1::2] == 0.0)
+
+
+def test_joint_trajectory_checks_its_guess(robot):
+    sc = load_scenario("circle")
+    with pytest.raises(ValueError, match="q_guess"):
+        joint_trajectory(robot, path_from_scenario(sc), q_guess=[np.nan, 0.0, 0.5, 0.0])
 
 
 def test_unreachable_circle_is_reported_at_its_first_point(robot):

@@ -481,8 +481,9 @@ def allocate_ws(q, tau, cab, f_min, f_max, theta_tol, f_out, tau_out, work):
     theta_tol : float, rad — |θ_k| ≤ theta_tol counts as straight (singular map).
     f_out : (C,) array, N — output: tensions, f_min ≤ f ≤ f_max.
     tau_out : (2N,) array, N·m — output: the generalised force f_out produces,
-        −(∂l/∂q)ᵀ f_out; tau itself when the status is exact (the tensions make it
-        exactly: it is returned without the rounding of a recomputation).
+        −(∂l/∂q)ᵀ f_out; on the closed-form path (three cables per section, none at
+        f_max) with an exact status, tau itself (the tensions make it exactly: it is
+        returned without the rounding of a recomputation).
     work : tuple — from ``make_allocate_workspace(N, C)``.
 
     Returns
@@ -570,7 +571,8 @@ def _angle_moments(q, tau, N, theta_tol, mu, tp, cs):
 def _allocate_moments(mu, nu, cab, f_min, f_max, f_out, tau_out, cs, q, status, tau):
     """Tensions for the section moments μ (N, 2), from the tip down, and the generalised
     force they produce (``cs``: cos, sin of Φ_k in angles; unused in curvature): the
-    request ``tau`` itself where the allocation is exact and the map regular."""
+    request ``tau`` itself where the closed-form path (three cables per section) is exact
+    and the map regular."""
     N = cab.length.shape[0]
     # sections from the tip down (fast path: three cables each, none at f_max)
     alpha = cab.alpha

@@ -466,17 +466,56 @@ def _frames_batch(Q, L, sec, s, coords):
 # --- Python API ------------------------------------------------------------------------
 
 
+#: the largest change of any coordinate in one Newton iteration of the tip IK (rad)
+IK_MAX_STEP = 0.5
+
+
+@njit(cache=True, inline="always")
+def _chol_solve(A, b, m):
+    """Solve A y = b in place (y into b) for the leading m×m block of a symmetric A by
+    Cholesky (A overwritten by its factor); False when A is not positive definite."""
+    for a in range(m):
+        for c in range(a + 1):
+            acc = A[a, c]
+            for k in range(c):
+                acc -= A[a, k] * A[c, k]
+            if a == c:
+                if not acc > 0.0:
+                    return False
+                A[a, a] = math.sqrt(acc)
+            else:
+                A[a, c] = acc / A[c, c]
+    for a in range(m):  # forward, then back substitution
+        acc = b[a]
+        for c in range(a):
+            acc -= A[a, c] * b[c]
+        b[a] = acc / A[a, a]
+    for a in range(m - 1, -1, -1):
+        acc = b[a]
+        for c in range(a + 1, m):
+            acc -= A[c, a] * b[c]
+        b[a] = acc / A[a, a]
+    return True
+
+
 @njit(cache=True)
 def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
-    """Newton iterations with damped least-squares steps Jᵀ(JJᵀ + λ²I)⁻¹r on the end tip,
-    in place on q (planar: θ columns only); returns the remaining tip error (m). ``buf``
-    from :func:`chain_buffers` plus (x, J, Jd, scratch, JJᵀ)."""
-    Rp, Pp, Om, Vp, u, w, ud, wd, x, J, Jd, scratch, A = buf
+    """Newton iterations on the end tip, in place on q (planar: θ columns only); returns
+    the remaining tip error (m). The step is the damped least-squares one: with three or
+    more active columns Jᵀ(JJᵀ + λ²I)⁻¹r (the minimum-norm step; 3×3 Cholesky); with fewer
+    (one section: J is 3×2, JJᵀ singular) or where JJᵀ + λ²I is not positive definite
+    to rounding (a singular configuration), (JᵀJ + μI)⁻¹Jᵀr over the active columns,
+    μ = max(λ², 1e-12 × the largest diagonal of JᵀJ); a step that would move some
+    coordinate by more than :data:`IK_MAX_STEP` is shortened to it. ``buf`` from
+    :func:`chain_buffers` plus (x, J, Jd, scratch, 3×3, n×n and n work arrays)."""
+    Rp, Pp, Om, Vp, u, w, ud, wd, x, J, Jd, scratch, A, B, g = buf
     n = q.shape[0]
     N = n // 2
     qd = np.zeros(n)
     limit = 8.0 * np.pi  # beyond it a Newton step has run away (unreachable target)
     r = np.empty(3)
+    step = Jd[0]  # the step (Jd is not needed here)
+    k = N if planar else n  # active columns: θ_i (planar) or all
     for _ in range(max_iter):
         chain(q, qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, coords)
         point(qd, L, Rp, Pp, Om, Vp, u, w, ud, wd, q, N - 1, L[N - 1], x, J, Jd, scratch, coords)
@@ -489,49 +528,55 @@ def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
             for c in range(1, n, 2):
                 for a in range(3):
                     J[a, c] = 0.0
-        # (J Jᵀ + λ² I) y = r by Cholesky (3×3, symmetric positive definite)
-        for a in range(3):
-            for b in range(3):
-                acc = damping * damping if a == b else 0.0
+        ok = False
+        if k >= 3:
+            # (J Jᵀ + λ² I) y = r, then the step Jᵀy
+            for a in range(3):
+                for b in range(3):
+                    acc = damping * damping if a == b else 0.0
+                    for c in range(n):
+                        acc += J[a, c] * J[b, c]
+                    A[a, b] = acc
+            y0, y1, y2 = r[0], r[1], r[2]
+            ok = _chol_solve(A, r, 3)
+            if ok:
                 for c in range(n):
-                    acc += J[a, c] * J[b, c]
-                A[a, b] = acc
-        ok = True
-        for a in range(3):
-            for b in range(a + 1):
-                acc = A[a, b]
-                for c in range(b):
-                    acc -= A[a, c] * A[b, c]
-                if a == b:
-                    if not acc > 0.0:
-                        ok = False
-                        break
-                    A[a, a] = math.sqrt(acc)
-                else:
-                    A[a, b] = acc / A[b, b]
-            if not ok:
-                break
+                    step[c] = J[0, c] * r[0] + J[1, c] * r[1] + J[2, c] * r[2]
+            else:
+                r[0], r[1], r[2] = y0, y1, y2
         if not ok:
-            break
-        for a in range(3):  # forward, then back substitution
-            acc = r[a]
-            for c in range(a):
-                acc -= A[a, c] * r[c]
-            r[a] = acc / A[a, a]
-        for a in range(2, -1, -1):
-            acc = r[a]
-            for c in range(a + 1, 3):
-                acc -= A[c, a] * r[c]
-            r[a] = acc / A[a, a]
+            # (Jₐᵀ Jₐ + μ I) Δ = Jₐᵀ r over the active columns
+            stride = 2 if planar else 1
+            big = 0.0
+            for i in range(k):
+                ci = i * stride
+                for j in range(k):
+                    cj = j * stride
+                    B[i, j] = J[0, ci] * J[0, cj] + J[1, ci] * J[1, cj] + J[2, ci] * J[2, cj]
+                big = max(big, B[i, i])
+                g[i] = J[0, ci] * r[0] + J[1, ci] * r[1] + J[2, ci] * r[2]
+            mu = max(damping * damping, 1e-12 * big)
+            for i in range(k):
+                B[i, i] += mu
+            if not _chol_solve(B, g, k):
+                break
+            for c in range(n):
+                step[c] = 0.0
+            for i in range(k):
+                step[i * stride] = g[i]
         finite = True
-        for c in range(n):  # the step, into Jd's first row
-            Jd[0, c] = J[0, c] * r[0] + J[1, c] * r[1] + J[2, c] * r[2]
-            finite = finite and math.isfinite(Jd[0, c])
+        longest = 0.0
+        for c in range(n):
+            finite = finite and math.isfinite(step[c])
+            longest = max(longest, abs(step[c]))
         if not finite:
             break
+        # a trust region: no coordinate moves more than MAX_STEP rad in one iteration
+        # (far from the solution a full Newton step of a redundant arm can run away)
+        scale = 1.0 if longest <= IK_MAX_STEP else IK_MAX_STEP / longest
         big = 0.0
         for c in range(n):
-            q[c] += Jd[0, c]
+            q[c] += step[c] * scale if scale != 1.0 else step[c]
             big = max(big, abs(q[c]))
         if big > limit:
             break
@@ -550,7 +595,7 @@ def tip_ik_path(P, q0, L, planar, tol, max_first, max_next, accept, damping, coo
     N = n // 2
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
     buf = (Rp, Pp, Om, Vp, u, w, ud, wd, np.empty(3), np.empty((3, n)), np.empty((3, n)),
-           np.empty(PT_SIZE), np.empty((3, 3)))
+           np.empty(PT_SIZE), np.empty((3, 3)), np.empty((n, n)), np.empty(n))
     Q = np.empty((K, n))
     E = np.empty(K)
     q = q0.copy()

@@ -44,7 +44,7 @@ def step_info(t: np.ndarray, y: np.ndarray, yfinal: float, band: float = 0.02,
     (overshoot_pct, rise_time_s, settling_time_s): the rise time is T[first sample at
     ≥ hi·yfinal] − T[first at ≥ lo·yfinal] (in the direction of ``yfinal``), the settling
     time the first sample after the last one with |y/yfinal − 1| ≥ band, the overshoot
-    100·(max(sgn·y) − |yfinal|)/|yfinal| when positive, else 0. All three are NaN when
+    100·(|max(sgn·y)| − |yfinal|)/|yfinal| when positive, else 0. All three are NaN when
     the response never reaches a rise limit (python-control raises ``IndexError``
     there); the settling time alone is NaN when the last sample is outside the band.
     """

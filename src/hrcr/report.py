@@ -594,6 +594,7 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
         from .robustness import claims, failure_sentence, table_rows
 
         rob = summary["robustness"]
+        runs = next(iter(rob.values()))["pid"]["runs"]
         rep.h(1, "Robustness under model mismatch and disturbances (issue 10)")
         rep.p("Every run above uses a controller model equal to the plant. Here the model "
               "stays nominal while the plant changes (mass, stiffness ±30 %, an unknown "
@@ -602,7 +603,7 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
               "with sensor noise (200 Hz) or a 1–5 ms delay (1 kHz) — on the §7.1 step, "
               "each controller without and with the generalised-momentum disturbance "
               "observer (DOB, 10 Hz). This is a preview, not a distribution: "
-              f"{next(iter(rob.values()))['pid']['runs']} runs per uncertainty and "
+              f"{runs} run{'' if runs == 1 else 's'} per uncertainty and "
               "controller (Latin hypercube; the sample is sized to this report's time "
               "budget); `hrcr robustness` runs 8 samples per uncertainty, on the paths and "
               "in curvature coordinates too. Settling: θ1, 5 % band; a failed run (diverged, "
@@ -610,6 +611,10 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
         header, rows = table_rows(rob)
         keep = [0, 1, 2, 3, 6]
         rep.table([header[i] for i in keep], [[r[i] for i in keep] for r in rows])
+        if runs < 5:
+            rep.p(f"With {runs} run{'' if runs == 1 else 's'} per case, each sentence below "
+                  "describes those runs, not the uncertainty: read them as a check that the "
+                  "study runs, and `hrcr robustness` for the answer.")
         for line in claims(rob):
             rep.p(line)
         rep.p(failure_sentence(rob))

@@ -80,6 +80,9 @@ DEFAULT_Q_BOUND = 4.0 * math.pi
 #: |τ| above this (N·m) is divergence (the paper's runs stay below 1e3 N·m; a PID with
 #: K_p = 1e6 1/s² on its 80° step needs ~1e7)
 DEFAULT_TAU_BOUND = 1e8
+#: the kink refinement of a step (substeps) and the bytes a batch may allocate, by default
+DEFAULT_REFINE = 8
+DEFAULT_BATCH_MEMORY = 8 * 1024**3
 #: the most memory (bytes) one run may allocate for its grids and outputs
 DEFAULT_MEMORY_LIMIT = 2 * 1024**3
 
@@ -607,7 +610,8 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     (q, q̇, z, τ) are updated in place, rows are written to Q, QD, Z, TAU (and the
     measurements to QM) from row si0 on at every ``save_every``-th global step.
 
-    ``ref`` is (q_d, q̇_d, q̈_d), each (2·m·k_end + 1, n): the reference every dt/(2m). A
+    ``ref`` is (q_d, q̇_d, q̈_d), each (2·m·k_end + 1, n): the reference every dt/(2m)
+    (or (1, n): a constant reference, read at every step). A
     step whose four stages do not all lie on the same smooth piece of the control law or
     of the loads (a saturation switching, a fuzzy set boundary crossed, a load step: the
     stages' regime) is redone as m substeps, so the O(h²) error of a kink inside a step
@@ -1367,8 +1371,8 @@ def simulate_batch(
     qd_bound: float = DEFAULT_QD_BOUND,
     tau_bound: float = DEFAULT_TAU_BOUND,
     save_every: int = 1,
-    refine: int = 8,
-    memory_limit: float = 8 * 1024**3,
+    refine: int = DEFAULT_REFINE,
+    memory_limit: float = DEFAULT_BATCH_MEMORY,
     meta: dict | None = None,
 ) -> list[Result]:
     """B closed-loop runs on numba's thread count of threads (:func:`batch_threads`), each
@@ -1383,7 +1387,8 @@ def simulate_batch(
     ----------
     robots : ContinuumRobot or B of them — the plant(s)
     controllers : B controllers, each with its own gains and model; runs whose controllers
-        share a compiled law run together (Python controllers run one by one)
+        share a compiled law run together (Python controllers run one by one, on the
+        calling thread, after the compiled runs)
     reference : Reference — the same for every run
     q0, qd0 : (2N,) or (B, 2N) arrays, optional
     loads : one list of loads for every run, or B lists, optional
@@ -1395,7 +1400,7 @@ def simulate_batch(
     -------
     list of B Result
     """
-    jobs, finish = _prepare_batch(
+    jobs, finish, _ = _prepare_batch(
         robots, controllers, reference, t_final=t_final, dt=dt, q0=q0, qd0=qd0, loads=loads,
         sensor=sensor, actuation=actuation, torque_limit=torque_limit, q_bound=q_bound,
         qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every, refine=refine,
@@ -1422,9 +1427,11 @@ def run_jobs(jobs: Sequence[tuple[float, Callable[[], None]]]) -> None:
 def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, loads, sensor,
                    actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, refine,
                    memory_limit, meta):
-    """:func:`simulate_batch` in two parts: its runs as (cost, job) pairs for
-    :func:`run_jobs`, and a function that returns the B results once they have run (so
-    that several batches can share one pool of threads)."""
+    """:func:`simulate_batch` in parts: its compiled runs as (cost, job) pairs for
+    :func:`run_jobs`, a function that returns the B results once they have run (it runs
+    the Python controllers' runs itself, on the calling thread: their state is not for
+    threads), and the bytes the batch allocates (checked against ``memory_limit`` before
+    anything is allocated; so that several batches can share one pool of threads)."""
     controllers = list(controllers)
     B = len(controllers)
     if B == 0:
@@ -1462,10 +1469,11 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, load
                              f"{p.n_q}")
     nz_max = max(c.n_states for c in controllers)
     n_max = max(p.n_q for p in plants)
-    _check_memory(run_memory(n_max, n_max // 2, nz_max, nsteps, save_every, m, runs=B),
-                  memory_limit, t_final, step)
+    need = run_memory(n_max, n_max // 2, nz_max, nsteps, save_every, m, runs=B)
+    _check_memory(need, memory_limit, t_final, step)
     results: list[Result | None] = [None] * B
     jobs: list = []
+    serial: list = []  # Python controllers: run by finish(), on the calling thread
     finishers: list = []
     groups: dict[object, list[int]] = {}
     for b, c in enumerate(controllers):
@@ -1484,7 +1492,10 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, load
                     tau_bound=tau_bound, save_every=save_every, refine=refine,
                     on_divergence="return", meta=meta)
 
-            jobs.append((float(nsteps * plants[b].n_q), alone))
+            if controllers[b].compiled:  # a plant finer than the model: compiled, nogil
+                jobs.append((float(nsteps * plants[b].n_q), alone))
+            else:
+                serial.append(alone)
             continue
         gjobs, gfinish = _batch_group(
             [plants[b] for b in idx], [controllers[b] for b in idx], reference, t_final,
@@ -1497,12 +1508,14 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, load
         finishers.append((idx, gfinish))
 
     def finish() -> list[Result]:
+        for job in serial:
+            job()
         for idx, gfinish in finishers:
             for b, res in zip(idx, gfinish(), strict=True):
                 results[b] = res
         return results  # type: ignore[return-value]
 
-    return jobs, finish
+    return jobs, finish, need
 
 
 

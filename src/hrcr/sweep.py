@@ -685,8 +685,10 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
     import numba
 
     from .simulate import (
+        DEFAULT_BATCH_MEMORY,
         DEFAULT_Q_BOUND,
         DEFAULT_QD_BOUND,
+        DEFAULT_REFINE,
         DEFAULT_TAU_BOUND,
         _prepare_batch,
         run_jobs,
@@ -702,18 +704,22 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
         _, scen, ctrl, dob, s, seed, coords = run
         built = _build(spec, scen, ctrl, dob, samples[s], seed, coords)
         groups.setdefault(built[2], []).append((run, built))
-    # every group's runs in one pool of threads (costliest first), then the rows
+    # every group's runs in one pool of threads (costliest first), then the rows; the
+    # groups' arrays exist together, so they share one memory budget
     jobs, finishers = [], []
+    budget = DEFAULT_BATCH_MEMORY
     for items in groups.values():
         b0 = items[0][1]
         sc, ref, dt = b0[6], b0[3], b0[7]
         ref_, q0 = ref
-        gjobs, finish = _prepare_batch(
+        gjobs, finish, need = _prepare_batch(
             [b[0] for _, b in items], [b[1] for _, b in items], ref_, t_final=sc.t_final,
             dt=dt, q0=q0, qd0=None, loads=[b[4] for _, b in items],
             sensor=[b[5] for _, b in items], actuation=None, torque_limit=sc.torque_limit,
             q_bound=DEFAULT_Q_BOUND, qd_bound=DEFAULT_QD_BOUND, tau_bound=DEFAULT_TAU_BOUND,
-            save_every=spec.save_every, refine=8, memory_limit=8 * 1024**3, meta=None)
+            save_every=spec.save_every, refine=DEFAULT_REFINE, memory_limit=budget,
+            meta=None)
+        budget -= need
         jobs.extend(gjobs)
         finishers.append((items, finish))
     run_jobs(jobs)

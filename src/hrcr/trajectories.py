@@ -53,8 +53,6 @@ class StepReference(Reference):
     target : (2N,) array, rad
     """
 
-    constant = True
-
     def __init__(self, target: np.ndarray) -> None:
         tgt = np.asarray(target, dtype=np.float64)
         if tgt.ndim != 1 or tgt.shape[0] % 2 or not np.all(np.isfinite(tgt)):
@@ -63,6 +61,10 @@ class StepReference(Reference):
             )
         self.target = tgt
         self.n_q = tgt.shape[0]
+
+    @property
+    def constant(self) -> bool:  # a subclass with its own evaluate may depend on t
+        return type(self).evaluate is StepReference.evaluate
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         T = np.asarray(t, dtype=np.float64).reshape(-1).shape[0]
@@ -406,7 +408,9 @@ IK_DAMPING = 1e-9
 def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: float = 1e-12,
                       max_iter: int = 100, planar: bool = False,
                       accept: float | None = 1e-7) -> tuple[np.ndarray, float]:
-    """Newton/least-squares IK of the end tip: min-norm steps from ``q_guess``.
+    """Newton/least-squares IK of the end tip from ``q_guess``: minimum-norm damped steps
+    (least-squares ones for a single section), each coordinate moving at most
+    :data:`hrcr.kinematics.IK_MAX_STEP` per iteration (:func:`hrcr.kinematics.tip_ik_path`).
 
     Parameters
     ----------
@@ -490,6 +494,9 @@ def joint_trajectory(robot, path: TaskPath, *, q_guess=None, planar: bool = Fals
     q = np.array(q_guess, dtype=np.float64)
     if q.shape != (robot.n_q,):
         raise ValueError(f"q_guess has {q.size} values: the robot has {robot.n_q} coordinates")
+    if not np.all(np.isfinite(q)):
+        raise ValueError(f"q_guess = {show(q.tolist())} is invalid: allowed is {robot.n_q} "
+                         "finite values (rad)")
     if planar:
         q[1::2] = 0.0
     from .kinematics import coordinates_code, tip_ik_path
