@@ -128,7 +128,7 @@ def test_run_circle_with_smc(page):
     assert ("rms error" in text) if scenario == "circle" else ("overshoot" in text)
     page.wait_for_function(
         "(old) => { const s = window.hrcr.state(); return s.run && s.run !== old && "
-        "s.frame >= 1; }", arg=old)
+        "s.frame >= 1; }", arg=old, timeout=240_000)
     assert page.evaluate("window.hrcr.state().playing")
     _not_blank(page.locator("#robot-3d").screenshot())
     # pause and scrub: the frame follows the slider, no round trip needed

@@ -40,6 +40,7 @@ from ._kernels import (
     section_point,
     section_point_k,
 )
+from ._linalg import cho_solve_ws
 
 __all__ = [
     "COORDINATES",
@@ -470,34 +471,6 @@ def _frames_batch(Q, L, sec, s, coords):
 IK_MAX_STEP = 0.5
 
 
-@njit(cache=True, inline="always")
-def _chol_solve(A, b, m):
-    """Solve A y = b in place (y into b) for the leading m×m block of a symmetric A by
-    Cholesky (A overwritten by its factor); False when A is not positive definite."""
-    for a in range(m):
-        for c in range(a + 1):
-            acc = A[a, c]
-            for k in range(c):
-                acc -= A[a, k] * A[c, k]
-            if a == c:
-                if not acc > 0.0:
-                    return False
-                A[a, a] = math.sqrt(acc)
-            else:
-                A[a, c] = acc / A[c, c]
-    for a in range(m):  # forward, then back substitution
-        acc = b[a]
-        for c in range(a):
-            acc -= A[a, c] * b[c]
-        b[a] = acc / A[a, a]
-    for a in range(m - 1, -1, -1):
-        acc = b[a]
-        for c in range(a + 1, m):
-            acc -= A[c, a] * b[c]
-        b[a] = acc / A[a, a]
-    return True
-
-
 @njit(cache=True)
 def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
     """Newton iterations on the end tip, in place on q (planar: θ columns only); returns
@@ -506,9 +479,10 @@ def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
     (one section: J is 3×2, JJᵀ singular) or where JJᵀ + λ²I is not positive definite
     to rounding (a singular configuration), (JᵀJ + μI)⁻¹Jᵀr over the active columns,
     μ = max(λ², 1e-12 × the largest diagonal of JᵀJ); a step that would move some
-    coordinate by more than :data:`IK_MAX_STEP` is shortened to it. ``buf`` from
-    :func:`chain_buffers` plus (x, J, Jd, scratch, 3×3, n×n and n work arrays)."""
-    Rp, Pp, Om, Vp, u, w, ud, wd, x, J, Jd, scratch, A, B, g = buf
+    coordinate by more than :data:`IK_MAX_STEP` is shortened to it. ``buf``: the arrays
+    of :func:`chain_buffers`, then x, J, Jd, scratch, the 3×3 matrix and its factor, the
+    k×k ones over the k active columns and a k vector."""
+    Rp, Pp, Om, Vp, u, w, ud, wd, x, J, Jd, scratch, A, L3, B, Lk, g = buf
     n = q.shape[0]
     N = n // 2
     qd = np.zeros(n)
@@ -538,7 +512,7 @@ def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
                         acc += J[a, c] * J[b, c]
                     A[a, b] = acc
             y0, y1, y2 = r[0], r[1], r[2]
-            ok = _chol_solve(A, r, 3)
+            ok = cho_solve_ws(A, r, L3)
             if ok:
                 for c in range(n):
                     step[c] = J[0, c] * r[0] + J[1, c] * r[1] + J[2, c] * r[2]
@@ -558,7 +532,7 @@ def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
             mu = max(damping * damping, 1e-12 * big)
             for i in range(k):
                 B[i, i] += mu
-            if not _chol_solve(B, g, k):
+            if not cho_solve_ws(B, g, Lk):
                 break
             for c in range(n):
                 step[c] = 0.0
@@ -594,8 +568,10 @@ def tip_ik_path(P, q0, L, planar, tol, max_first, max_next, accept, damping, coo
     n = q0.shape[0]
     N = n // 2
     Rp, Pp, Om, Vp, u, w, ud, wd = chain_buffers(N)
+    na = N if planar else n  # the IK's active columns
     buf = (Rp, Pp, Om, Vp, u, w, ud, wd, np.empty(3), np.empty((3, n)), np.empty((3, n)),
-           np.empty(PT_SIZE), np.empty((3, 3)), np.empty((n, n)), np.empty(n))
+           np.empty(PT_SIZE), np.empty((3, 3)), np.empty((3, 3)), np.empty((na, na)),
+           np.empty((na, na)), np.empty(na))
     Q = np.empty((K, n))
     E = np.empty(K)
     q = q0.copy()

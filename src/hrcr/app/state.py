@@ -96,7 +96,8 @@ def get_run(run_id) -> Run:
 
 def warm_up() -> None:
     """Load the compiled kernels and the imports of a first run (a 0.1 s step with each
-    controller, the metrics and trajectory modules), so that the first Run is fast."""
+    controller, the metrics and trajectory modules, the tip IK of the task-space paths),
+    so that the first Run is fast."""
     t0 = time.perf_counter()
     try:
         import scipy.interpolate  # noqa: F401  (task-space references)
@@ -106,6 +107,14 @@ def warm_up() -> None:
 
         res = run_scenario(load_scenario("step").with_duration(0.1), ["pid", "flc", "smc"])
         res["smc"].metrics()
+        from ..robot import ContinuumRobot
+        from ..trajectories import solve_position_ik
+
+        robot = ContinuumRobot.paper()
+        import numpy as np
+
+        q = np.array([0.5, 0.0, 0.5, 0.0])
+        solve_position_ik(robot, robot.tip(q), q + 0.01, planar=True)
     except Exception:  # a failed warm-up only costs time later
         log.exception("warm-up failed")
     log.info("warm-up done in %.2f s", time.perf_counter() - t0)

@@ -60,6 +60,7 @@ from .._kernels import (
     section_frame_kh,
     section_point_kh,
 )
+from .._linalg import cho_solve_ws
 from ..kinematics import (
     chain,
     chain_buffers,
@@ -1073,37 +1074,6 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
 def _quad(a, o, u, v):
     """Σ_jk a[o + 2j + k] q̇_j q̇_k for (q̇_0, q̇_1) = (u, v): a 2×2 block as a quadratic form."""
     return (a[o] * u + a[o + 1] * v) * u + (a[o + 2] * u + a[o + 3] * v) * v
-
-
-@njit(cache=True)
-def cho_solve_ws(M, b, Lc):
-    """Solve M x = b for symmetric positive definite M (Cholesky, factor in ``Lc``); b is
-    overwritten by x. Returns False when M is not positive definite."""
-    n = M.shape[0]
-    for j in range(n):
-        s = M[j, j]
-        for k in range(j):
-            s -= Lc[j, k] * Lc[j, k]
-        if not s > 0.0:
-            return False
-        d = np.sqrt(s)
-        Lc[j, j] = d
-        for i in range(j + 1, n):
-            t = M[i, j]
-            for k in range(j):
-                t -= Lc[i, k] * Lc[j, k]
-            Lc[i, j] = t / d
-    for i in range(n):
-        t = b[i]
-        for k in range(i):
-            t -= Lc[i, k] * b[k]
-        b[i] = t / Lc[i, i]
-    for i in range(n - 1, -1, -1):
-        t = b[i]
-        for k in range(i + 1, n):
-            t -= Lc[k, i] * b[k]
-        b[i] = t / Lc[i, i]
-    return True
 
 
 @njit(cache=True)
