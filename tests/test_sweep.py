@@ -115,6 +115,17 @@ def test_dask_local_cluster_gives_the_same_table(spec, reference_table, tmp_path
     assert t.equals(reference_table)
 
 
+def test_dask_existing_scheduler_gives_the_same_table(spec, reference_table, tmp_path):
+    """An existing cluster (here one worker with two threads, on loopback, reached by its
+    address as ``--scheduler`` reaches one): the same table as the local backend."""
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        t = run_sweep(spec, tmp_path / "e.parquet", backend="dask",
+                      scheduler=cluster.scheduler_address)
+    assert t.equals(reference_table)
+
+
 def test_summary_per_controller(reference_table):
     s = summarize(reference_table)
     assert set(s["step"]) == {"pid", "smc"}

@@ -914,13 +914,14 @@ def _run_dask(spec, chunks, workers, scheduler, finished):
         cluster = LocalCluster(n_workers=workers or 2, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
         client = Client(cluster)
-        threads = 1
     else:
         try:
             client = Client(scheduler, timeout="10s")
         except OSError as exc:
             raise ValueError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
-        threads = None
+    # one thread per task: Dask runs as many tasks at once as a worker has threads, so a
+    # task that spread over numba's threads (all the machine's cores) would oversubscribe
+    threads = 1
     try:
         fspec = client.scatter(spec, broadcast=True)
         futs = [client.submit(run_chunk, fspec, ids, threads, pure=False) for ids in chunks]
