@@ -8,7 +8,13 @@ import math
 import pytest
 
 from hrcr.cli import main
-from hrcr.robustness import claims, format_robustness, robustness_study, robustness_tables
+from hrcr.robustness import (
+    claims,
+    failure_sentence,
+    format_robustness,
+    robustness_study,
+    robustness_tables,
+)
 
 
 @pytest.fixture(scope="module")
@@ -96,3 +102,16 @@ def test_the_fidelity_gap_runs_in_curvature_coordinates_only(tmp_path):
     skipped = robustness_study(tmp_path / "b", uncertainties=["fidelity"], scenarios=("step",),
                                coordinates=("angles",), t_scale=0.03)
     assert "fidelity" not in skipped["tables"]
+
+
+def test_failure_sentence_names_where_each_controller_fails():
+    def per(**rates):
+        return {k.replace("_dob", "+dob"): {"failure_rate": v} for k, v in rates.items()}
+
+    tables = {"mass": per(pid=0.0, flc=1.0, smc=0.5, pid_dob=0.0, flc_dob=0.0, smc_dob=0.0),
+              "payload": per(pid=0.0, flc=1.0, smc=0.0, pid_dob=0.0, flc_dob=0.0,
+                             smc_dob=0.0)}
+    s = failure_sentence(tables)
+    assert s.startswith("Without a DOB, most runs fail for the FLC under mass, payload; the "
+                        "SMC under mass; the PID in none. With the DOB, no controller fails "
+                        "in most runs of any uncertainty.")

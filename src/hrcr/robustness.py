@@ -215,13 +215,19 @@ def failure_sentence(tables: dict) -> str:
     """Where each controller fails in most runs, without and with the DOB (angles)."""
     parts = []
     for suffix, how in (("", "Without a DOB"), ("+dob", "With the DOB")):
-        per_ctrl = []
+        bad, fine = [], []
         for c in ("pid", "flc", "smc"):
-            bad = [name for name, per in tables.items()
-                   if per.get(c + suffix, {}).get("failure_rate", 0.0) >= 0.5]
-            per_ctrl.append(f"the {c.upper()} under {', '.join(bad)}" if bad
-                            else f"the {c.upper()} nowhere")
-        parts.append(f"{how}, most runs fail for " + "; ".join(per_ctrl) + ".")
+            where = [name for name, per in tables.items()
+                     if per.get(c + suffix, {}).get("failure_rate", 0.0) >= 0.5]
+            if where:
+                bad.append(f"the {c.upper()} under {', '.join(where)}")
+            else:
+                fine.append(f"the {c.upper()}")
+        if not bad:
+            parts.append(f"{how}, no controller fails in most runs of any uncertainty.")
+            continue
+        tail = f"; {' and '.join(fine)} in none" if fine else ""
+        parts.append(f"{how}, most runs fail for " + "; ".join(bad) + tail + ".")
     return (" ".join(parts) + " (The SMC and the FLC have no integral action: a constant "
             "model error or torque leaves them a steady-state error, which the DOB "
             "removes.)")
