@@ -16,7 +16,7 @@ try:
 except ImportError:  # running from a clone without installing
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from hrcr._borrow import borrowed
+from hrcr._borrow import borrowed, keep_alive
 from hrcr.dynamics.model import eval_fast_ws, forward_dynamics_ws, make_fast_workspace
 
 
@@ -53,7 +53,8 @@ def eval_loop(Q, QD, A, reps=1):
     M, h, G, _, ws = _model_work(Q.shape[1])
     acc = _eval_rows(borrowed(Q), borrowed(QD), borrowed(A), borrowed(M), borrowed(h),
                      borrowed(G), borrowed(ws), reps)
-    return acc + M[0, 0] + h[0] + G[0] + ws[0]  # the owners are used after the loop
+    keep_alive(M, h, G, ws)
+    return acc
 
 
 @njit(cache=True)
@@ -73,4 +74,5 @@ def fd_loop(Q, QD, TAU, A, reps=1):
     M, h, G, qdd, ws = _model_work(Q.shape[1])
     acc = _fd_rows(borrowed(Q), borrowed(QD), borrowed(TAU), borrowed(A), borrowed(M),
                    borrowed(h), borrowed(G), borrowed(qdd), borrowed(ws), reps)
-    return acc + M[0, 0] + h[0] + G[0] + qdd[0] + ws[0]
+    keep_alive(M, h, G, qdd, ws)
+    return acc

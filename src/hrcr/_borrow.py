@@ -17,11 +17,11 @@ a variable after its last use). Borrowed arrays never leave compiled code.
 
 from __future__ import annotations
 
-from numba import types
+from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["borrowed"]
+__all__ = ["borrowed", "keep_alive", "matrix_view"]
 
 
 def _strip(context, builder, ty, val):
@@ -48,6 +48,13 @@ def borrowed(typingctx, x):
         return _strip(context, builder, signature.args[0], args[0])
 
     return x(x), codegen
+
+
+@njit(cache=True)
+def keep_alive(*owners):
+    """A use of ``owners``: called after the last use of arrays borrowed from them, it keeps
+    numba from freeing them earlier (it frees a variable after its last use)."""
+    return len(owners)
 
 
 @intrinsic

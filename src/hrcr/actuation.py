@@ -96,7 +96,6 @@ EXACT = 0
 SATURATED = 1
 SINGULAR = 2
 ROUTINGS = ("through", "paper")
-#: φ is reduced mod 2π in the kernels (the model is periodic in φ; φ = 1e308 stays finite)
 
 
 class CableArrays(NamedTuple):

@@ -169,7 +169,6 @@ def split_map(plant, model) -> np.ndarray:
     return E
 
 
-
 #: the largest |λ|·dt at which RK4 is taken to be stable here: a quarter of its limit on
 #: the imaginary axis (2√2). The linearisation at rest misses the transient's velocity
 #: terms: the 2-arc paper-consistent plant under the PID (max |λ| 725 1/s at straight)

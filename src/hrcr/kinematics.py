@@ -511,13 +511,11 @@ def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
                     for c in range(n):
                         acc += J[a, c] * J[b, c]
                     A[a, b] = acc
-            y0, y1, y2 = r[0], r[1], r[2]
+            # (a failed factorisation returns before it touches r)
             ok = cho_solve_ws(A, r, L3)
             if ok:
                 for c in range(n):
                     step[c] = J[0, c] * r[0] + J[1, c] * r[1] + J[2, c] * r[2]
-            else:
-                r[0], r[1], r[2] = y0, y1, y2
         if not ok:
             # (Jₐᵀ Jₐ + μ I) Δ = Jₐᵀ r over the active columns
             stride = 2 if planar else 1
@@ -550,7 +548,7 @@ def _tip_newton(p, q, L, planar, tol, max_iter, damping, coords, buf):
         scale = 1.0 if longest <= IK_MAX_STEP else IK_MAX_STEP / longest
         big = 0.0
         for c in range(n):
-            q[c] += step[c] * scale if scale != 1.0 else step[c]
+            q[c] += step[c] * scale
             big = max(big, abs(q[c]))
         if big > limit:
             break

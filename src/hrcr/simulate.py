@@ -46,7 +46,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from ._borrow import borrowed
+from ._borrow import borrowed, keep_alive
 from .actuation import (
     Actuation,
     allocate_ws,
@@ -639,14 +639,8 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
                 borrowed(QM), borrowed(FT), si0, borrowed(ybuf), js0, borrowed(f0),
                 borrowed(W), borrowed(K), borrowed(out), borrowed(sub), borrowed(tau_sub),
                 borrowed(zdot))
-    _alive(W, K, out, sub, tau_sub, zdot)  # the owners are freed after this use
+    keep_alive(W, K, out, sub, tau_sub, zdot)  # the owners are freed after this use
     return res
-
-
-@njit(cache=True)
-def _alive(*owners):
-    """A use of ``owners`` (keeps them alive up to this point)."""
-    return len(owners)
 
 
 @njit(cache=True)
@@ -1424,9 +1418,11 @@ def run_jobs(jobs: Sequence[tuple[float, Callable[[], None]]]) -> None:
             f.result()
 
 
-def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, loads, sensor,
-                   actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, refine,
-                   memory_limit, meta):
+def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None, qd0=None,
+                   loads=None, sensor=None, actuation=None, torque_limit=None,
+                   q_bound=DEFAULT_Q_BOUND, qd_bound=DEFAULT_QD_BOUND,
+                   tau_bound=DEFAULT_TAU_BOUND, save_every=1, refine=DEFAULT_REFINE,
+                   memory_limit=DEFAULT_BATCH_MEMORY, meta=None):
     """:func:`simulate_batch` in parts: its compiled runs as (cost, job) pairs for
     :func:`run_jobs`, a function that returns the B results once they have run (it runs
     the Python controllers' runs itself, on the calling thread: their state is not for
@@ -1516,7 +1512,6 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt, q0, qd0, load
         return results  # type: ignore[return-value]
 
     return jobs, finish, need
-
 
 
 
@@ -1638,6 +1633,8 @@ def _rows(rows: list, idx: list[int], n: int, name: str) -> np.ndarray | None:
 
 def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, loads, sensors,
                  actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta):
+    """Runs sharing a compiled law: their (cost, job) pairs (one :func:`_run` each) and a
+    function returning their results once the jobs have run."""
     B = len(controllers)
     n = plants[0].n_q
     robot0 = plants[0]
@@ -1679,35 +1676,30 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             np.zeros(C))
         info[b] = (st, kf, jf, nr, rows)
 
+    def results() -> list[Result]:
+        """The group's results, once its runs have run."""
+        out = []
+        names = coordinate_names(robot0.n_sections, robot0.coordinates)
+        for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
+            status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
+            state_names = [f"{s}_{cn}" for s in c.state_names for cn in names] + dobs[b][2]
+            stat = ("ok", "")
+            if status:
+                stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
+                                                        state_names, c.name)[0])
+            t = np.arange(rows) * dt * save_every
+            qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
+            info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
+            ft = FT[b, :rows] if actuation.tension else None
+            out.append(_result(p, c, reference, loads[b], sensors[b], actuation, same[b],
+                               torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
+                               QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft,
+                               *_reference_rows(ref, m, save_every, rows), state_names, names,
+                               stat))
+        return out
+
     cost = float(nsteps * n)
-    return [(cost, (lambda b=b: one(b))) for b in range(B)], (lambda: _group_results(
-        plants, controllers, reference, loads, sensors, actuation, same, torque_limit, lim,
-        t_final, dt, m, save_every, meta, dobs, ref, info, QM, FT, Q, QD, Z, TAU, robot0))
-
-
-def _group_results(plants, controllers, reference, loads, sensors, actuation, same,
-                   torque_limit, lim, t_final, dt, m, save_every, meta, dobs, ref, info, QM,
-                   FT, Q, QD, Z, TAU, robot0) -> list[Result]:
-    """The results of a :func:`_batch_group` once its runs have run."""
-    out = []
-    names = coordinate_names(robot0.n_sections, robot0.coordinates)
-    for b, (c, p) in enumerate(zip(controllers, plants, strict=True)):
-        status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
-        state_names = [f"{s}_{cn}" for s in c.state_names for cn in names] + dobs[b][2]
-        stat = ("ok", "")
-        if status:
-            stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
-                                                    state_names, c.name)[0])
-        t = np.arange(rows) * dt * save_every
-        qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
-        info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
-        ft = FT[b, :rows] if actuation.tension else None
-        out.append(_result(p, c, reference, loads[b], sensors[b], actuation, same[b],
-                           torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
-                           QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft,
-                           *_reference_rows(ref, m, save_every, rows), state_names, names,
-                           stat))
-    return out
+    return [(cost, (lambda b=b: one(b))) for b in range(B)], results
 
 
 def batch_threads() -> int:

@@ -684,15 +684,7 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
     """
     import numba
 
-    from .simulate import (
-        DEFAULT_BATCH_MEMORY,
-        DEFAULT_Q_BOUND,
-        DEFAULT_QD_BOUND,
-        DEFAULT_REFINE,
-        DEFAULT_TAU_BOUND,
-        _prepare_batch,
-        run_jobs,
-    )
+    from .simulate import DEFAULT_BATCH_MEMORY, _prepare_batch, run_jobs
 
     if threads is not None:
         numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
@@ -714,11 +706,8 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
         ref_, q0 = ref
         gjobs, finish, need = _prepare_batch(
             [b[0] for _, b in items], [b[1] for _, b in items], ref_, t_final=sc.t_final,
-            dt=dt, q0=q0, qd0=None, loads=[b[4] for _, b in items],
-            sensor=[b[5] for _, b in items], actuation=None, torque_limit=sc.torque_limit,
-            q_bound=DEFAULT_Q_BOUND, qd_bound=DEFAULT_QD_BOUND, tau_bound=DEFAULT_TAU_BOUND,
-            save_every=spec.save_every, refine=DEFAULT_REFINE, memory_limit=budget,
-            meta=None)
+            dt=dt, q0=q0, loads=[b[4] for _, b in items], sensor=[b[5] for _, b in items],
+            torque_limit=sc.torque_limit, save_every=spec.save_every, memory_limit=budget)
         budget -= need
         jobs.extend(gjobs)
         finishers.append((items, finish))

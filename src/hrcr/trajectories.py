@@ -11,6 +11,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from .errors import show
+from .kinematics import coordinates_code, tip_ik_path
 
 __all__ = [
     "CirclePath",
@@ -434,8 +435,6 @@ def solve_position_ik(robot, target: np.ndarray, q_guess: np.ndarray, *, tol: fl
         When the target is not 3 finite values, or the error stays above ``accept``
         (an unreachable target), naming the point and the residual.
     """
-    from .kinematics import coordinates_code, tip_ik_path
-
     p = np.asarray(target, dtype=np.float64)
     if p.shape != (3,) or not np.all(np.isfinite(p)):
         raise ValueError(f"target = {show(np.asarray(target).tolist())} is invalid: allowed is "
@@ -499,8 +498,6 @@ def joint_trajectory(robot, path: TaskPath, *, q_guess=None, planar: bool = Fals
                          "finite values (rad)")
     if planar:
         q[1::2] = 0.0
-    from .kinematics import coordinates_code, tip_ik_path
-
     # each sample from the previous one (60 iterations for the first, 12 after)
     Q, E, k = tip_ik_path(np.ascontiguousarray(P), q, robot.lengths, bool(planar), 1e-13, 60,
                           12, float(tol), IK_DAMPING, coordinates_code(robot.coordinates))

@@ -10,6 +10,8 @@ import uuid
 from collections import OrderedDict
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..params import RobotParams
 from ..robot import ContinuumRobot
 from .inputs import InputError, controller_gains, scenario_for
@@ -104,15 +106,11 @@ def warm_up() -> None:
 
         from ..scenario import load_scenario
         from ..studies import run_scenario
+        from ..trajectories import solve_position_ik
 
         res = run_scenario(load_scenario("step").with_duration(0.1), ["pid", "flc", "smc"])
         res["smc"].metrics()
-        from ..robot import ContinuumRobot
-        from ..trajectories import solve_position_ik
-
         robot = ContinuumRobot.paper()
-        import numpy as np
-
         q = np.array([0.5, 0.0, 0.5, 0.0])
         solve_position_ik(robot, robot.tip(q), q + 0.01, planar=True)
     except Exception:  # a failed warm-up only costs time later

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .._borrow import borrowed, matrix_view
+from .._borrow import borrowed, keep_alive, matrix_view
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController
 from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws
@@ -89,8 +89,7 @@ def flc_law(g, e, edot, qdd_d, z, a, zdot):
     u_mf = matrix_view(g, 43, 5, 4)
     own_f = np.empty(235)
     own_i = np.empty(26, dtype=np.int64)
-    # borrowed (no atomic reference counting in the calls below); the owners live on
-    # to the end of this function
+    # borrowed: no atomic reference counting in the calls below
     fws = borrowed(own_f)
     iws = borrowed(own_i)
     regime = 0
@@ -98,7 +97,8 @@ def flc_law(g, e, edot, qdd_d, z, a, zdot):
         a[j] = flc_eval_ws(e[j], edot[j], e_mf, edot_mf, u_mf, RULES, g[0], g[1], g[2], fws,
                            iws)
         regime = regime * 1000003 + iws[20]
-    return regime + 0 * (own_f.shape[0] + own_i.shape[0])
+    keep_alive(own_f, own_i)
+    return regime
 
 
 @compiled_law
