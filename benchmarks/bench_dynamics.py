@@ -336,7 +336,8 @@ def coordinates_ratio(rng, B: int = 2000) -> dict[int, tuple[float, float]]:
     """Compiled forward dynamics per configuration, the same configurations in each model:
     angles with the paper's rotational terms (the reproduction model, exact-moment
     evaluator), angles with the exact rotational energy (the same physics as curvature,
-    point-wise) and curvature coordinates with the exact energy (point-wise). Prints and
+    point-wise) and curvature coordinates with the exact energy (exact translational
+    moments, rotational sums over the quadrature nodes and disks). Prints and
     returns (curvature / angles-paper, curvature / angles-exact) per N."""
     from dataclasses import replace
 
@@ -361,8 +362,9 @@ def coordinates_ratio(rng, B: int = 2000) -> dict[int, tuple[float, float]]:
         print(f"{N:3d}{t['ap'] * 1e6:14.2f}{t['ae'] * 1e6:14.2f}{t['k'] * 1e6:17.2f}"
               f"{out[N][0]:15.2f}{out[N][1]:15.2f}")
     print("(single thread, fastest of 7 repeats. Issue 12 asks for curvature within 20 % of "
-          "the angle model; the curvature model sums over the quadrature nodes where the "
-          "paper model has exact moments in closed form)")
+          "the angle model. Both have exact translational moments in closed form; the "
+          "curvature model adds the exact rotational energy, summed over the backbone's "
+          "quadrature nodes and the disks)")
     return out
 
 

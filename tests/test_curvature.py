@@ -5,6 +5,8 @@ What is checked, and against what:
 * the curvature kernels (hrcr._kernels.section_point_k / section_frame_k) against the
   angle kernels through the ERRATA identity "twisted chain = untwisted chain with absolute
   directions Φ_i, times Rz(Φ)", and their derivatives against finite differences;
+* the exact backbone moments of the curvature model (generated closed forms and series)
+  against 45-digit mpmath quadrature, on both sides of the series radius;
 * the conversions (exact round trips away from θ = 0, Jacobians against differences);
 * "the same physics": with ``rotational_ke="exact"`` the angle model is the curvature
   model seen through κ(q): M_a = Jᵀ M_κ J, G_a = Jᵀ G_κ, h_a = Jᵀ(M_κ J̇q̇ + h_κ), equal
@@ -21,8 +23,10 @@ What is checked, and against what:
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import replace
 
+import mpmath
 import numpy as np
 import pytest
 
@@ -115,6 +119,66 @@ def test_kernel_derivatives_are_finite_differences(theta, rng, fd):
 
 
 # --- conversions -----------------------------------------------------------------------
+
+
+def _fw_dx(x):
+    """F̃ = (1 − cos x)/x² and its first two x-derivatives."""
+    s, c = mpmath.sin(x), mpmath.cos(x)
+    return ((1 - c) / x**2, s / x**2 - 2 * (1 - c) / x**3,
+            c / x**2 - 4 * s / x**3 + 6 * (1 - c) / x**4)
+
+
+def _gw_dx(x):
+    """G = sin x / x and its first two x-derivatives."""
+    s, c = mpmath.sin(x), mpmath.cos(x)
+    return s / x, c / x - s / x**2, -s / x - 2 * c / x**2 + 2 * s / x**3
+
+
+_W_BASE = {"FW": _fw_dx, "GW": _gw_dx}
+#: the curvature basis f_i / l = σ^a H(σ²θ²), H a w-helper (d/dw derivatives of F̃, G)
+_K_BASIS = (("FW", 0, 2), ("GW", 0, 1), ("FW", 1, 4), ("GW", 1, 3), ("FW", 2, 6),
+            ("GW", 2, 5))
+
+
+def _k_basis(i, sigma, theta):
+    """σ^a H(w) at w = x², x = σθ, with d/dw = (1/2x) d/dx."""
+    name, order, a = _K_BASIS[i]
+    x = sigma * theta
+    d = _W_BASE[name](x)
+    val = (d[0], d[1] / (2 * x), (d[2] - d[1] / x) / (4 * x * x))[order]
+    return sigma**a * val
+
+
+@pytest.mark.parametrize("theta", [1e-3, 1.3, 2.9999, 3.0001, 6.0, 31.0])
+def test_curvature_backbone_integrals_vs_mpmath(theta):
+    """The 27 backbone moments of the curvature model (``backbone_integrals_k``: series
+    below |κ| = MOMENT_RADIUS_K = 3, derived closed forms above) against 50-digit
+    quadrature (45 digits) of the basis defined here from F̃ = (1 − cos x)/x², G = sin x/x and their
+    w-derivatives: within 1e-14 of ∫|integrand| (the closed forms cancel near the radius,
+    the series are truncated there)."""
+    from hrcr.dynamics._generated import MOMENT_RADIUS_K, backbone_integrals_k
+
+    assert MOMENT_RADIUS_K == 3.0
+    out = np.empty(27)
+    backbone_integrals_k(theta, out)
+    # 6 × 48-node Gauss–Legendre on [0, 1] (exact to rounding for these entire
+    # integrands up to |κ| ~ 40), the basis evaluated with 45 digits (its closed forms
+    # cancel near σ = 0)
+    xg, wg = np.polynomial.legendre.leggauss(48)
+    edges = np.linspace(0.0, 1.0, 7)
+    pieces = list(itertools.pairwise(edges))
+    nodes = np.concatenate([0.5 * (b - a) * (xg + 1) + a for a, b in pieces])
+    weights = np.concatenate([0.5 * (b - a) * wg for a, b in pieces])
+    with mpmath.workdps(45):
+        th = mpmath.mpf(theta)
+        phi = np.array([[float(_k_basis(i, mpmath.mpf(float(x)), th)) for x in nodes]
+                        for i in range(6)])
+    items = [(i,) for i in range(6)] + [(i, j) for i in range(6) for j in range(i, 6)]
+    for k, it in enumerate(items):
+        f = np.prod(phi[list(it)], axis=0)
+        ref = weights @ f
+        err = abs(out[k] - ref) / (weights @ np.abs(f))
+        assert err <= 1e-14, (k, it, out[k], ref, err)
 
 
 def test_conversions_round_trip(n_sections, rng, make_q):
@@ -468,11 +532,11 @@ def test_readme_curvature_example():
 
 def test_evaluators_agree_for_every_model():
     """eval_fast_ws (the simulator's entry point) against the point-wise model for every
-    term: curvature coordinates (section sums at the same nodes, assembled per section:
-    equal to rounding, 1e-13 relative) and angles with the exact energy (delegated:
-    identical); the paper model's exact moments are checked in
-    test_fast_and_quadrature_evaluators_agree_term_by_term. Batches large enough for the
-    threaded path give the per-configuration q̈."""
+    term: curvature coordinates (exact backbone moments against 16 Gauss nodes, the
+    rotational sums at the same nodes: equal to rounding, 1e-13 relative, for |κ_i| ≤ 1)
+    and angles with the exact energy (delegated: identical); the paper model's exact
+    moments are checked in test_fast_and_quadrature_evaluators_agree_term_by_term.
+    Batches large enough for the threaded path give the per-configuration q̈."""
     from hrcr.dynamics.model import (
         eval_fast_ws,
         eval_model_ws,

@@ -204,6 +204,12 @@ _BASIS = (("f0", 1, 1), ("g0", 1, 1), ("f1", 2, 2), ("g1", 2, 2), ("f2", 3, 3), 
 MOMENT_RADIUS = 1.5  # |θ| below which the integrals use their Taylor series
 MOMENT_ORDER = 26  # series terms (θ**0 … θ**25): truncation < 1e-16 relative at |θ| = 1.5;
 # the closed forms are accurate to ~1e-14 relative from there on
+#: curvature coordinates: the basis f_i = l·σ^a·H(σ²θ²) (H a w-helper, σ = s/l) in which
+#: the untwisted section's point vectors are polynomials (see base_frame_vectors_k)
+_BASIS_K = (("FW0", 2), ("GW0", 1), ("FW1", 4), ("GW1", 3), ("FW2", 6), ("GW2", 5))
+MOMENT_RADIUS_K = 3.0  # |κ| below which the curvature integrals use their Taylor series
+MOMENT_ORDER_K = 36  # terms: truncation < 2e-15 relative at |κ| = 3, where the closed
+# forms are accurate to ~4e-15 relative (both checked against mpmath in the tests)
 
 
 def bending_frame_vectors() -> dict[str, sp.Matrix]:
@@ -241,22 +247,63 @@ def moment_kernel() -> tuple[list[str], list[sp.Expr]]:
     own first moments Kg: Σ p (3), Σ d_j·g (2), Σ p·g (1).
     """
     v = bending_frame_vectors()
-    p, dth, dph = v["p"], v["dth"], v["dph"]
-    thd, phd = sp.symbols("thd phd", real=True)
+    return _moment_sums(v["p"], (v["dth"], v["dph"]), v, sp.symbols("thd phd", real=True))
+
+
+def base_frame_vectors_k() -> dict[str, sp.Matrix]:
+    """Curvature coordinates: the kernel's point vectors in the section's untwisted base
+    frame, in the basis f1…f6 of :data:`_BASIS_K` (polynomials in f, kx, ky).
+
+    f1 = s²F̃(w)/l, f2 = sG(w), f3 = s⁴F̃′(w)/l³, f4 = s³G′(w)/l², f5 = s⁶F̃″(w)/l⁵,
+    f6 = s⁵G″(w)/l⁴ (f_i = l·σ^a·H(σ²θ²), σ = s/l), derived from :func:`point_kernel_k`.
+    """
+    p, dp, ddp = point_kernel_k()
+    sub = {_WSYM[name]: _f[i] * _l ** (a - 1) / _s**a for i, (name, a) in enumerate(_BASIS_K)}
+
+    def vec(exprs):
+        out = sp.Matrix([sp.expand(e.subs(sub)) for e in exprs])
+        if out.free_symbols - {*_f, _kx, _ky}:
+            raise ValueError("a point vector is not a polynomial in the basis")
+        return out
+
+    out = {"p": vec(p)}
+    for j, name in enumerate(("dkx", "dky")):
+        out[name] = vec([dp[2 * a + j] for a in range(3)])
+    for j in range(2):
+        for k in range(2):
+            out[f"dd{j}{k}"] = vec([ddp[4 * a + 2 * j + k] for a in range(3)])
+    return out
+
+
+def moment_kernel_k() -> tuple[list[str], list[sp.Expr]]:
+    """:func:`moment_kernel` in curvature coordinates: the same sums (layout MO_*) in the
+    section's untwisted base frame, with d_j = ∂p/∂κ_j and rates (κ̇x, κ̇y), from the moments
+    K of the basis :data:`_BASIS_K`; the coefficients are polynomials in (kx, ky)."""
+    v = base_frame_vectors_k()
+    args, exprs = _moment_sums(v["p"], (v["dkx"], v["dky"]), v,
+                               sp.symbols("kxd kyd", real=True))
+    return args[:2] + ["kx", "ky"] + args[2:], exprs
+
+
+def _moment_sums(p, d, v, rates) -> tuple[list[str], list[sp.Expr]]:
+    """The outputs of :func:`moment_kernel` for point vectors p, d = (d_0, d_1), second
+    partials v["dd{jk}"] and rate symbols (q̇_0, q̇_1), linearised in the moments."""
+    d0, d1 = d
+    r0, r1 = rates
     a = sp.Matrix(sp.symbols("a0:3", real=True))
     al = sp.Matrix(sp.symbols("al0:3", real=True))
     w = sp.Matrix(sp.symbols("w0:3", real=True))
     g = sp.Matrix(sp.symbols("g0:3", real=True))
-    pd = dth * thd + dph * phd
-    E = (v["dd00"] * thd * thd + (v["dd01"] + v["dd10"]) * thd * phd + v["dd11"] * phd * phd)
+    pd = d0 * r0 + d1 * r1
+    E = (v["dd00"] * r0 * r0 + (v["dd01"] + v["dd10"]) * r0 * r1 + v["dd11"] * r1 * r1)
     b = a + al.cross(p) + w.cross(w.cross(p)) + 2 * w.cross(pd) + E
     outs = list(p)
     outs += [p[i] * p[j] for i in range(3) for j in range(i, 3)]
-    outs += list(dth) + list(dph)
-    outs += list(p.cross(dth)) + list(p.cross(dph))
-    outs += [dth.dot(dth), dth.dot(dph), dph.dot(dph)]
-    outs += list(b) + list(p.cross(b)) + [dth.dot(b), dph.dot(b)]
-    gouts = list(p) + [dth.dot(g), dph.dot(g), p.dot(g)]
+    outs += list(d0) + list(d1)
+    outs += list(p.cross(d0)) + list(p.cross(d1))
+    outs += [d0.dot(d0), d0.dot(d1), d1.dot(d1)]
+    outs += list(b) + list(p.cross(b)) + [d0.dot(b), d1.dot(b)]
+    gouts = list(p) + [d0.dot(g), d1.dot(g), p.dot(g)]
     K = sp.symbols("K0:28")
     Kg = sp.symbols("Kg0:7")
     pairs = [(i, j) for i in range(6) for j in range(i, 6)]
@@ -278,7 +325,7 @@ def moment_kernel() -> tuple[list[str], list[sp.Expr]]:
 
     exprs = [linearize(e, K[1:7], K[7:28], K[0]) for e in outs]
     exprs += [linearize(e, Kg[1:7], None, Kg[0]) for e in gouts]
-    return ["K", "Kg", "thd", "phd", *map(str, a), *map(str, al), *map(str, w),
+    return ["K", "Kg", str(r0), str(r1), *map(str, a), *map(str, al), *map(str, w),
             *map(str, g)], exprs
 
 
@@ -295,6 +342,28 @@ def backbone_integrals() -> tuple[list[sp.Expr], list[list[sp.Rational]]]:
     coeffs = series_coefficients(MOMENT_ORDER)
     ser = [coeffs[name] for name, _, _ in _BASIS]  # X(x) = Σ c_m x^m
     powers = [a for _, a, _ in _BASIS]  # φ_i = σ^a Σ c_m (σθ)^m
+    return _basis_integrals(u, P, ser, powers, MOMENT_ORDER)
+
+
+def backbone_integrals_k() -> tuple[list[sp.Expr], list[list[sp.Rational]]]:
+    """:func:`backbone_integrals` of the curvature basis :data:`_BASIS_K`: φ_i = f_i/l =
+    σ^a H(σ²θ²) = P_i(σθ)/θ^a with P_i(u) = u^a H(u²), θ = |κ|."""
+    u = sp.Symbol("u", positive=True)
+    forms = w_helper_forms()
+    P, ser, powers = [], [], []
+    for name, a in _BASIS_K:
+        expr = forms[name][0].subs(sp.Symbol("x"), u)
+        P.append((sp.simplify(u**a * expr), a))
+        poly = sp.Poly(sp.expand(sp.series(expr, u, 0, MOMENT_ORDER_K + 2).removeO()), u)
+        ser.append([poly.coeff_monomial(u**k) for k in range(MOMENT_ORDER_K)])
+        powers.append(a)
+    return _basis_integrals(u, P, ser, powers, MOMENT_ORDER_K)
+
+
+def _basis_integrals(u, P, ser, powers, order):
+    """Closed forms ∫₀^θ Π P_i(u) du / θ^(Σk+1) and Taylor coefficients (``order`` terms in
+    θ) of the first (6) and second (21) moments of a basis φ_i = P_i(σθ)/θ^k_i =
+    σ^a_i Σ_m c_m (σθ)^m (``P``: (P_i, k_i); ``ser``: the c_m; ``powers``: the a_i)."""
     closed, series = [], []
     items = [(i,) for i in range(6)] + [(i, j) for i in range(6) for j in range(i, 6)]
     for it in items:
@@ -303,11 +372,11 @@ def backbone_integrals() -> tuple[list[sp.Expr], list[list[sp.Rational]]]:
         closed.append(sp.integrate(num, (u, 0, _theta)) / _theta ** (k + 1))
         # series: ∫₀¹ σ^(Σa) Π(Σ_m c_m σ^m θ^m) dσ = Σ_n θ^n C_n / (Σa + n + 1)
         A = sum(powers[i] for i in it)
-        prod = [sp.Integer(1)] + [sp.Integer(0)] * (MOMENT_ORDER - 1)
+        prod = [sp.Integer(1)] + [sp.Integer(0)] * (order - 1)
         for i in it:
-            c = ser[i] + [0] * MOMENT_ORDER
-            prod = [sum(prod[m] * c[n - m] for m in range(n + 1)) for n in range(MOMENT_ORDER)]
-        series.append([sp.Rational(prod[n]) / (A + n + 1) for n in range(MOMENT_ORDER)])
+            c = ser[i] + [0] * order
+            prod = [sum(prod[m] * c[n - m] for m in range(n + 1)) for n in range(order)]
+        series.append([sp.Rational(prod[n]) / (A + n + 1) for n in range(order)])
     return closed, series
 
 
@@ -596,6 +665,7 @@ def generate() -> str:
         "from numba import njit",
         "",
         f"MOMENT_RADIUS = {MOMENT_RADIUS!r}",
+        f"MOMENT_RADIUS_K = {MOMENT_RADIUS_K!r}",
         "",
         *_layout_lines("backbone_integrals", INTEGRAL_LAYOUT),
         *_layout_lines("the moments K of section_moments (Kg: mass and first moments)",
@@ -621,6 +691,21 @@ def generate() -> str:
             "layout MO_* above, see hrcr.dynamics.derive.moment_kernel.",
         )
     )
+    body += ["", _emit_backbone_integrals(printer, "backbone_integrals_k",
+                                          backbone_integrals_k(), "MOMENT_RADIUS_K",
+                                          "κ"), ""]
+    kargs, kexprs = moment_kernel_k()
+    body.append(
+        _emit_function(
+            "section_moments_k",
+            [*kargs, "out"],
+            [("out", [e.xreplace(ren) for e in kexprs])],
+            [],
+            "Curvature coordinates: sums over a section's mass points from the moments K "
+            "of the basis f_i = l·σ^a·H(σ²|κ|²) (the section's untwisted base frame); "
+            "layout MO_* above (d_j = ∂p/∂κ_j), see hrcr.dynamics.derive.moment_kernel_k.",
+        )
+    )
     return "\n".join(head + body).rstrip() + "\n"
 
 
@@ -629,15 +714,18 @@ def generate_all() -> dict[Path, str]:
     return {KERNELS: generate_kernels(), GENERATED: generate()}
 
 
-def _emit_backbone_integrals(printer) -> str:
-    """Code of ``backbone_integrals(theta, out)``: the 27 dimensionless integrals."""
-    closed, series = backbone_integrals()
+def _emit_backbone_integrals(printer, name: str = "backbone_integrals",
+                             integrals=None, radius: str = "MOMENT_RADIUS",
+                             what: str = "θ") -> str:
+    """Code of ``name(theta, out)``: the 27 dimensionless integrals (by default the angle
+    basis's; ``integrals``: (closed forms, series) of another basis)."""
+    closed, series = backbone_integrals() if integrals is None else integrals
     lines = [
         "@njit(cache=True)",
-        "def backbone_integrals(theta, out):",
+        f"def {name}(theta, out):",
         '    """∫₀¹ φ_i dσ (out[0:6]) and ∫₀¹ φ_i φ_j dσ, i ≤ j (out[6:27]); series for',
-        '    |θ| < MOMENT_RADIUS, derived closed forms elsewhere."""',
-        "    if abs(theta) < MOMENT_RADIUS:",
+        f'    |{what}| < {radius}, derived closed forms elsewhere."""',
+        f"    if abs(theta) < {radius}:",
         "        t2 = theta * theta",
     ]
     for idx, coeffs in enumerate(series):

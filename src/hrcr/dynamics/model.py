@@ -58,7 +58,6 @@ from .._kernels import (
     fg_all,
     fgh_w,
     section_frame_kh,
-    section_point_kh,
 )
 from .._linalg import cho_solve_ws
 from ..kinematics import (
@@ -93,12 +92,14 @@ from ._generated import (
     MO_PXD,
     MO_SIZE,
     backbone_integrals,
+    backbone_integrals_k,
     section_moments,
+    section_moments_k,
 )
 
 __all__ = ["ModelArrays", "pack"]
 
-#: layout of the exact rotational sums of :func:`_local_sums` (base-frame components):
+#: layout of the exact rotational sums of :func:`_rotation_sums` (base-frame components):
 #: Σ I (upper triangle), Σ I u_j (j, axis), Σ u_j·I u_k (00, 01, 11), Σ τ, Σ u_j·τ
 RS_I = 0
 RS_IU = 6
@@ -573,8 +574,10 @@ def _fast_layout(n):
     o_k = o_chol + n * n
     o_kg = o_k + K_SIZE
     o_i = o_kg + K_FIRST + 6
-    size = o_i + BI_SIZE
-    return o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i, size
+    o_rs = o_i + BI_SIZE
+    size = o_rs + RS_SIZE
+    return (o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i,
+            o_rs, size)
 
 
 @njit(cache=True)
@@ -594,13 +597,13 @@ def cholesky_work(ws, n):
 
 @njit(cache=True, inline='always')
 def _fast_views(ws, n):
-    o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i, size = \
-        _fast_layout(n)
+    (o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i,
+     o_rs, size) = _fast_layout(n)
     return (matrix_view(ws, o_jv, 3, n), matrix_view(ws, o_jw, 3, n),
             matrix_view(ws, o_al, 3, n), matrix_view(ws, o_wl, 3, n),
             matrix_view(ws, o_r, 3, 3), matrix_view(ws, o_rn, 3, 3), ws[o_pt:o_fr],
             ws[o_fr:o_mo], ws[o_mo:o_cb], ws[o_cb:o_chol], matrix_view(ws, o_chol, n, n),
-            ws[o_k:o_kg], ws[o_kg:o_i], ws[o_i:size])
+            ws[o_k:o_kg], ws[o_kg:o_i], ws[o_i:o_rs], ws[o_rs:size])
 
 
 @njit(cache=True, inline='always')
@@ -642,106 +645,68 @@ def _angle_moments(th, ph, li, i, A, K, Kg, I, pt):
     return np.cos(ph), np.sin(ph)
 
 
-@njit(cache=True)
-def _local_sums(kx, ky, kxd, kyd, li, i, A, la0, la1, la2, al0, al1, al2, w0, w1, w2,
-                gl0, gl1, gl2, pt, fr, mo, rs):
-    """Curvature coordinates: the sums of ``section_moments``'s layout (MO_*) over the
-    mass points of section i at its quadrature nodes and disks (the nodes of
-    :func:`eval_model_ws`), in the section's untwisted base frame, and the exact
-    rotational sums (layout RS_*). Returns (Σ m, Σ m_g).
+@njit(cache=True, inline='always')
+def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
+    """Curvature coordinates: the moments K, Kg of section i's mass points in the basis
+    f_i = l·σ^a·H(σ²|κ|²) of ``section_moments_k`` (exact backbone integrals, disk sums),
+    as :func:`_angle_moments` in angles."""
+    ND = A.disk_s.shape[1]
+    w = kx * kx + ky * ky
+    backbone_integrals_k(np.sqrt(w), I)
+    mu = A.line_m[i]
+    mug = A.line_mg[i]
+    K[K_MASS] = mu * li
+    Kg[K_MASS] = mug * li
+    for k in range(6):
+        K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
+        Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
+    for k in range(21):
+        K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
+    for d in range(ND):
+        md = A.disk_m[i, d]
+        if md == 0.0:
+            continue
+        sg = A.disk_s[i, d] / li
+        s2 = sg * sg
+        F0, F1, F2, G0, G1, G2, _, _ = fgh_w(s2 * w)
+        pt[0] = li * s2 * F0
+        pt[1] = li * sg * G0
+        pt[2] = li * s2 * s2 * F1
+        pt[3] = li * s2 * sg * G1
+        pt[4] = li * s2 * s2 * s2 * F2
+        pt[5] = li * s2 * s2 * sg * G2
+        K[K_MASS] += md
+        Kg[K_MASS] += md
+        k = K_SECOND
+        for u in range(6):
+            K[K_FIRST + u] += md * pt[u]
+            Kg[K_FIRST + u] += md * pt[u]
+            for v in range(u, 6):
+                K[k] += md * pt[u] * pt[v]
+                k += 1
 
-    For a point p with own Jacobian d_j and bias b = a + α×p + ω×(ω×p) + 2ω×ṗ + E
-    (E = Σ ∂²p κ̇κ̇); for a slice or disk with inertia I = ib·𝟙 + (ia − ib) t tᵀ, own
-    angular-velocity Jacobian u_j, ω = ω_base + u κ̇ and bias angular acceleration
+
+@njit(cache=True)
+def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs):
+    """Curvature coordinates with the exact rotational energy: the rotational sums
+    (layout RS_*) of section i's cross-sections (at the quadrature nodes of
+    :func:`eval_model_ws`) and disks, in the section's untwisted base frame.
+
+    For a slice or disk with inertia I = ib·𝟙 + (ia − ib) t tᵀ, own angular-velocity
+    Jacobian u_j, ω = ω_base + u κ̇ and bias angular acceleration
     β = α + ω_base × uκ̇ + Σ ∂u κ̇κ̇: Σ I, Σ I u_j, Σ u_j·I u_k, τ = Iβ + ω×Iω and
     Σ u_j·τ (all base-frame components).
     """
-    for k in range(MO_SIZE):
-        mo[k] = 0.0
     for k in range(RS_SIZE):
         rs[k] = 0.0
-    m0 = 0.0
-    mg0 = 0.0
-    exact = A.rot_exact != 0
+    w = kx * kx + ky * ky
     for m in range(A.pts_s.shape[1]):
-        s = A.pts_s[i, m]
-        mi = A.pts_m[i, m]
-        mg = A.pts_mg[i, m]
         ib = A.pts_ib[i, m]
         dI = A.pts_ia[i, m] - ib
-        rot = exact and (ib != 0.0 or dI != 0.0)
-        if not (rot or mi != 0.0 or mg != 0.0):
+        if ib == 0.0 and dI == 0.0:
             continue
-        sg = s / li
-        # one evaluation of the helpers serves the point and its frame (κ·s/l)
-        H0, H1, H2, H3, H4, H5, H6, H7 = fgh_w(sg * sg * (kx * kx + ky * ky))
-        if mi != 0.0 or mg != 0.0:
-            section_point_kh(kx, ky, s, li, H0, H1, H2, H3, H4, H5, H6, H7, pt)
-            p0 = pt[PT_P]
-            p1 = pt[PT_P + 1]
-            p2 = pt[PT_P + 2]
-            a0 = pt[PT_DP]
-            b0 = pt[PT_DP + 1]
-            a1 = pt[PT_DP + 2]
-            b1 = pt[PT_DP + 3]
-            a2 = pt[PT_DP + 4]
-            b2 = pt[PT_DP + 5]
-            if mi != 0.0:
-                v0 = a0 * kxd + b0 * kyd
-                v1 = a1 * kxd + b1 * kyd
-                v2 = a2 * kxd + b2 * kyd
-                c0 = w1 * p2 - w2 * p1
-                c1 = w2 * p0 - w0 * p2
-                c2 = w0 * p1 - w1 * p0
-                e0 = (la0 + al1 * p2 - al2 * p1 + w1 * c2 - w2 * c1 + 2.0 * (w1 * v2 - w2 * v1)
-                      + _quad(pt, PT_DDP, kxd, kyd))
-                e1 = (la1 + al2 * p0 - al0 * p2 + w2 * c0 - w0 * c2 + 2.0 * (w2 * v0 - w0 * v2)
-                      + _quad(pt, PT_DDP + 4, kxd, kyd))
-                e2 = (la2 + al0 * p1 - al1 * p0 + w0 * c1 - w1 * c0 + 2.0 * (w0 * v1 - w1 * v0)
-                      + _quad(pt, PT_DDP + 8, kxd, kyd))
-                m0 += mi
-                mo[MO_P] += mi * p0
-                mo[MO_P + 1] += mi * p1
-                mo[MO_P + 2] += mi * p2
-                mo[MO_PP] += mi * p0 * p0
-                mo[MO_PP + 1] += mi * p0 * p1
-                mo[MO_PP + 2] += mi * p0 * p2
-                mo[MO_PP + 3] += mi * p1 * p1
-                mo[MO_PP + 4] += mi * p1 * p2
-                mo[MO_PP + 5] += mi * p2 * p2
-                mo[MO_D] += mi * a0
-                mo[MO_D + 1] += mi * a1
-                mo[MO_D + 2] += mi * a2
-                mo[MO_D + 3] += mi * b0
-                mo[MO_D + 4] += mi * b1
-                mo[MO_D + 5] += mi * b2
-                mo[MO_PXD] += mi * (p1 * a2 - p2 * a1)
-                mo[MO_PXD + 1] += mi * (p2 * a0 - p0 * a2)
-                mo[MO_PXD + 2] += mi * (p0 * a1 - p1 * a0)
-                mo[MO_PXD + 3] += mi * (p1 * b2 - p2 * b1)
-                mo[MO_PXD + 4] += mi * (p2 * b0 - p0 * b2)
-                mo[MO_PXD + 5] += mi * (p0 * b1 - p1 * b0)
-                mo[MO_DD] += mi * (a0 * a0 + a1 * a1 + a2 * a2)
-                mo[MO_DD + 1] += mi * (a0 * b0 + a1 * b1 + a2 * b2)
-                mo[MO_DD + 2] += mi * (b0 * b0 + b1 * b1 + b2 * b2)
-                mo[MO_B] += mi * e0
-                mo[MO_B + 1] += mi * e1
-                mo[MO_B + 2] += mi * e2
-                mo[MO_PXB] += mi * (p1 * e2 - p2 * e1)
-                mo[MO_PXB + 1] += mi * (p2 * e0 - p0 * e2)
-                mo[MO_PXB + 2] += mi * (p0 * e1 - p1 * e0)
-                mo[MO_DB] += mi * (a0 * e0 + a1 * e1 + a2 * e2)
-                mo[MO_DB + 1] += mi * (b0 * e0 + b1 * e1 + b2 * e2)
-            if mg != 0.0:
-                mg0 += mg
-                mo[MO_GP] += mg * p0
-                mo[MO_GP + 1] += mg * p1
-                mo[MO_GP + 2] += mg * p2
-                mo[MO_GD] += mg * (a0 * gl0 + a1 * gl1 + a2 * gl2)
-                mo[MO_GD + 1] += mg * (b0 * gl0 + b1 * gl1 + b2 * gl2)
-                mo[MO_GPG] += mg * (p0 * gl0 + p1 * gl1 + p2 * gl2)
-        if not rot:
-            continue
+        sg = A.pts_s[i, m] / li
+        H0, H1, H2, H3, H4, H5, H6, H7 = fgh_w(sg * sg * w)
         section_frame_kh(kx * sg, ky * sg, H0, H1, H2, H3, H4, H5, H6, H7, fr)
         t0 = fr[FR_R + 2]
         t1 = fr[FR_R + 5]
@@ -799,7 +764,6 @@ def _local_sums(kx, ky, kxd, kyd, li, i, A, la0, la1, la2, al0, al1, al2, w0, w1
         rs[RS_T + 2] += ta2
         rs[RS_UT] += u00 * ta0 + u10 * ta1 + u20 * ta2
         rs[RS_UT + 1] += u01 * ta0 + u11 * ta1 + u21 * ta2
-    return m0, mg0
 
 
 @njit(cache=True, inline='always')
@@ -842,13 +806,14 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     contributions to M, h and G, in the section's bending-plane frame.
 
     In curvature coordinates the same assembly runs in the section's (untwisted) base
-    frame, with the sums over the section's mass points taken at its quadrature nodes
-    and disks (:func:`_local_sums`: the nodes of :func:`eval_model_ws`, no per-point
-    Jacobians) and the exact rotational energy added per section. Angles with the exact
-    rotational energy are evaluated point by point by :func:`eval_model_ws`, so that
-    callers need not know.
+    frame: moments of the basis f_i = l·σ^a·H(σ²|κ|²) (:func:`_curvature_moments`: exact
+    backbone integrals and disk sums, as in angles) through the derived
+    ``section_moments_k``, and the exact rotational energy added per section from sums
+    over its cross-sections at the quadrature nodes and its disks (:func:`_rotation_sums`).
+    Angles with the exact rotational energy are evaluated point by point by
+    :func:`eval_model_ws`, so that callers need not know.
     """
-    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, out, Cdummy, K, Kg, I = _fast_views(ws, q.shape[0])
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, out, Cdummy, K, Kg, I, rs = _fast_views(ws, q.shape[0])
     curv = A.coords == 1
     if A.rot_exact != 0 and not curv:
         # angles with the exact rotational energy: point by point, in a work space of its
@@ -916,9 +881,11 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
                 Al[a, c] = Rn[0, a] * Jv[0, c] + Rn[1, a] * Jv[1, c] + Rn[2, a] * Jv[2, c]
                 Wl[a, c] = Rn[0, a] * Jw[0, c] + Rn[1, a] * Jw[1, c] + Rn[2, a] * Jw[2, c]
         if curv:
-            K[K_MASS], Kg[K_MASS] = _local_sums(th, ph, thd, phd, li, i, A, la0, la1, la2,
-                                                al0, al1, al2, w0, w1, w2, gl0, gl1, gl2,
-                                                pt, fr, mo, I)
+            _curvature_moments(th, ph, li, i, A, K, Kg, I, pt)
+            section_moments_k(K, Kg, th, ph, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1,
+                              w2, gl0, gl1, gl2, mo)
+            if A.rot_exact != 0:
+                _rotation_sums(th, ph, thd, phd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs)
         else:
             section_moments(K, Kg, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1, w2,
                             gl0, gl1, gl2, mo)
@@ -993,7 +960,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
                             - (a0 * sd0 + a1 * sd1 + a2 * sd2)
                             + (y0 * iw0 + y1 * iw1 + y2 * iw2))
         if curv and A.rot_exact != 0:
-            _add_rotation(I, Wl, nu, M, h)
+            _add_rotation(rs, Wl, nu, M, h)
         # --- propagate the frame to the section tip ---------------------------------
         point_kernel(A.coords, th, ph, L[i], L[i], pt)
         frame_kernel(A.coords, th, ph, fr)
