@@ -227,12 +227,18 @@ def bending_frame_vectors() -> dict[str, sp.Matrix]:
     def to_b(vec):
         return sp.simplify(Rz.T * sp.Matrix(vec).subs(sub))
 
-    out = {"p": to_b(p)}
-    for j, name in enumerate(("dth", "dph")):
-        out[name] = to_b([dp[2 * a + j] for a in range(3)])
+    return _kernel_vectors(p, dp, ddp, ("dth", "dph"), to_b)
+
+
+def _kernel_vectors(p, dp, ddp, names, convert) -> dict[str, sp.Matrix]:
+    """The point vectors p, d_j (named ``names``) and dd{jk} of a point kernel's flat
+    outputs (layout POINT_LAYOUT), each through ``convert``."""
+    out = {"p": convert(p)}
+    for j, name in enumerate(names):
+        out[name] = convert([dp[2 * a + j] for a in range(3)])
     for j in range(2):
         for k in range(2):
-            out[f"dd{j}{k}"] = to_b([ddp[4 * a + 2 * j + k] for a in range(3)])
+            out[f"dd{j}{k}"] = convert([ddp[4 * a + 2 * j + k] for a in range(3)])
     return out
 
 
@@ -266,13 +272,7 @@ def base_frame_vectors_k() -> dict[str, sp.Matrix]:
             raise ValueError("a point vector is not a polynomial in the basis")
         return out
 
-    out = {"p": vec(p)}
-    for j, name in enumerate(("dkx", "dky")):
-        out[name] = vec([dp[2 * a + j] for a in range(3)])
-    for j in range(2):
-        for k in range(2):
-            out[f"dd{j}{k}"] = vec([ddp[4 * a + 2 * j + k] for a in range(3)])
-    return out
+    return _kernel_vectors(p, dp, ddp, ("dkx", "dky"), vec)
 
 
 def moment_kernel_k() -> tuple[list[str], list[sp.Expr]]:

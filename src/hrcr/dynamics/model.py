@@ -612,15 +612,7 @@ def _angle_moments(th, ph, li, i, A, K, Kg, I, pt):
     disk sums) for ``section_moments``; returns (cos φ, sin φ) of the bending plane."""
     ND = A.disk_s.shape[1]
     backbone_integrals(th, I)
-    mu = A.line_m[i]
-    mug = A.line_mg[i]
-    K[K_MASS] = mu * li
-    Kg[K_MASS] = mug * li
-    for k in range(6):
-        K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
-        Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
-    for k in range(21):
-        K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
+    _backbone_moments(A, i, li, I, K, Kg)
     for d in range(ND):
         md = A.disk_m[i, d]
         if md == 0.0:
@@ -633,16 +625,37 @@ def _angle_moments(th, ph, li, i, A, K, Kg, I, pt):
         pt[3] = sd * sd / li * G1
         pt[4] = sd * sd * sd / (li * li) * F2
         pt[5] = sd * sd * sd / (li * li) * G2
-        K[K_MASS] += md
-        Kg[K_MASS] += md
-        k = K_SECOND
-        for u in range(6):
-            K[K_FIRST + u] += md * pt[u]
-            Kg[K_FIRST + u] += md * pt[u]
-            for v in range(u, 6):
-                K[k] += md * pt[u] * pt[v]
-                k += 1
+        _add_point_moments(md, pt, K, Kg)
     return np.cos(ph), np.sin(ph)
+
+
+@njit(cache=True, inline='always')
+def _backbone_moments(A, i, li, I, K, Kg):
+    """K, Kg of section i's backbone (line densities × l^(k+1) × the dimensionless
+    integrals I of its basis)."""
+    mu = A.line_m[i]
+    mug = A.line_mg[i]
+    K[K_MASS] = mu * li
+    Kg[K_MASS] = mug * li
+    for k in range(6):
+        K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
+        Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
+    for k in range(21):
+        K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
+
+
+@njit(cache=True, inline='always')
+def _add_point_moments(md, pt, K, Kg):
+    """Adds a point mass md with basis values pt[0:6] to the moments K, Kg."""
+    K[K_MASS] += md
+    Kg[K_MASS] += md
+    k = K_SECOND
+    for u in range(6):
+        K[K_FIRST + u] += md * pt[u]
+        Kg[K_FIRST + u] += md * pt[u]
+        for v in range(u, 6):
+            K[k] += md * pt[u] * pt[v]
+            k += 1
 
 
 @njit(cache=True, inline='always')
@@ -653,15 +666,7 @@ def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
     ND = A.disk_s.shape[1]
     w = kx * kx + ky * ky
     backbone_integrals_k(np.sqrt(w), I)
-    mu = A.line_m[i]
-    mug = A.line_mg[i]
-    K[K_MASS] = mu * li
-    Kg[K_MASS] = mug * li
-    for k in range(6):
-        K[K_FIRST + k] = mu * li * li * I[BI_FIRST + k]
-        Kg[K_FIRST + k] = mug * li * li * I[BI_FIRST + k]
-    for k in range(21):
-        K[K_SECOND + k] = mu * li * li * li * I[BI_SECOND + k]
+    _backbone_moments(A, i, li, I, K, Kg)
     for d in range(ND):
         md = A.disk_m[i, d]
         if md == 0.0:
@@ -675,15 +680,7 @@ def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
         pt[3] = li * s2 * sg * G1
         pt[4] = li * s2 * s2 * s2 * F2
         pt[5] = li * s2 * s2 * sg * G2
-        K[K_MASS] += md
-        Kg[K_MASS] += md
-        k = K_SECOND
-        for u in range(6):
-            K[K_FIRST + u] += md * pt[u]
-            Kg[K_FIRST + u] += md * pt[u]
-            for v in range(u, 6):
-                K[k] += md * pt[u] * pt[v]
-                k += 1
+        _add_point_moments(md, pt, K, Kg)
 
 
 @njit(cache=True)
