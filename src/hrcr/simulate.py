@@ -312,6 +312,18 @@ def _loads(t, q, qd, Ap, LA, W, M, h, G):
     return piece
 
 
+@njit(cache=True, inline="always")
+def _reference_at(ref, ir, rq, rqd, rqdd):
+    """q_d, q̇_d, q̈_d at row ``ir`` of the reference grid ``ref`` into (rq, rqd, rqdd) (the
+    controller's coordinates); a constant reference is a single row, read at every step."""
+    if ref[0].shape[0] == 1:
+        ir = 0
+    for j in range(rq.shape[0]):
+        rq[j] = ref[0][ir, j]
+        rqd[j] = ref[1][ir, j]
+        rqdd[j] = ref[2][ir, j]
+
+
 @njit(cache=True)
 def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
            tau, record=True):
@@ -341,13 +353,8 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
     if proj:
         _project(AA.proj, q, qd, W.yq, W.yqd)
         y, yd = W.yq, W.yqd
-    # 1 reference (a constant one is a single row)
-    if ref[0].shape[0] == 1:
-        ir = 0
-    for j in range(nc):
-        rq[j] = ref[0][ir, j]
-        rqd[j] = ref[1][ir, j]
-        rqdd[j] = ref[2][ir, j]
+    # 1 reference
+    _reference_at(ref, ir, rq, rqd, rqdd)
     if sampled:
         for j in range(zdot.shape[0]):
             zdot[j] = 0.0
@@ -365,20 +372,19 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
         if clipped:
             regime = regime * 31 + 7
         if AA.tension:
-            if AA.unlimited and regular_map(y, AA.cab, AA.theta_tol):
-                # no upper limits and a regular map: the allocation is exact, the tensions'
-                # generalised force is τ itself (status exact); they are computed where
-                # they are kept (the first stage of a step, the last row)
-                st = 0
-                if record:
-                    allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f,
-                                W.tau_app, W.alloc)
-            else:
-                st = allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f,
-                                 W.tau_app, W.alloc)
-                tau_app = W.tau_app
-                for j in range(nc):
-                    tau[j] = tau_app[j]
+            # no upper limits and a regular map: the allocation is exact, the tensions'
+            # generalised force is τ itself (status exact); they are computed only where
+            # they are kept (the first stage of a step, the last row)
+            exact = AA.unlimited and regular_map(y, AA.cab, AA.theta_tol)
+            st = 0
+            if record or not exact:
+                status = allocate_ws(y, tau, AA.cab, AA.f_min, AA.f_max, AA.theta_tol, W.f,
+                                     W.tau_app, W.alloc)
+                if not exact:
+                    st = status
+                    tau_app = W.tau_app
+                    for j in range(nc):
+                        tau[j] = tau_app[j]
             regime = regime * 5 + st + 1
         if DA.enabled:
             _dob_rate(DA, Ac, y, yd, W, tau, zdot)
@@ -559,12 +565,7 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
     use = use % nb
     ym = ybuf[use, 0]
     ydm = ybuf[use, 1]
-    if ref[0].shape[0] == 1:
-        ir = 0
-    for j in range(n):
-        W.rq[j] = ref[0][ir, j]
-        W.rqd[j] = ref[1][ir, j]
-        W.rqdd[j] = ref[2][ir, j]
+    _reference_at(ref, ir, W.rq, W.rqd, W.rqdd)
     eval_fast_ws(ym, ydm, Ac, W.Mc, W.hc, W.Gc, W.wsc)
     law(t, g, ym, ydm, W.rq, W.rqd, W.rqdd, z, W.Mc, W.hc, W.Gc, Ac.damping, W.law_work, tau,
         zdot)
@@ -1512,7 +1513,6 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
         return results  # type: ignore[return-value]
 
     return jobs, finish, need
-
 
 
 def default_step(controller: Controller, sensor: Sensor | None = None,
