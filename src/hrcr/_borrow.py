@@ -13,6 +13,14 @@ counting becomes a null check. The caller must keep the owning arrays alive for 
 as the borrowed ones are used: in hrcr a compiled entry point borrows what it received or
 allocated, calls the loop, and uses its owners again after the loop returns (numba frees
 a variable after its last use). Borrowed arrays never leave compiled code.
+
+:func:`unowned` goes one step further for the hottest kernels (the model evaluation, the
+closed loop's stages): it compiles a function with numba's reference counting switched off
+altogether (numba's ``_nrt=False``). Even with borrowed arrays a counted function checks the
+owner of every array in every tuple it binds or passes — a closed-loop stage passes several
+hundred, which cost a third of a model evaluation. Such a function must allocate nothing
+(numba refuses to compile it if it does) and must not return an array; it may take any
+arrays, owned or borrowed, for the duration of the call.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from numba import njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-__all__ = ["borrowed", "keep_alive", "matrix_view"]
+__all__ = ["borrowed", "keep_alive", "matrix_view", "unowned"]
 
 
 def _strip(context, builder, ty, val):
@@ -48,6 +56,15 @@ def borrowed(typingctx, x):
         return _strip(context, builder, signature.args[0], args[0])
 
     return x(x), codegen
+
+
+def unowned(fn=None, **options):
+    """``numba.njit(cache=True, **options)`` without reference counting (see the module
+    docstring): for kernels that allocate nothing and return no array. Use as ``@unowned``
+    or ``@unowned(inline="always")``."""
+    if fn is None:
+        return lambda f: unowned(f, **options)
+    return njit(cache=True, _nrt=False, **options)(fn)
 
 
 @njit(cache=True)

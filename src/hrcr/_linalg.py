@@ -5,12 +5,13 @@ numba costs more than the solve."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ._borrow import unowned
 
 __all__ = ["cho_solve_ws"]
 
 
-@njit(cache=True)
+@unowned
 def cho_solve_ws(M, b, Lc):
     """Solve M x = b for symmetric positive definite M (Cholesky, factor in ``Lc``); b is
     overwritten by x. Returns False when M is not positive definite."""

@@ -46,7 +46,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from ._borrow import borrowed, keep_alive
+from ._borrow import borrowed, keep_alive, unowned
 from .actuation import (
     Actuation,
     allocate_ws,
@@ -179,7 +179,7 @@ def _make_work(n, nc, C):
                 make_fast_workspace(nc), np.zeros(nc), np.zeros(nc), np.zeros(n))
 
 
-@njit(cache=True)
+@unowned
 def _project(P, q, qd, y, yd):
     """(y, ẏ) ← (P q, P q̇): the controller's coordinates of the plant's state."""
     for r in range(P.shape[0]):
@@ -237,7 +237,7 @@ def _dob_rate(DA, Ac, q, qd, W, tau, zdot):
                          + W.dob_r[r])
 
 
-@njit(cache=True)
+@unowned
 def _actuation(tau, lim):
     """Stage 4: clip τ to the limits in place; returns True if any element was clipped."""
     clipped = False
@@ -324,7 +324,7 @@ def _reference_at(ref, ir, rq, rqd, rqdd):
         rqdd[j] = ref[2][ir, j]
 
 
-@njit(cache=True)
+@unowned
 def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
            tau, record=True):
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
@@ -506,7 +506,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, d
     return st, changed
 
 
-@njit(cache=True)
+@unowned
 def _keep(W, tau, AA, sampled):
     """Keep the first stage's tensions and applied τ for the saved row."""
     f, f_save, tau_save = W.f, W.f_save, W.tau_save
@@ -517,7 +517,7 @@ def _keep(W, tau, AA, sampled):
         tau_save[j] = src[j]
 
 
-@njit(cache=True)
+@unowned
 def _check(q, qd, z, tau, lim):
     """Divergence checks after a step: (status, coordinate) or (0, 0)."""
     n = q.shape[0]
@@ -540,7 +540,7 @@ def _check(q, qd, z, tau, lim):
     return 0, 0
 
 
-@njit(cache=True)
+@unowned
 def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
     """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
     the law (held until the next sample), the states advanced by forward Euler over
@@ -583,7 +583,7 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
     return use
 
 
-@njit(cache=True)
+@unowned
 def _save_row(si, q, qd, z, tau_save, f_save, ybuf, use, Q, QD, Z, TAU, QM, FT):
     """Write the saved row ``si`` (state, applied τ, tensions, measurement); returns si + 1."""
     n = q.shape[0]
@@ -644,7 +644,7 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     return res
 
 
-@njit(cache=True)
+@unowned
 def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
           save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, W, K, out, sub,
           tau_sub, zdot):

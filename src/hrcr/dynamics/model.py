@@ -41,7 +41,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from .._borrow import borrowed, matrix_view
+from .._borrow import borrowed, matrix_view, unowned
 from .._kernels import (
     CB_GRAD,
     CB_HESS,
@@ -683,7 +683,7 @@ def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
         _add_point_moments(md, pt, K, Kg)
 
 
-@njit(cache=True)
+@unowned
 def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs):
     """Curvature coordinates with the exact rotational energy: the rotational sums
     (layout RS_*) of section i's cross-sections (at the quadrature nodes of
@@ -789,7 +789,13 @@ def _add_rotation(rs, Wl, nu, M, h):
     h[o1] += rs[RS_UT + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # it allocates, and is called from unowned code
+def _eval_pointwise(q, qd, A, M, h, G, C):
+    """:func:`eval_model_ws` in a work space allocated here (C: a dummy (n, n) array)."""
+    return eval_model_ws(q, qd, A, M, h, G, C, False, make_workspace(q.shape[0]))
+
+
+@unowned
 def eval_fast_ws(q, qd, A, M, h, G, ws):
     """M, h = V(q, q̇)q̇ and G from section moments; returns the potential energy (J).
 
@@ -814,8 +820,8 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     curv = A.coords == 1
     if A.rot_exact != 0 and not curv:
         # angles with the exact rotational energy: point by point, in a work space of its
-        # own (allocated here, so that the common paths carry a small one)
-        return eval_model_ws(q, qd, A, M, h, G, Cdummy, False, make_workspace(q.shape[0]))
+        # own (allocated there, so that the common paths carry a small one)
+        return _eval_pointwise(q, qd, A, M, h, G, Cdummy)
     n = q.shape[0]
     N = n // 2
     L = A.length
@@ -1040,7 +1046,7 @@ def _quad(a, o, u, v):
     return (a[o] * u + a[o + 1] * v) * u + (a[o + 2] * u + a[o + 3] * v) * v
 
 
-@njit(cache=True)
+@unowned
 def forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws):
     """q̈ = M⁻¹(τ − h − G − D q̇) by a Cholesky solve. Returns False if M is not SPD.
 
