@@ -669,28 +669,22 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
             use = _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
                           period * dt, zdot, tau)
             js += 1
-        if kk == nsteps:
-            if k == k_end:
-                st, _ = _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, lim,
-                               W, K[0], K[1], tau)
-                if st:
-                    return st & 15, k, st >> 4, refined, si, js
-                _keep(W, tau, AA, sampled)
-                if k % save_every == 0:
-                    si = _save_row(si, q, qd, z, W.tau_save, W.f_save, ybuf, use, Q, QD, Z, TAU,
-                                   QM, FT)
-            break
         # the step; if its stages straddle a kink of the law or of the loads, it is redone
         # as m substeps (j = 0 … m − 1) from the copy (qs, q̇s, zs). One call site, so the
-        # inlined step is compiled once.
+        # inlined step is compiled once: the run's last row (τ at the final state) is a step
+        # of size 0 through it too (its four stages all evaluate that state).
+        last = kk == nsteps
+        if last and k != k_end:
+            break  # a segment that the next one continues: it writes this row
         j = -1
         while True:
             full = j < 0
             st, changed = _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled,
                                     t if full else t + j * dt / m, q if full else qs,
                                     qd if full else qds, z if full else zs, ref,
-                                    i0 if full else i0 + 2 * j, m if full else m // m,
-                                    dt if full else dt / m, lim, W, K, out,
+                                    i0 if full else i0 + 2 * j,
+                                    (0 if last else m) if full else m // m,
+                                    (0.0 if last else dt) if full else dt / m, lim, W, K, out,
                                     tau if full else tau_sub)
             if st:
                 return st & 15, k, st >> 4, refined, si, js
@@ -698,6 +692,8 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
                 if k % save_every == 0:
                     si = _save_row(si, q, qd, z, W.tau_save, W.f_save, ybuf, use, Q, QD, Z,
                                    TAU, QM, FT)
+                if last:
+                    break
                 if not (changed and m > 1):
                     _copy3(qn, qdn, zn, q, qd, z)
                     break
@@ -711,6 +707,8 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
             if j == m:
                 _copy3(qs, qds, zs, q, qd, z)
                 break
+        if last:
+            break
         st, jc = _check(q, qd, z, W.tau_save, lim)
         if st:
             return st, k + 1, jc, refined, si, js

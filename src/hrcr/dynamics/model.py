@@ -36,6 +36,7 @@ Two evaluators of the same model:
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -226,6 +227,16 @@ def forward_one(q, qd, tau, buf, lay):
     return qdd
 
 
+@functools.lru_cache(maxsize=16)
+def _gauss_legendre(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """numpy's Gauss–Legendre nodes and weights on [−1, 1], computed once per n (read-only;
+    a sweep builds a model per run)."""
+    xi, wi = np.polynomial.legendre.leggauss(n)
+    xi.flags.writeable = False
+    wi.flags.writeable = False
+    return xi, wi
+
+
 def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
     """Turn :class:`~hrcr.params.RobotParams` into :class:`ModelArrays`.
 
@@ -250,7 +261,7 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
         )
     N = params.n_sections
     nq = params.quadrature_nodes
-    xi, wi = np.polynomial.legendre.leggauss(nq)
+    xi, wi = _gauss_legendre(nq)
     nd = max(s.n_disks for s in params.sections)
     nc = max(s.n_cables for s in params.sections)
     P = nq + nd
@@ -1081,29 +1092,26 @@ def batch_terms(Q, QD, A, want_C):
 @njit(cache=True)
 def batch_forward(Q, QD, TAU, A):
     """q̈ for a batch (B, n); raises on a non-SPD mass matrix."""
-    A = borrowed(A)  # held by the caller; no reference counting per configuration
-    B, n = Q.shape
-    out = np.empty((B, n))
-    M = np.empty((n, n))
-    h = np.empty(n)
-    G = np.empty(n)
-    ws = make_fast_workspace(n)
-    for b in range(B):
-        ok = forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws)
-        if not ok:
-            raise ValueError("mass matrix is not positive definite")
+    out = np.empty(Q.shape)
+    if _forward_range(Q, QD, TAU, A, out, 0, Q.shape[0]) >= 0:
+        raise ValueError("mass matrix is not positive definite")
     return out
 
 
 @njit(cache=True)
 def _forward_range(Q, QD, TAU, A, out, lo, hi):
     """q̈ of configurations lo … hi − 1 into ``out``; the first whose M is not SPD, or −1."""
-    A = borrowed(A)  # held by the caller; no reference counting per configuration
     n = Q.shape[1]
     M = np.empty((n, n))
     h = np.empty(n)
     G = np.empty(n)
     ws = make_fast_workspace(n)
+    return _forward_rows(Q, QD, TAU, A, out, lo, hi, M, h, G, ws)
+
+
+@unowned
+def _forward_rows(Q, QD, TAU, A, out, lo, hi, M, h, G, ws):
+    """The loop of :func:`_forward_range` (no reference counting per configuration)."""
     bad = -1
     for b in range(lo, hi):
         if not forward_dynamics_ws(Q[b], QD[b], TAU[b], A, M, h, G, out[b], ws) and bad < 0:
