@@ -807,7 +807,8 @@ def run_sweep(
         end, so an interrupted sweep resumes where it stopped (rows already in ``out`` or
         its parts are skipped)
     backend : {"threads", "processes", "dask"}
-        ``threads``: chunks one after another in this process, each over numba's threads;
+        ``threads``: chunks two at a time in this process (one's Python work overlaps the
+        other's compiled runs), each over numba's threads;
         ``processes``: a pool of ``workers`` processes (one numba thread each);
         ``dask``: tasks on a Dask cluster — ``scheduler`` (``tcp://HOST:PORT``) or, when
         None, a ``LocalCluster`` of ``workers`` processes (one thread each)
@@ -860,8 +861,7 @@ def run_sweep(
 
     if chunks:
         if backend == "threads":
-            for ids in chunks:
-                finished(ids, run_chunk(spec, ids))
+            _run_threads(spec, chunks, finished)
         else:
             bare = replace(spec, _cache={})  # what workers receive: no cached robots
             if backend == "processes":
@@ -879,6 +879,25 @@ def run_sweep(
         f.unlink()
     parts.rmdir()
     return table
+
+
+def _run_threads(spec, chunks, finished):
+    """The chunks in this process, two at a time: one chunk's Python work (building its
+    runs, computing its rows) overlaps the other's compiled runs, which release the GIL
+    (each chunk's runs use numba's threads as before). Rows are written as chunks finish,
+    in order; the first error stops the chunks not yet started."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if len(chunks) == 1:
+        finished(chunks[0], run_chunk(spec, chunks[0]))
+        return
+    ex = ThreadPoolExecutor(max_workers=2)
+    try:
+        futs = [ex.submit(run_chunk, spec, ids) for ids in chunks]
+        for ids, f in zip(chunks, futs, strict=True):
+            finished(ids, f.result())
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
 
 
 def _run_processes(spec, chunks, workers, finished):
