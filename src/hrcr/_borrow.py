@@ -19,8 +19,12 @@ closed loop's stages): it compiles a function with numba's reference counting sw
 altogether (numba's ``_nrt=False``). Even with borrowed arrays a counted function checks the
 owner of every array in every tuple it binds or passes — a closed-loop stage passes several
 hundred, which cost a third of a model evaluation. Such a function must allocate nothing
-(numba refuses to compile it if it does) and must not return an array; it may take any
-arrays, owned or borrowed, for the duration of the call.
+and must not return an array; it may take any arrays, owned or borrowed, for the duration
+of the call. The functions it calls inherit the setting (numba's flag inheritance) when
+they are first compiled there: one that allocates must say ``_nrt=True`` (numba refuses to
+compile it otherwise — but only when it is compiled there; a counted version compiled
+earlier is reused), and none may return an array it was given (numba allows that without
+counting, and a counted caller would later release a reference it never got).
 """
 
 from __future__ import annotations

@@ -252,7 +252,7 @@ def _actuation(tau, lim):
     return clipped
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=True)  # kinematics.chain allocates; called from unowned code
 def _loads(t, q, qd, Ap, LA, W, M, h, G):
     """Stage 5: the generalised external force Σ J_kᵀF_k(t) + τ_d(t) into ``W.fext``, and
     the tip payload's inertia, velocity and weight terms added to the plant's M, h, G.
@@ -492,6 +492,8 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, d
             changed = True
         if ok and not st:
             st = ok
+        if h == 0.0:
+            break  # the run's last row: τ at the final state is all that is kept
         w = _RK4_W[s]
         for j in range(n):
             sv[j] += w * tv[j]
@@ -672,7 +674,7 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
         # the step; if its stages straddle a kink of the law or of the loads, it is redone
         # as m substeps (j = 0 … m − 1) from the copy (qs, q̇s, zs). One call site, so the
         # inlined step is compiled once: the run's last row (τ at the final state) is a step
-        # of size 0 through it too (its four stages all evaluate that state).
+        # of size 0 through it too (it stops after its first stage).
         last = kk == nsteps
         if last and k != k_end:
             break  # a segment that the next one continues: it writes this row

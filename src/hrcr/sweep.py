@@ -883,19 +883,23 @@ def run_sweep(
 
 def _run_threads(spec, chunks, finished):
     """The chunks in this process, two at a time: one chunk's Python work (building its
-    runs, computing its rows) overlaps the other's compiled runs, which release the GIL
-    (each chunk's runs use numba's threads as before). Rows are written as chunks finish,
-    in order; the first error stops the chunks not yet started."""
-    from concurrent.futures import ThreadPoolExecutor
+    runs, computing its rows) overlaps the other's compiled runs, which release the GIL.
+    Each chunk's runs use numba's threads, as many as the caller's setting (numba's count
+    is per thread). A chunk's rows are written as soon as it finishes; the first error
+    cancels the chunks not yet started and is raised once the running ones end."""
+    from concurrent.futures import ThreadPoolExecutor, as_completed
 
+    import numba
+
+    threads = numba.get_num_threads()
     if len(chunks) == 1:
         finished(chunks[0], run_chunk(spec, chunks[0]))
         return
     ex = ThreadPoolExecutor(max_workers=2)
     try:
-        futs = [ex.submit(run_chunk, spec, ids) for ids in chunks]
-        for ids, f in zip(chunks, futs, strict=True):
-            finished(ids, f.result())
+        futs = {ex.submit(run_chunk, spec, ids, threads): ids for ids in chunks}
+        for f in as_completed(futs):
+            finished(futs[f], f.result())
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
 
