@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -139,3 +141,40 @@ def test_builtin_uncertainty_sweeps_parse(name):
     assert {s for s, _, _ in spec.scenarios} == {"step", "circle", "sine", "helix"}
     assert set(spec.controllers) == {"pid", "flc", "smc"}
     assert spec.dob == (False, True)
+
+
+def test_threads_backend_stops_at_the_first_error(monkeypatch):
+    """Two chunks at a time: a finished chunk is written at once, a failing chunk's error
+    is raised, and the chunks not yet started are cancelled (numba's thread count is
+    passed on, since it is per thread)."""
+    import threading
+
+    import hrcr.sweep as sw
+
+    started, lock = [], threading.Lock()
+    first_written = threading.Event()
+
+    def fake_chunk(spec, ids, threads=None):
+        with lock:
+            started.append(ids[0])
+        assert threads is not None and threads >= 1
+        if ids[0] == 2:
+            first_written.wait(5)  # fail once chunk 0's rows are written
+            raise RuntimeError("chunk 2 failed")
+        if ids[0] >= 4:
+            time.sleep(1.0)  # still running when chunk 2 fails
+        return {"run_id": list(ids)}
+
+    def finished(ids, cols):
+        written.append(cols["run_id"])
+        if ids[0] == 0:
+            first_written.set()
+
+    monkeypatch.setattr(sw, "run_chunk", fake_chunk)
+    chunks = [[k, k + 1] for k in range(0, 40, 2)]
+    written = []
+    with pytest.raises(RuntimeError, match="chunk 2 failed"):
+        sw._run_threads(None, chunks, finished)
+    assert written[0] == [0, 1]
+    assert [2, 3] not in written
+    assert len(started) <= 4 < len(chunks)  # the chunks not yet started were cancelled
