@@ -62,13 +62,10 @@ def borrowed(typingctx, x):
     return x(x), codegen
 
 
-def unowned(fn=None, **options):
-    """``numba.njit(cache=True, **options)`` without reference counting (see the module
-    docstring): for kernels that allocate nothing and return no array. Use as ``@unowned``
-    or ``@unowned(inline="always")``."""
-    if fn is None:
-        return lambda f: unowned(f, **options)
-    return njit(cache=True, _nrt=False, **options)(fn)
+def unowned(fn):
+    """``@numba.njit(cache=True)`` without reference counting (see the module docstring):
+    for kernels that allocate nothing and return no array."""
+    return njit(cache=True, _nrt=False)(fn)
 
 
 @njit(cache=True)

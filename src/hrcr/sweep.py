@@ -885,34 +885,36 @@ def _run_threads(spec, chunks, finished):
     """The chunks in this process, two at a time: one chunk's Python work (building its
     runs, computing its rows) overlaps the other's compiled runs, which release the GIL.
     Each chunk's runs use numba's threads, as many as the caller's setting (numba's count
-    is per thread). A chunk's rows are written as soon as it finishes; the first error
-    cancels the chunks not yet started and is raised once the running ones end."""
-    from concurrent.futures import ThreadPoolExecutor, as_completed
+    is per thread)."""
+    from concurrent.futures import ThreadPoolExecutor
 
     import numba
 
-    threads = numba.get_num_threads()
-    if len(chunks) == 1:
-        finished(chunks[0], run_chunk(spec, chunks[0]))
-        return
-    ex = ThreadPoolExecutor(max_workers=2)
+    _run_pool(ThreadPoolExecutor(max_workers=2), spec, chunks, numba.get_num_threads(),
+              finished)
+
+
+def _run_processes(spec, chunks, workers, finished):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    ctx = mp.get_context("spawn")
+    _run_pool(ProcessPoolExecutor(max_workers=workers, mp_context=ctx), spec, chunks, 1,
+              finished)
+
+
+def _run_pool(ex, spec, chunks, threads, finished):
+    """The chunks on the executor ``ex`` (``threads`` numba threads each). A chunk's rows
+    are written as soon as it finishes; the first error cancels the chunks not yet started
+    and is raised once the running ones end."""
+    from concurrent.futures import as_completed
+
     try:
         futs = {ex.submit(run_chunk, spec, ids, threads): ids for ids in chunks}
         for f in as_completed(futs):
             finished(futs[f], f.result())
     finally:
         ex.shutdown(wait=True, cancel_futures=True)
-
-
-def _run_processes(spec, chunks, workers, finished):
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    ctx = mp.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-        futs = {ex.submit(run_chunk, spec, ids, 1): ids for ids in chunks}
-        for f in as_completed(futs):
-            finished(futs[f], f.result())
 
 
 def _run_dask(spec, chunks, workers, scheduler, finished):
