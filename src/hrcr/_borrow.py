@@ -63,9 +63,9 @@ def borrowed(typingctx, x):
 
 
 def unowned(fn):
-    """``@numba.njit(cache=True)`` without reference counting (see the module docstring):
-    for kernels that allocate nothing and return no array."""
-    return njit(cache=True, _nrt=False)(fn)
+    """``@numba.njit(cache=True, nogil=True)`` without reference counting (see the module
+    docstring): for kernels that allocate nothing and return no array."""
+    return njit(cache=True, nogil=True, _nrt=False)(fn)
 
 
 @njit(cache=True)

@@ -33,7 +33,7 @@ CB_HESS = 3  # 4: ∂²l_c, (θ, Φ)×(θ, Φ)
 CB_SIZE = 7
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def f0(x):
     """f0(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""
     if abs(x) < SERIES_RADIUS:
@@ -42,7 +42,7 @@ def f0(x):
     return (1 - cos(x))/x
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def f1(x):
     """f1(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""
     if abs(x) < SERIES_RADIUS:
@@ -51,7 +51,7 @@ def f1(x):
     return (x*sin(x) + cos(x) - 1)/x**2
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def f2(x):
     """f2(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""
     if abs(x) < SERIES_RADIUS:
@@ -60,7 +60,7 @@ def f2(x):
     return (x**2*cos(x) - 2*x*sin(x) - 2*cos(x) + 2)/x**3
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def g0(x):
     """g0(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""
     if abs(x) < SERIES_RADIUS:
@@ -69,7 +69,7 @@ def g0(x):
     return sin(x)/x
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def g1(x):
     """g1(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""
     if abs(x) < SERIES_RADIUS:
@@ -78,7 +78,7 @@ def g1(x):
     return (x*cos(x) - sin(x))/x**2
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def g2(x):
     """g2(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""
     if abs(x) < SERIES_RADIUS:
@@ -87,7 +87,7 @@ def g2(x):
     return (-x**2*sin(x) - 2*x*cos(x) + 2*sin(x))/x**3
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def fg_all(x):
     """(f0, f1, f2, g0, g1, g2)(x) with one sin/cos evaluation."""
     if abs(x) < SERIES_RADIUS:
@@ -110,7 +110,7 @@ def fg_all(x):
     return F0, F1, F2, G0, G1, G2
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def fgh_w(w):
     """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): F̃ = (1 − cos x)/x²,
     G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < W_SERIES_RADIUS."""
@@ -138,7 +138,7 @@ def fgh_w(w):
     return FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_point(theta, phi, s, l, out):
     """Point at arc length s (m) of a section of length l (m), base frame; out[0:3] = p, out[3:9] = ∂p/∂(θ,φ) (3×2), out[9:21] = ∂²p (3×2×2)."""
     x = s * theta / l
@@ -179,7 +179,7 @@ def section_point(theta, phi, s, l, out):
     out[20] = 0
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_frame(theta, phi, out):
     """out[0:9] = Rz(φ)Ry(θ), out[9:15] = ω Jacobian (3×2), out[15:27] = its partials."""
     c0 = cos(phi)
@@ -216,7 +216,7 @@ def section_frame(theta, phi, out):
     out[26] = 0
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def cable_length(theta, Phi, l, alpha, offset, out):
     """Eq. 18 cable length; out = [l_c, ∂θ, ∂Φ, ∂θθ, ∂θΦ, ∂Φθ, ∂ΦΦ]."""
     c0 = Phi - offset
@@ -232,7 +232,7 @@ def cable_length(theta, Phi, l, alpha, offset, out):
     out[6] = c2
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_point_kh(kx, ky, s, l, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out):
     """section_point_k with the helpers fgh_w(w), w = (s/l)²|κ|², given."""
     c0 = s**2
@@ -280,7 +280,7 @@ def section_point_kh(kx, ky, s, l, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out):
     out[20] = c11*(GW1 + c10*c20)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_frame_kh(kx, ky, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out):
     """section_frame_k with the helpers fgh_w(w), w = |κ|², given."""
     c0 = kx**2
@@ -330,7 +330,7 @@ def section_frame_kh(kx, ky, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out):
     out[26] = c17
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_point_k(kx, ky, s, l, out):
     """Point at arc length s (m) of a section of length l (m) with bending vector
     κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ."""
@@ -338,7 +338,7 @@ def section_point_k(kx, ky, s, l, out):
     section_point_kh(kx, ky, s, l, FW0, FW1, FW2, GW0, GW1, GW2, HW0, HW1, out)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_frame_k(kx, ky, out):
     """Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector
     κ (rad); layout of section_frame with q = κ. The frame at arc length s is

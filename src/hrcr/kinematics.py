@@ -78,14 +78,14 @@ def _cross(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def reduce_angle(x):
     """x mod 2π by fmod: exact, x itself when |x| < 2π (returned without the call),
     finite for any finite x."""
     return x if -TWO_PI < x < TWO_PI else np.fmod(x, TWO_PI)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_coords(q, k, coords):
     """The two coordinates of section k as the kernels take them: (θ, φ mod 2π) for
     angles (φ reduced exactly with fmod, so a huge φ stays finite), κ for curvature."""
@@ -94,7 +94,7 @@ def section_coords(q, k, coords):
     return q[2 * k], reduce_angle(q[2 * k + 1])
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def point_kernel(coords, a, b, s, l, out):
     """:func:`section_point` (angles) or :func:`section_point_k` (curvature)."""
     if coords == 1:
@@ -103,7 +103,7 @@ def point_kernel(coords, a, b, s, l, out):
         section_point(a, b, s, l, out)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def frame_kernel(coords, a, b, out):
     """:func:`section_frame` (angles) or :func:`section_frame_k` (curvature)."""
     if coords == 1:

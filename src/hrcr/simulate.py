@@ -46,7 +46,7 @@ import numba
 import numpy as np
 from numba import njit
 
-from ._borrow import borrowed, keep_alive, unowned
+from ._borrow import unowned
 from .actuation import (
     Actuation,
     allocate_ws,
@@ -606,9 +606,16 @@ def _save_row(si, q, qd, z, tau_save, f_save, ybuf, use, Q, QD, Z, TAU, QM, FT):
     return si + 1
 
 
-@njit(cache=True, nogil=True)
+def _loop_work(n: int, nc: int, nz: int, C: int) -> tuple:
+    """The work arrays of :func:`_loop` for n plant and nc controller coordinates, nz
+    controller states and C cables: (W, K, out, sub, tau_sub, zdot)."""
+    e = np.empty
+    return (_make_work(n, nc, C), (e(n), e(nz), e(n), e(n), e(nz), e(nc), e(n), e(n), e(nz)),
+            (e(n), e(n), e(nz)), (e(n), e(n), e(nz)), e(nc), e(nz))
+
+
 def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
-         save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0):
+         save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, work=None):
     """Integrate from global step k0 for ``nsteps`` steps (the run ends at step k_end);
     (q, q̇, z, τ) are updated in place, rows are written to Q, QD, Z, TAU (and the
     measurements to QM) from row si0 on at every ``save_every``-th global step.
@@ -621,36 +628,25 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     shrinks by m².
     Returns (status, fail_step, fail_coord, n_refined, rows_written, samples_taken).
 
-    The loop itself (:func:`_loop`) works on borrowed views (:mod:`hrcr._borrow`) of
-    everything it is given and of the work arrays allocated here: no reference counting
-    in the loop. The owners stay alive until it returns.
+    ``work``: the loop's work arrays (:func:`_loop_work`), for a caller that runs many
+    segments; allocated here if None.
+
+    The compiled loop (:func:`_loop`, without reference counting: :mod:`hrcr._borrow`) is
+    called from here, in Python, and releases the GIL: a compiled wrapper around it would
+    link, re-optimise and re-emit the whole loop's machine code a second time on the first
+    run (about a tenth of the first ``hrcr reproduce``); this call costs tens of µs.
     """
-    n = q.shape[0]
-    nc = tau.shape[0]
-    nz = z.shape[0]
-    W = _make_work(n, nc, AA.cab.beta.shape[0])
-    K = (np.empty(n), np.empty(nz), np.empty(n), np.empty(n), np.empty(nz), np.empty(nc),
-         np.empty(n), np.empty(n), np.empty(nz))
-    out = (np.empty(n), np.empty(n), np.empty(nz))
-    sub = (np.empty(n), np.empty(n), np.empty(nz))
-    tau_sub = np.empty(nc)
-    zdot = np.empty(nz)
-    res = _loop(law, borrowed(g), borrowed(Ac), borrowed(Ap), same, borrowed(LA),
-                borrowed(SA), borrowed(AA), borrowed(DA), borrowed(q), borrowed(qd),
-                borrowed(z), borrowed(tau), borrowed(ref), dt, k0, nsteps, k_end, save_every,
-                m, borrowed(lim), borrowed(Q), borrowed(QD), borrowed(Z), borrowed(TAU),
-                borrowed(QM), borrowed(FT), si0, borrowed(ybuf), js0, borrowed(f0),
-                borrowed(W), borrowed(K), borrowed(out), borrowed(sub), borrowed(tau_sub),
-                borrowed(zdot))
-    keep_alive(W, K, out, sub, tau_sub, zdot)  # the owners are freed after this use
-    return res
+    if work is None:
+        work = _loop_work(q.shape[0], tau.shape[0], z.shape[0], AA.cab.beta.shape[0])
+    return _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps,
+                 k_end, save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, *work)
 
 
 @unowned
 def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps, k_end,
           save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, W, K, out, sub,
           tau_sub, zdot):
-    """The body of :func:`_run`, on borrowed arrays."""
+    """:func:`_run`'s loop, with its work arrays (W, K, out, sub, tau_sub, zdot)."""
     for j in range(f0.shape[0]):
         W.f[j] = f0[j]  # held tensions carried over from a previous segment
     sampled = SA.sampled != 0

@@ -169,7 +169,7 @@ def backbone_integrals(theta, out):
     out[26] = c2*(c35 + 2*c51 + c60 + c61 - c62 - c63 + c64 - c65 + c66)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_moments(K, Kg, thd, phd, a0, a1, a2, al0, al1, al2, w0, w1, w2, g0, g1, g2, out):
     """Sums over a section's mass points from its moments K (bending-plane frame); layout MO_* above, see hrcr.dynamics.derive.moment_kernel."""
     c0 = thd**2
@@ -348,7 +348,7 @@ def backbone_integrals_k(theta, out):
     out[26] = (1/320)*c16*(-10*c19 + 50*c34 + 270*c39 + 90*c4 - 30*c41 + c47 - 225*c48 - 315*c50 + 225*c51)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True)
 def section_moments_k(K, Kg, kx, ky, kxd, kyd, a0, a1, a2, al0, al1, al2, w0, w1, w2, g0, g1, g2, out):
     """Curvature coordinates: sums over a section's mass points from the moments K of the basis f_i = l·σ^a·H(σ²|κ|²) (the section's untwisted base frame); layout MO_* above (d_j = ∂p/∂κ_j), see hrcr.dynamics.derive.moment_kernel_k."""
     c0 = K[1]*kx

@@ -420,7 +420,7 @@ def _emit_function(
     def pr(e: sp.Expr) -> str:
         return printer.doprint(e).replace("math.", "")
 
-    lines = ["@njit(cache=True, inline='always')", f"def {name}({', '.join(args)}):"]
+    lines = ["@njit(cache=True)", f"def {name}({', '.join(args)}):"]
     lines.append(f'    """{doc}"""')
     lines += ["    " + p for p in preamble]
     for sym, e in subs:
@@ -487,7 +487,7 @@ def _w_helper_function(printer) -> list[str]:
         cf = expr.subs({sp.sin(xs): sx, sp.cos(xs): cx})
         closed.append(f"        {name} = {printer.doprint(cf)}")
     return [
-        "@njit(cache=True, inline='always')",
+        "@njit(cache=True)",
         "def fgh_w(w):",
         '    """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): F̃ = (1 − cos x)/x²,',
         "    G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < W_SERIES_RADIUS.\"\"\"",
@@ -542,7 +542,7 @@ def generate_kernels() -> str:
         horner = _horner(coeffs[name], "x", "x2")
         cf = printer.doprint(closed[name]).replace("math.", "")
         body += [
-            "@njit(cache=True, inline='always')",
+            "@njit(cache=True)",
             f"def {name}(x):",
             f'    """{name}(x), derived closed form; Taylor series for |x| < SERIES_RADIUS."""',
             "    if abs(x) < SERIES_RADIUS:",
@@ -561,7 +561,7 @@ def generate_kernels() -> str:
         cf = closed[name].subs({sp.sin(_x): sx, sp.cos(_x): cx})
         closed_lines.append(f"        {name.upper()} = {printer.doprint(cf)}")
     body += [
-        "@njit(cache=True, inline='always')",
+        "@njit(cache=True)",
         "def fg_all(x):",
         '    """(f0, f1, f2, g0, g1, g2)(x) with one sin/cos evaluation."""',
         "    if abs(x) < SERIES_RADIUS:",
@@ -631,7 +631,7 @@ def generate_kernels() -> str:
     )
     body += [
         "",
-        "@njit(cache=True, inline='always')",
+        "@njit(cache=True)",
         "def section_point_k(kx, ky, s, l, out):",
         '    """Point at arc length s (m) of a section of length l (m) with bending vector',
         "    κ = (kx, ky) (rad), untwisted base frame; layout of section_point with q = κ.\"\"\"",
@@ -639,7 +639,7 @@ def generate_kernels() -> str:
         f"    section_point_kh(kx, ky, s, l, {helpers}, out)",
         "",
         "",
-        "@njit(cache=True, inline='always')",
+        "@njit(cache=True)",
         "def section_frame_k(kx, ky, out):",
         '    """Untwisted tip frame exp([(−ky, kx, 0)×]) = Rz(Φ)Ry(θ)Rz(−Φ) of bending vector',
         "    κ (rad); layout of section_frame with q = κ. The frame at arc length s is",
