@@ -164,19 +164,17 @@ class Work(NamedTuple):
     tau_p: np.ndarray  # (n,) N·m — the controller's τ on the plant's coordinates (Pᵀτ)
 
 
-@njit(cache=True)
-def _make_work(n, nc, C):
+def _make_work(n: int, nc: int, C: int) -> Work:
     """Work arrays for a plant of n coordinates under a controller of nc (= n unless the
-    plant has more arcs) and C cables."""
+    plant has more arcs) and C cables. Built here in Python, not compiled: a compiled
+    constructor of three dozen arrays took seconds to compile and saves microseconds."""
     N, Nc = n // 2, nc // 2
-    return Work(make_fast_workspace(nc), make_fast_workspace(n), np.empty((nc, nc)),
-                np.empty(nc), np.empty(nc), np.empty((n, n)), np.empty(n), np.empty(n),
-                np.empty(max(4 * nc, 8)), np.empty(nc), np.empty(nc), np.empty(nc), np.empty(n),
-                np.empty(3), np.empty(n), np.empty(3), np.zeros((3, n)), np.zeros((3, n)),
-                np.empty(21), chain_buffers(N), np.zeros(C), np.zeros(C), np.zeros(nc),
-                np.zeros(nc), np.zeros((Nc, 2)), make_allocate_workspace(Nc, C), np.zeros(nc),
-                np.zeros(nc), np.zeros(nc), np.zeros((nc, nc)), np.zeros(nc), np.zeros(nc),
-                make_fast_workspace(nc), np.zeros(nc), np.zeros(nc), np.zeros(n))
+    e, z = np.empty, np.zeros
+    return Work(make_fast_workspace(nc), make_fast_workspace(n), e((nc, nc)), e(nc), e(nc),
+                e((n, n)), e(n), e(n), e(max(4 * nc, 8)), e(nc), e(nc), e(nc), e(n), e(3),
+                e(n), e(3), z((3, n)), z((3, n)), e(21), chain_buffers(N), z(C), z(C), z(nc),
+                z(nc), z((Nc, 2)), make_allocate_workspace(Nc, C), z(nc), z(nc), z(nc),
+                z((nc, nc)), z(nc), z(nc), make_fast_workspace(nc), z(nc), z(nc), z(n))
 
 
 @unowned
@@ -734,9 +732,9 @@ def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 
 @njit(cache=True)
-def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim):
+def _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim, W):
+    """The closed loop's state rate at (t, y) and its τ, status (W: :func:`_make_work`)."""
     nc = rq.shape[0]  # the controller's coordinates (fewer than n for a finer plant)
-    W = _make_work(n, nc, AA.cab.beta.shape[0])
     ref = (rq.reshape((1, nc)), rqd.reshape((1, nc)), rqdd.reshape((1, nc)))
     out = np.empty(2 * n + nz)
     qdd = np.empty(n)
@@ -1140,6 +1138,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
     ybuf = np.zeros((1, 2, n))
     f0 = np.zeros(AA.cab.beta.shape[0])
     DA = no_dob(z.shape[0])
+    work = _loop_work(n, tau.shape[0], z.shape[0], AA.cab.beta.shape[0])  # one per run
     controller.reset()
     rows = 0
     refined = 0
@@ -1159,7 +1158,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
         st, kf, jf, nr, rows, _ = _run(
             _hold_law, np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
             robot.arrays, same, LA, ideal_sa, AA, DA, q, qd, z, tau, ref, float(dt), k, steps,
-            nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, rows, ybuf, 0, f0)
+            nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, rows, ybuf, 0, f0, work)
         refined += nr
         if QM.shape[0]:
             QM[first:rows, :n] = ym
@@ -1241,14 +1240,14 @@ def external_torque(robot: ContinuumRobot, loads: Sequence, t: np.ndarray, q: np
     """Σ J_kᵀF_k(t) + τ_d(t) along a run (the payload's weight excluded), (T, 2N) N·m."""
     LA = pack_loads(loads, robot)
     return _external_torque(robot.arrays, LA, np.ascontiguousarray(t, dtype=np.float64),
-                            np.ascontiguousarray(q), np.ascontiguousarray(qd))
+                            np.ascontiguousarray(q), np.ascontiguousarray(qd),
+                            _make_work(robot.n_q, robot.n_q, 0))
 
 
 @njit(cache=True)
-def _external_torque(A, LA, t, Q, QD):
+def _external_torque(A, LA, t, Q, QD, W):
     T, n = Q.shape
     out = np.empty((T, n))
-    W = _make_work(n, n, 0)
     LA0 = LoadArrays(LA.f_sec, LA.f_s, LA.f_vec, LA.f_kind, LA.f_par, LA.f_lo, LA.f_hi,
                      LA.f_tab_t, LA.f_tab_v, LA.d_vec, LA.d_kind, LA.d_par, LA.d_lo, LA.d_hi,
                      LA.d_tab_t, LA.d_tab_v, np.zeros(1))
@@ -1275,6 +1274,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
     nz = z0.shape[0]
     Ac, Ap = controller.model.arrays, robot.arrays
     law = controller.law
+    W = _make_work(n, controller.n_q, AA.cab.beta.shape[0])
     counter = {"n": 0, "t": 0.0}
     start = time.perf_counter()
 
@@ -1293,7 +1293,8 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
                         "integration (stiff or diverging)")
         rq, rqd, rqdd = (np.ascontiguousarray(a[0], dtype=np.float64)
                          for a in reference.evaluate(np.array([t])))
-        out, _, st = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim)
+        out, _, st = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t, y, n, nz, rq, rqd, rqdd, lim,
+                          W)
         if st:
             code, j = st & 15, st >> 4
             where = "mass matrix" if code == 3 else names[j]
@@ -1329,7 +1330,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
                      if len(t_out) else (Q, Q, Q))
     for k in range(len(t_out)):
         _, TAU[k], _ = _rhs(law, g, Ac, Ap, same, LA, AA, DA, t_out[k], Y[k], n, nz, rq[k], rqd[k],
-                            rqdd[k], lim)
+                            rqdd[k], lim, W)
         st, j = _check(Q[k], QD[k], Z[k], TAU[k], lim)
         if st:
             coord = names[j] if j < n else "state"
@@ -1571,10 +1572,11 @@ def closed_loop_jacobian(plant: ContinuumRobot, controller: Controller,
     x0 = np.concatenate([q, np.zeros(n), z0])
     zero = np.zeros(nc)
     ry = np.ascontiguousarray(y)
+    W = _make_work(n, nc, AA.cab.beta.shape[0])
 
     def f(x):
         return _rhs(controller.law, g, controller.model.arrays, plant.arrays, same, LA, AA,
-                    DA, 0.0, np.ascontiguousarray(x), n, z0.size, ry, zero, zero, lim)[0]
+                    DA, 0.0, np.ascontiguousarray(x), n, z0.size, ry, zero, zero, lim, W)[0]
 
     eps = 1e-6
     J = np.empty((x0.size, x0.size))
