@@ -720,7 +720,7 @@ def lengths_speeds_batch(Q: np.ndarray, QD: np.ndarray, cab: CableArrays
 
 def torque_batch(Q: np.ndarray, F: np.ndarray, cab: CableArrays) -> np.ndarray:
     """−(∂l/∂q)ᵀ f (B, 2N) N·m of a (B, 2N) batch and tensions (B, C) N."""
-    return _torque_batch(Q, F, cab)
+    return _torque_batch(Q, np.require(F, np.float64, "CW"), cab)
 
 
 # --- Python API --------------------------------------------------------------------------
@@ -816,6 +816,8 @@ def allocate(
     lo, hi = _bounds(f_min, f_max, C)
     if not (np.isfinite(theta_tol) and theta_tol >= 0):
         raise ValueError(f"theta_tol = {theta_tol!r} is invalid: allowed range is [0, inf)")
+    # writable (not the read-only broadcast): one compiled version for every caller
+    TAU = np.require(TAU, np.float64, "CW")
     F, Tout, flags = _allocate_batch(Q, TAU, cab, lo, hi, float(theta_tol))
     res = np.linalg.norm(Tout - TAU, axis=-1)
     return Allocation(

@@ -231,7 +231,7 @@ def newton_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
     scale = 0.0
     rn = 0.0
     for it in range(max_iter + 1):
-        scale, _ = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, True, ws)
+        scale, _ = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, np.bool_(True), ws)
         rn = 0.0
         for c in range(n):
             rn += r[c] * r[c]
@@ -266,7 +266,7 @@ def newton_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
         for _ls in range(40):
             for c in range(n):
                 qt[c] = q[c] + a * d[c]
-            statics_residual_ws(qt, mu, A, gscale, lsec, ls, lF, rt, H, False, ws)
+            statics_residual_ws(qt, mu, A, gscale, lsec, ls, lF, rt, H, np.bool_(False), ws)
             rtn = 0.0
             for c in range(n):
                 rtn += rt[c] * rt[c]
@@ -303,7 +303,7 @@ def minimize_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
     scale = 0.0
     rn = 0.0
     for it in range(max_iter + 1):
-        scale, V = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, True, ws)
+        scale, V = statics_residual_ws(q, mu, A, gscale, lsec, ls, lF, r, H, np.bool_(True), ws)
         rn = 0.0
         for c in range(n):
             rn += r[c] * r[c]
@@ -360,7 +360,7 @@ def minimize_ws(q, mu, A, gscale, lsec, ls, lF, tol, max_iter, r, H, ws):
         for _ls in range(50):
             for c in range(n):
                 qt[c] = q[c] + a * d[c]
-            _, Vt = statics_residual_ws(qt, mu, A, gscale, lsec, ls, lF, rt, W, False, ws)
+            _, Vt = statics_residual_ws(qt, mu, A, gscale, lsec, ls, lF, rt, W, np.bool_(False), ws)
             if Vt <= V + 1e-4 * a * (slope + 0.5 * a * curv):
                 accepted = True
                 break

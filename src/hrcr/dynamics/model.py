@@ -803,7 +803,7 @@ def _add_rotation(rs, Wl, nu, M, h):
 @njit(cache=True, _nrt=True)  # it allocates, and is called from unowned code
 def _eval_pointwise(q, qd, A, M, h, G, C):
     """:func:`eval_model_ws` in a work space allocated here (C: a dummy (n, n) array)."""
-    return eval_model_ws(q, qd, A, M, h, G, C, False, make_workspace(q.shape[0]))
+    return eval_model_ws(q, qd, A, M, h, G, C, np.bool_(False), make_workspace(q.shape[0]))
 
 
 @unowned
@@ -1048,7 +1048,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
         for a in range(3):
             for b in range(3):
                 R[a, b] = Rn[a, b]
-    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, False, out)
+    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, np.bool_(False), out)
 
 
 @njit(cache=True, inline='always')
@@ -1083,7 +1083,7 @@ def batch_terms(Q, QD, A, want_C):
     wf = make_fast_workspace(n)
     for b in range(B):
         if want_C:
-            pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], True, ws)
+            pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], want_C, ws)
         else:
             pe[b] = eval_fast_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], wf)
     return Ms, hs, Gs, Cs, pe
