@@ -232,15 +232,22 @@ def _cmd_reproduce(args) -> int:
     import time
 
     t0 = time.perf_counter()
+    from . import _warm
     from .report import N_STAGES, reproduce
     from .robot import ContinuumRobot
 
     out = _out_dir(args, "hrcr-out/reproduce")
-    _prepare(ContinuumRobot.paper(), ["pid", "flc", "smc", "amouri_pid"], False)
-    startup = time.perf_counter() - t0
-    with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
-        summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
-                            progress=lambda label: (bar.set_postfix_str(label), bar.update(1)))
+    # on a cold cache, a second process compiles the later stages' kernels meanwhile
+    helper = _warm.start()
+    try:
+        _prepare(ContinuumRobot.paper(), ["pid", "flc", "smc", "amouri_pid"], False)
+        startup = time.perf_counter() - t0
+        with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
+            summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
+                                progress=lambda label: (bar.set_postfix_str(label),
+                                                        bar.update(1)))
+    finally:
+        _warm.stop(helper)
     t = summary["timings_s"]
     print(f"wrote {out}/report.md, report.html, summary.json, figures and data/")
     print(f"time: startup (imports and compiled-code cache; compilation on a cold cache) "

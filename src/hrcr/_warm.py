@@ -1,0 +1,80 @@
+"""Compile the later stages' kernels of ``hrcr reproduce`` in a second process.
+
+On the first run after installing, ``hrcr reproduce`` spends most of its time compiling,
+on one CPU: first the closed loop (about two thirds of it), then, as each stage first
+needs them, the kernels of the reference paths' inverse kinematics and of the PCC
+comparison with the Cosserat rod (the statics solvers and the rod's shooting). When the
+cache is cold and a second CPU is free, :func:`start` runs this module
+(``python -m hrcr._warm``) beside the main process: it compiles those kernels into the
+same numba cache while the main process compiles the loop, and the main process loads
+them when it gets there. numba writes each cache file atomically, so either process may
+write one first; nothing is shared but the cache. Measured on the 2-CPU development
+machine: the PCC stage of a first reproduce 26–40 s → ~1 s, the references' 8 s → <1 s.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def cache_is_cold() -> bool:
+    """True when the Cosserat kernels have no usable entry in numba's cache (never
+    compiled, or compiled from another version of the source). False if that cannot be
+    told (numba's cache internals differ): then nothing is started."""
+    from .cosserat import _rhs
+
+    try:
+        return not _rhs._cache._cache_file._load_index()
+    except Exception:  # an internal of numba's: be conservative
+        return False
+
+
+def start() -> subprocess.Popen | None:
+    """Start the compiling process if the cache is cold and a second CPU is available;
+    returns it (for :func:`stop`) or None."""
+    if _cpus() < 2 or not cache_is_cold():
+        return None
+    try:
+        return subprocess.Popen([sys.executable, "-m", "hrcr._warm"], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
+
+
+def stop(proc: subprocess.Popen | None) -> None:
+    """End the compiling process if it is still running (it only fills the cache)."""
+    if proc is None:
+        return
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def main() -> None:
+    """The calls whose kernels the later stages need (their results are discarded)."""
+    from .report import pcc_accuracy
+    from .robot import ContinuumRobot
+    from .scenario import load_scenario
+    from .studies import reference_for
+
+    pcc_accuracy(None)
+    robot = ContinuumRobot.paper()
+    for name in ("circle", "sine", "helix"):
+        reference_for(load_scenario(name), robot)
+
+
+if __name__ == "__main__":
+    main()
