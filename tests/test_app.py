@@ -345,3 +345,16 @@ def test_page_serves_the_player_and_style_as_assets():
     node = shutil.which("node")
     if node:  # the player parses as JavaScript
         subprocess.run([node, "--check", str(ASSETS / "hrcr.js")], check=True)
+
+
+def test_warm_up_runs_every_step_without_an_error(caplog):
+    """The warm-up logs an exception and goes on if a step fails: none may (its planar IK
+    once started off the target's plane and failed at every start of the app)."""
+    import logging
+
+    from hrcr.app.state import warm_up
+
+    with caplog.at_level(logging.INFO, logger="hrcr.app"):
+        warm_up()
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR], caplog.text
+    assert "warm-up done" in caplog.text

@@ -112,7 +112,10 @@ def warm_up() -> None:
         res["smc"].metrics()
         robot = ContinuumRobot.paper()
         q = np.array([0.5, 0.0, 0.5, 0.0])
-        solve_position_ik(robot, robot.tip(q), q + 0.01, planar=True)
+        # planar: φ is kept as guessed, so the guess moves θ only (a φ off the target's
+        # plane would make the tip unreachable and the warm-up fail)
+        solve_position_ik(robot, robot.tip(q), q + np.array([0.01, 0.0, 0.01, 0.0]),
+                          planar=True)
     except Exception:  # a failed warm-up only costs time later
         log.exception("warm-up failed")
     log.info("warm-up done in %.2f s", time.perf_counter() - t0)
