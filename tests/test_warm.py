@@ -12,9 +12,9 @@ from hrcr import _warm
 
 def test_not_started_on_one_cpu_or_a_warm_cache(monkeypatch):
     monkeypatch.setattr(_warm, "cache_is_cold", lambda: True)
-    monkeypatch.setattr(_warm, "_cpus", lambda: 1)
+    monkeypatch.setattr(_warm, "_free_cpus", lambda: 1)
     assert _warm.start() is None
-    monkeypatch.setattr(_warm, "_cpus", lambda: 2)
+    monkeypatch.setattr(_warm, "_free_cpus", lambda: 2)
     monkeypatch.setattr(_warm, "cache_is_cold", lambda: False)
     assert _warm.start() is None
 

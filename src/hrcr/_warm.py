@@ -14,16 +14,16 @@ machine: the PCC stage of a first reproduce 26–40 s → ~1 s, the references' 
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
 
-def _cpus() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        return os.cpu_count() or 1
+def _free_cpus() -> int:
+    """The CPUs this process may use that are at least half idle (the figure pool's
+    count, :func:`hrcr.report.default_workers`)."""
+    from .report import default_workers
+
+    return default_workers()
 
 
 def cache_is_cold() -> bool:
@@ -39,9 +39,9 @@ def cache_is_cold() -> bool:
 
 
 def start() -> subprocess.Popen | None:
-    """Start the compiling process if the cache is cold and a second CPU is available;
+    """Start the compiling process if the cache is cold and a second CPU is free;
     returns it (for :func:`stop`) or None."""
-    if _cpus() < 2 or not cache_is_cold():
+    if _free_cpus() < 2 or not cache_is_cold():
         return None
     try:
         return subprocess.Popen([sys.executable, "-m", "hrcr._warm"], stdin=subprocess.DEVNULL,
