@@ -134,12 +134,26 @@ def test_run_circle_with_smc(page):
     # pause and scrub: the frame follows the slider, no round trip needed
     page.click("#play-btn")
     page.wait_for_function("!window.hrcr.state().playing")
-    # frame 0 and its time label together: in 2 of 6 CI runs the frame reached 0 and the
-    # label stayed (a lost update of the label's Dash round trip, cause not found); a
-    # retry goes to the end and back, so that the slider changes again
+    # frame 0 and its time label together (a retry goes to the end and back, so that the
+    # slider changes again)
     _press_until(page, "#frame-slider [role=slider]", ["End", "Home"],
                  "window.hrcr.state().frame === 0 && document.querySelector('#anim-time')"
                  ".innerText.includes('t = 0.00 s')")
+    # Dash drops the outputs of a callback call that a newer call supersedes, after the
+    # first call drew its frame: the next call with the same slider value must still
+    # return that frame's label (it returned "no update", and the label stayed behind
+    # the frame in 2 of 6 CI runs)
+    labels = page.evaluate("""() => {
+        const dc = window.dash_clientside, run = window.hrcr.state().run;
+        const call = (v) => {
+            dc.callback_context = {triggered: [{prop_id: 'frame-slider.value', value: v}]};
+            try { return window.hrcr.control(null, {run: run}, null, v, null, 'sim')[3]; }
+            finally { delete dc.callback_context; }
+        };
+        return [call(3), call(3), window.hrcr.state().frame];
+    }""")
+    assert isinstance(labels[0], str) and labels[0].startswith("t = "), labels
+    assert labels[1] == labels[0] and labels[2] == 3, labels
     assert not page.page_errors
 
 

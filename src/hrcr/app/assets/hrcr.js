@@ -103,20 +103,25 @@ window.hrcr = (function () {
       S.playing = false;
       return [nu, true, 'Play', nu];
     }
+    // The outputs describe the state, not the change: Dash drops the outputs of a call
+    // that a newer call of this callback supersedes before they are applied, after its
+    // side effects (draw, lastSet) happened, so every call returns the shown frame's
+    // label (a call that changes nothing repeats it)
+    const shown = S.frame >= 0 ? label(S.frame) : nu;
     if (trig.indexOf('play-btn') >= 0) {
       S.playing = !S.playing;
       if (S.playing) { anchor(S.frame >= F - 1 ? 0 : Math.max(S.frame, 0)); }
-      return [nu, !S.playing, S.playing ? 'Pause' : 'Play', nu];
+      return [nu, !S.playing, S.playing ? 'Pause' : 'Play', shown];
     }
-    if (trig.indexOf('anim-speed') >= 0) { anchor(Math.max(S.frame, 0)); return [nu, nu, nu, nu]; }
+    if (trig.indexOf('anim-speed') >= 0) { anchor(Math.max(S.frame, 0)); return [nu, nu, nu, shown]; }
     if (trig.indexOf('frame-slider') >= 0 && trig.indexOf('anim-interval') < 0) {
-      if (sliderValue === S.lastSet || sliderValue === null || sliderValue === undefined)
-        return [nu, nu, nu, nu];
-      draw(sliderValue); anchor(sliderValue); S.lastSet = sliderValue;
-      return [nu, nu, nu, label(Math.max(0, Math.min(F - 1, sliderValue)))];
+      if (sliderValue === null || sliderValue === undefined) return [nu, nu, nu, shown];
+      const k = Math.max(0, Math.min(F - 1, sliderValue | 0));
+      if (sliderValue !== S.lastSet) { draw(k); anchor(k); S.lastSet = sliderValue; }
+      return [nu, nu, nu, label(k)];
     }
     // a tick of the playback clock
-    if (!S.playing) return [nu, true, 'Play', nu];
+    if (!S.playing) return [nu, true, 'Play', shown];
     if (!S.ready) {
       if (draw(0) || S.frame === 0) { S.ready = true; anchor(0); }
       return [nu, nu, nu, nu];
