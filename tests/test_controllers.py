@@ -323,3 +323,21 @@ def test_controller_descriptions_and_amouri_gains():
     assert make("amouri_pid", r).describe() == a.describe()
     assert SlidingMode(r).n_states == 4 and FuzzyLogic(r).n_states == 0
     np.testing.assert_array_equal(SlidingMode(r, delta0=0.3).initial_state(), [0.3] * 4)
+
+
+def test_builtin_laws_compile_when_first_used_not_at_import():
+    """``import hrcr`` makes no cfunc (each costs numba's set-up; the CLI and the figure
+    processes import hrcr); reading a law gives one object, from the class and instances."""
+    import subprocess
+    import sys
+
+    code = ("import hrcr; from hrcr.controllers import PID, SlidingMode, FuzzyLogic; "
+            "from hrcr.simulate import _hold_law; "
+            "print([C.__dict__['law']._law is None for C in (PID, SlidingMode, FuzzyLogic)]"
+            " + [_hold_law._law is None])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[True, True, True, True]"
+    ctrl = PID(ContinuumRobot(paper()))
+    assert ctrl.law is PID.law is PID.__dict__["law"].get()
+    assert PID.law is not SlidingMode.law

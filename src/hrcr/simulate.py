@@ -57,7 +57,7 @@ from .actuation import (
 )
 from .controllers.base import Controller
 from .controllers.dob import DOBArrays, no_dob
-from .controllers.law import compiled_law
+from .controllers.law import lazy_law
 from .controllers.python import PythonController
 from .dynamics.model import cho_solve_ws, cholesky_work, eval_fast_ws, make_fast_workspace
 from .kinematics import chain, chain_buffers, point
@@ -723,12 +723,15 @@ def _copy3(a, b, c, a_to, b_to, c_to):
         c_to[r] = c[r]
 
 
-@compiled_law
-def _hold_law(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
+def _hold(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
     """τ = g: the torque a Python controller computed, held over its sample."""
     for j in range(tau.shape[0]):
         tau[j] = g[j]
     return 0
+
+
+#: :func:`_hold` as a compiled law, compiled when a Python controller first runs
+_hold_law = lazy_law(_hold)
 
 
 @njit(cache=True)
@@ -1156,7 +1159,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
         steps = min(period, nsteps - k)
         first = rows
         st, kf, jf, nr, rows, _ = _run(
-            _hold_law, np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
+            _hold_law.get(), np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
             robot.arrays, same, LA, ideal_sa, AA, DA, q, qd, z, tau, ref, float(dt), k, steps,
             nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, rows, ybuf, 0, f0, work)
         refined += nr

@@ -58,7 +58,8 @@ class Controller:
 
     #: short name used in results, scenarios and on the command line
     name: ClassVar[str] = "controller"
-    #: the compiled law (a cfunc of :data:`hrcr.controllers.law.LAW_SIG`), or None
+    #: the compiled law (a cfunc of :data:`hrcr.controllers.law.LAW_SIG`, or a
+    #: :class:`~hrcr.controllers.law.lazy_law` that gives one when read), or None
     law: ClassVar[Any] = None
     #: names of the internal states (one per coordinate each), e.g. ("integral",)
     state_names: ClassVar[tuple[str, ...]] = ()

@@ -15,7 +15,7 @@ from .._borrow import borrowed, keep_alive, matrix_view
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController
 from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws
-from .law import compiled_law, inverse_dynamics_body
+from .law import inverse_dynamics_body, lazy_law
 
 __all__ = ["FuzzyLogic"]
 
@@ -101,7 +101,6 @@ def flc_law(g, e, edot, qdd_d, z, a, zdot):
     return regime
 
 
-@compiled_law
 def flc_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
     """The compiled law of :class:`FuzzyLogic` (:data:`hrcr.controllers.law.LAW_SIG`)."""
     return inverse_dynamics_body(flc_law, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau,
@@ -109,4 +108,4 @@ def flc_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 
 FuzzyLogic.accel_law = flc_law
-FuzzyLogic.law = flc_torque
+FuzzyLogic.law = lazy_law(flc_torque)  # compiled when first used

@@ -26,10 +26,12 @@ write yours with :func:`compiled_law` (see ``examples/pd_gravity_controller.py``
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from numba import cfunc, njit, types
 
-__all__ = ["LAW_SIG", "LAW_TYPE", "call_law", "compiled_law", "inverse_dynamics_torque"]
+__all__ = ["LAW_SIG", "LAW_TYPE", "call_law", "compiled_law", "inverse_dynamics_torque", "lazy_law"]
 
 _V = types.float64[::1]
 #: the signature every compiled law has
@@ -42,6 +44,35 @@ LAW_TYPE = types.FunctionType(LAW_SIG)
 def compiled_law(fn):
     """Compile ``fn`` as a control law (``numba.cfunc(LAW_SIG, cache=True)``)."""
     return cfunc(LAW_SIG, cache=True)(fn)
+
+
+class lazy_law:
+    """A class attribute holding ``compiled_law(fn)``, compiled (or loaded from numba's
+    cache) when it is first read instead of at import.
+
+    A ``cfunc`` is compiled when it is made, and the first one a process makes also sets
+    up numba's compiler (about 0.5 s); the built-in controllers' laws made at import cost
+    every ``import hrcr`` (the CLI, the figure-drawing processes) about 0.8 s. Reading the
+    attribute from the class or an instance gives the same cfunc object every time (the
+    batch engine groups runs by it); the first read is thread-safe.
+    """
+
+    def __init__(self, fn) -> None:
+        self.fn = fn
+        self.__doc__ = fn.__doc__
+        self._law = None
+        self._lock = threading.Lock()
+
+    def get(self):
+        """The compiled law (compiled on the first call)."""
+        if self._law is None:
+            with self._lock:
+                if self._law is None:
+                    self._law = compiled_law(self.fn)
+        return self._law
+
+    def __get__(self, obj, owner=None):
+        return self.get()
 
 
 @njit(cache=True, inline="always")

@@ -11,7 +11,7 @@ from numba import njit
 
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController, per_coordinate
-from .law import compiled_law, inverse_dynamics_body
+from .law import inverse_dynamics_body, lazy_law
 
 __all__ = ["AMOURI_GAINS", "PAPER_GAINS", "PID", "amouri_pid"]
 
@@ -76,7 +76,6 @@ def pid_law(g, e, edot, qdd_d, z, a, zdot):
     return 0
 
 
-@compiled_law
 def pid_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
     """The compiled law of :class:`PID` (:data:`hrcr.controllers.law.LAW_SIG`)."""
     return inverse_dynamics_body(pid_law, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau,
@@ -84,4 +83,4 @@ def pid_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 
 PID.accel_law = pid_law
-PID.law = pid_torque
+PID.law = lazy_law(pid_torque)  # compiled when first used

@@ -17,7 +17,7 @@ from numba import njit
 
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController, per_coordinate
-from .law import compiled_law, inverse_dynamics_body
+from .law import inverse_dynamics_body, lazy_law
 
 __all__ = ["SlidingMode"]
 
@@ -105,7 +105,6 @@ def smc_law(g, e, edot, qdd_d, z, a, zdot):
     return regime
 
 
-@compiled_law
 def smc_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
     """The compiled law of :class:`SlidingMode` (:data:`hrcr.controllers.law.LAW_SIG`)."""
     return inverse_dynamics_body(smc_law, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau,
@@ -113,4 +112,4 @@ def smc_torque(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
 
 
 SlidingMode.accel_law = smc_law
-SlidingMode.law = smc_torque
+SlidingMode.law = lazy_law(smc_torque)  # compiled when first used
