@@ -1259,7 +1259,8 @@ def _external_torque(A, LA, t, Q, QD, W):
     G = np.zeros(n)
     for k in range(T):
         _loads(t[k], Q[k], QD[k], A, LA0, W, M, h, G)
-        out[k] = W.fext
+        for j in range(n):  # element-wise: a row assignment compiles numba's shape check
+            out[k, j] = W.fext[j]
     return out
 
 
