@@ -681,3 +681,30 @@ def test_flattened_model_round_trip_and_fast_forward_path(n_sections, robot, rng
     bad[0] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         r.forward_dynamics(bad, qd[0].copy(), tau[0].copy())
+
+
+def test_forward_dynamics_one_configuration_fast_path(rng):
+    """One configuration as three (2N,) float64 arrays takes the compiled fast path (typed
+    once, closed to other types): bitwise the batch path's result; other input types
+    (list, float32, read-only, strided) take the general path with the same result and
+    compile no version of their own; wrong sizes and non-finite values are named."""
+    from hrcr.dynamics.model import forward_one
+
+    r = hrcr.ContinuumRobot(paper())
+    q, qd, tau = rng.normal(size=4), rng.normal(size=4), rng.normal(size=4)
+    one = r.forward_dynamics(q, qd, tau)
+    assert np.array_equal(one, r.forward_dynamics(q[None], qd[None], tau[None])[0])
+    assert np.array_equal(r.forward_dynamics(q, qd, tau), one)
+    ro = q.copy()
+    ro.setflags(write=False)
+    strided = np.repeat(q, 2)[::2]
+    for args in ((list(q), qd, tau), (q, qd.astype(np.float32), tau), (ro, qd, tau),
+                 (strided, qd, tau)):
+        np.testing.assert_allclose(r.forward_dynamics(*args), one, rtol=1e-6)
+    assert len(forward_one.signatures) == 1
+    with pytest.raises(ValueError, match=r"qd has shape \(5,\)"):
+        r.forward_dynamics(q, np.zeros(5), tau)
+    with pytest.raises(ValueError, match=r"q has shape \(3,\)"):
+        r.forward_dynamics(np.zeros(3), qd, tau)
+    with pytest.raises(ValueError, match=r"tau contains a non-finite value at index \(2,\)"):
+        r.forward_dynamics(q, qd, np.array([0.0, 0.0, np.inf, 0.0]))

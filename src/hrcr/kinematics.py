@@ -592,7 +592,8 @@ def as_batch(q: np.ndarray, n: int, name: str = "q") -> tuple[np.ndarray, tuple[
         raise ValueError(f"{name} has shape {arr.shape}: expected (..., {n})")
     if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(f"{name} contains a non-finite value at index {tuple(bad)}")
+        raise ValueError(f"{name} contains a non-finite value at index "
+                         f"{tuple(int(i) for i in bad)}")
     shape = arr.shape[:-1]
     flat = arr.reshape(-1, n)
     return (flat if flat.flags.c_contiguous else np.ascontiguousarray(flat)), shape

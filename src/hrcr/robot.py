@@ -26,8 +26,8 @@ from .dynamics.model import (
     batch_forward_parallel,
     batch_terms,
     flatten,
-    forward_one,
     pack,
+    strict_forward_one,
 )
 from .params import RobotParams, paper, paper_consistent
 
@@ -35,13 +35,6 @@ __all__ = ["ContinuumRobot"]
 
 #: batches at least this large run ``forward_dynamics`` on all of numba's threads
 PARALLEL_MIN_BATCH = 256
-_F64 = np.dtype(np.float64)
-
-
-def _one(x, n: int) -> bool:
-    """Whether x is one contiguous (n,) float64 array (``forward_dynamics``'s fast path)."""
-    return x.__class__ is np.ndarray and x.shape == (n,) and x.dtype == _F64 \
-        and x.strides == (8,)
 
 
 class ContinuumRobot:
@@ -387,20 +380,29 @@ class ContinuumRobot:
         """x broadcast to ``full`` = (..., 2N), validated, as a (B, 2N) array."""
         x = np.asarray(x, dtype=np.float64)
         if x.shape != full:
-            x = np.broadcast_to(x, full)
+            try:
+                x = np.broadcast_to(x, full)
+            except ValueError:
+                raise ValueError(f"{name} has shape {x.shape}: expected {full} or a shape "
+                                 "that broadcasts to it") from None
         return kin.as_batch(x, self.n_q, name)[0]
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
-        n = self.n_q
-        if _one(q, n) and _one(qd, n) and _one(tau, n) and not self._quadrature:
-            # fast path: one configuration, (2N,) float64 arrays, the model flattened once
-            flat = self.__dict__.get("_flat")
-            if flat is None or flat[0] is not self.arrays:
-                flat = self.__dict__["_flat"] = (self.arrays, *flatten(self.arrays))
-            qdd = forward_one(q, qd, tau, flat[1], flat[2])
-            if qdd[0] == qdd[0]:  # all NaN if an input was not finite: named below
-                return qdd
+        flat = self.__dict__.get("_flat")
+        if flat is None or flat[0] is not self.arrays:  # the model flattened once
+            flat = self.__dict__["_flat"] = (self.arrays, None) if self._quadrature else (
+                self.arrays, *flatten(self.arrays), strict_forward_one())
+        if flat[1] is not None and q.__class__ is np.ndarray and q.ndim == 1:
+            # fast path: one configuration as three (2N,) float64 arrays; other types
+            # raise TypeError in the compiled call and take the general path
+            try:
+                qdd = flat[3](q, qd, tau, flat[1], flat[2])
+            except TypeError:
+                pass
+            else:
+                if qdd[0] == qdd[0]:  # all NaN if an input was not finite or not (2N,)
+                    return qdd
         Q, shape = kin.as_batch(q, self.n_q)
         A = self._arrays_for(Q) if self._quadrature else self.arrays
         full = shape + (self.n_q,)

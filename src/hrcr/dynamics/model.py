@@ -37,10 +37,11 @@ Two evaluators of the same model:
 from __future__ import annotations
 
 import functools
+import threading
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
 
 from .._borrow import borrowed, matrix_view, unowned
 from .._kernels import (
@@ -208,10 +209,14 @@ def model_view(buf, lay):
 @njit(cache=True)
 def forward_one(q, qd, tau, buf, lay):
     """q̈ (n,) at one configuration from a flattened model (:func:`flatten`), for
-    ``robot.forward_dynamics`` called from Python; all NaN if an input is not finite
-    (the caller then reports which), ValueError if M is not positive definite."""
-    n = q.shape[0]
+    ``robot.forward_dynamics`` called from Python; all NaN if an input is not finite or
+    not of the model's n (the caller then reports which), ValueError if M is not
+    positive definite."""
+    n = 2 * lay[0, 2]  # the sections: rows of the model's first field, ``length``
     qdd = np.empty(n)
+    if q.shape[0] != n or qd.shape[0] != n or tau.shape[0] != n:
+        qdd[:] = np.nan
+        return qdd
     for j in range(n):
         if not (np.isfinite(q[j]) and np.isfinite(qd[j]) and np.isfinite(tau[j])):
             qdd[:] = np.nan
@@ -225,6 +230,24 @@ def forward_one(q, qd, tau, buf, lay):
     if not forward_dynamics_ws(q, qd, tau, borrowed(A), M, h, G, qdd, work[n * n + 2 * n:]):
         raise ValueError("mass matrix is not positive definite")
     return qdd
+
+
+_STRICT_LOCK = threading.Lock()
+
+
+def strict_forward_one():
+    """:func:`forward_one` typed for exactly (three (n,) C-contiguous writable float64
+    arrays, the flattened model) and closed to other types, which then raise TypeError
+    instead of compiling a version of their own: ``robot.forward_dynamics`` calls it
+    first and falls back to its general path on TypeError, so that one configuration
+    costs no Python-level type checks (loaded from numba's cache on the first call)."""
+    if forward_one._can_compile:
+        with _STRICT_LOCK:
+            if forward_one._can_compile:
+                v = types.float64[::1]
+                forward_one.compile((v, v, v, v, types.int64[:, ::1]))
+                forward_one.disable_compile()
+    return forward_one
 
 
 @functools.lru_cache(maxsize=16)
