@@ -36,3 +36,17 @@ def test_it_fills_the_cache_that_the_main_process_reads():
                          text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]
     assert not _warm.cache_is_cold()
+    # the kernels the main process needs after the loop are now loaded, not compiled
+    check = ("from numba.core import event\n"
+             "seen = []\n"
+             "class L(event.Listener):\n"
+             "    def on_start(self, ev): seen.append(str(ev.data.get('dispatcher')))\n"
+             "    def on_end(self, ev): pass\n"
+             "event.register('numba:compile', L())\n"
+             "from hrcr._warm import after_loop\n"
+             "after_loop()\n"
+             "print(seen)\n")
+    out = subprocess.run([sys.executable, "-c", check], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]", out.stdout[-2000:]

@@ -9,7 +9,10 @@ cache is cold and a second CPU is free, :func:`start` runs this module
 same numba cache while the main process compiles the loop, and the main process loads
 them when it gets there. numba writes each cache file atomically, so either process may
 write one first; nothing is shared but the cache. Measured on the 2-CPU development
-machine: the PCC stage of a first reproduce 26–40 s → ~1 s, the references' 8 s → <1 s.
+machine: the PCC stage of a first reproduce 26–40 s → ~1 s, the references' 8 s → <1 s;
+with the kernels needed after the loop (:func:`after_loop`), a first
+``reproduce --no-figures`` 89 → 76 s, the loop then the only kernel the main process
+compiles.
 """
 
 from __future__ import annotations
@@ -64,7 +67,10 @@ def stop(proc: subprocess.Popen | None) -> None:
 
 
 def main() -> None:
-    """The calls whose kernels the later stages need (their results are discarded)."""
+    """The calls whose kernels the later stages need (their results are discarded): the
+    PCC comparison, the paths' references, then what the main process compiles after the
+    loop (the FLC's law, the cable study's allocation and cable speeds, the external
+    torque of the robustness runs with loads: ~11 s of a first reproduce)."""
     from .report import pcc_accuracy
     from .robot import ContinuumRobot
     from .scenario import load_scenario
@@ -74,6 +80,26 @@ def main() -> None:
     robot = ContinuumRobot.paper()
     for name in ("circle", "sine", "helix"):
         reference_for(load_scenario(name), robot)
+    after_loop()
+
+
+def after_loop() -> None:
+    """The kernels the main process compiles after the loop, called as it calls them."""
+    import numpy as np
+
+    from .actuation import allocate, lengths_speeds_batch
+    from .controllers import FuzzyLogic
+    from .loads import PointForce
+    from .robot import ContinuumRobot
+    from .simulate import external_torque
+
+    robot = ContinuumRobot.paper()
+    FuzzyLogic.__dict__["law"].get()
+    q = np.full((2, robot.n_q), 0.3)
+    allocate(robot, q, np.zeros_like(q), f_min=1.0)
+    lengths_speeds_batch(q, np.zeros_like(q), robot.cable_arrays())
+    external_torque(robot, [PointForce(section=1, s=0.25, force=(1.0, 0.0, 0.0))],
+                    np.zeros(2), q, np.zeros_like(q))
 
 
 if __name__ == "__main__":
