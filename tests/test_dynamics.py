@@ -688,7 +688,7 @@ def test_forward_dynamics_one_configuration_fast_path(rng):
     once, closed to other types): bitwise the batch path's result; other input types
     (list, float32, read-only, strided) take the general path with the same result and
     compile no version of their own; wrong sizes and non-finite values are named."""
-    from hrcr.dynamics.model import forward_one
+    from hrcr.dynamics.model import forward_one, strict_forward_one
 
     r = hrcr.ContinuumRobot(paper())
     q, qd, tau = rng.normal(size=4), rng.normal(size=4), rng.normal(size=4)
@@ -701,7 +701,10 @@ def test_forward_dynamics_one_configuration_fast_path(rng):
     for args in ((list(q), qd, tau), (q, qd.astype(np.float32), tau), (ro, qd, tau),
                  (strided, qd, tau)):
         np.testing.assert_allclose(r.forward_dynamics(*args), one, rtol=1e-6)
-    assert len(forward_one.signatures) == 1
+    assert len(strict_forward_one().signatures) == 1
+    assert forward_one._can_compile  # the shared dispatcher stays open
+    with pytest.raises(ValueError, match=r"qd has shape \(0,\)"):
+        r.forward_dynamics(q, [], tau)
     with pytest.raises(ValueError, match=r"qd has shape \(5,\)"):
         r.forward_dynamics(q, np.zeros(5), tau)
     with pytest.raises(ValueError, match=r"q has shape \(3,\)"):

@@ -169,6 +169,10 @@ def test_profiles_evaluate_as_their_definitions(soft):
     got = hrcr.simulate.external_torque(soft, [Disturbance((0.0,) * 4, tab)], t, q, q)
     want = np.stack([np.interp(t, tab.t, tab.values[:, j]) for j in range(4)], axis=1)
     np.testing.assert_allclose(got, want, atol=1e-14)
+    # states of another width or length are refused (the compiled loop reads row by row)
+    for bad in (np.zeros((t.size, 6)), np.zeros((t.size - 1, 4))):
+        with pytest.raises(ValueError, match=r"q has shape"):
+            hrcr.simulate.external_torque(soft, [d], t, bad, q)
 
 
 def test_load_table_csv_and_its_errors(tmp_path):

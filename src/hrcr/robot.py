@@ -389,20 +389,23 @@ class ContinuumRobot:
 
     def forward_dynamics(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """q̈ = M⁻¹(τ − V q̇ − G − D q̇) (Cholesky solve), (..., 2N) rad/s²."""
-        flat = self.__dict__.get("_flat")
-        if flat is None or flat[0] is not self.arrays:  # the model flattened once
-            flat = self.__dict__["_flat"] = (self.arrays, None) if self._quadrature else (
-                self.arrays, *flatten(self.arrays), strict_forward_one())
-        if flat[1] is not None and q.__class__ is np.ndarray and q.ndim == 1:
-            # fast path: one configuration as three (2N,) float64 arrays; other types
-            # raise TypeError in the compiled call and take the general path
-            try:
-                qdd = flat[3](q, qd, tau, flat[1], flat[2])
-            except TypeError:
-                pass
-            else:
-                if qdd[0] == qdd[0]:  # all NaN if an input was not finite or not (2N,)
-                    return qdd
+        if q.__class__ is np.ndarray and qd.__class__ is np.ndarray \
+                and tau.__class__ is np.ndarray and q.ndim == 1:
+            # fast path: one configuration as three (2N,) float64 arrays; other dtypes,
+            # layouts or read-only arrays raise TypeError in the compiled call (typed for
+            # exactly these) and take the general path
+            flat = self.__dict__.get("_flat")
+            if flat is None or flat[0] is not self.arrays:  # the model flattened once
+                flat = self.__dict__["_flat"] = (self.arrays, None) if self._quadrature \
+                    else (self.arrays, *flatten(self.arrays))
+            if flat[1] is not None:
+                try:
+                    qdd = strict_forward_one()(q, qd, tau, flat[1], flat[2])
+                except TypeError:
+                    pass
+                else:
+                    if qdd[0] == qdd[0]:  # all NaN if an input was not finite or not (2N,)
+                        return qdd
         Q, shape = kin.as_batch(q, self.n_q)
         A = self._arrays_for(Q) if self._quadrature else self.arrays
         full = shape + (self.n_q,)

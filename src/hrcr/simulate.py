@@ -1240,11 +1240,18 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
 
 def external_torque(robot: ContinuumRobot, loads: Sequence, t: np.ndarray, q: np.ndarray,
                     qd: np.ndarray) -> np.ndarray:
-    """Σ J_kᵀF_k(t) + τ_d(t) along a run (the payload's weight excluded), (T, 2N) N·m."""
+    """Σ J_kᵀF_k(t) + τ_d(t) along a run (the payload's weight excluded), (T, 2N) N·m;
+    ``t`` (T,) s, ``q``, ``qd`` (T, 2N)."""
     LA = pack_loads(loads, robot)
-    return _external_torque(robot.arrays, LA, np.ascontiguousarray(t, dtype=np.float64),
-                            np.ascontiguousarray(q), np.ascontiguousarray(qd),
-                            _make_work(robot.n_q, robot.n_q, 0))
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    qd = np.ascontiguousarray(qd, dtype=np.float64)
+    want = (t.shape[0] if t.ndim == 1 else -1, robot.n_q)
+    for name, a in (("q", q), ("qd", qd)):
+        if a.shape != want:
+            raise ValueError(f"{name} has shape {a.shape}: expected {want} (one row per time "
+                             "of t, (T,))")
+    return _external_torque(robot.arrays, LA, t, q, qd, _make_work(robot.n_q, robot.n_q, 0))
 
 
 @njit(cache=True)

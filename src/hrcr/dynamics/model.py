@@ -232,22 +232,25 @@ def forward_one(q, qd, tau, buf, lay):
     return qdd
 
 
+_STRICT: list = []
 _STRICT_LOCK = threading.Lock()
 
 
 def strict_forward_one():
-    """:func:`forward_one` typed for exactly (three (n,) C-contiguous writable float64
-    arrays, the flattened model) and closed to other types, which then raise TypeError
-    instead of compiling a version of their own: ``robot.forward_dynamics`` calls it
-    first and falls back to its general path on TypeError, so that one configuration
-    costs no Python-level type checks (loaded from numba's cache on the first call)."""
-    if forward_one._can_compile:
+    """:func:`forward_one` as a dispatcher of its own typed for exactly (three (n,)
+    C-contiguous writable float64 arrays, the flattened model) and closed to other types,
+    which then raise TypeError instead of compiling a version of their own:
+    ``robot.forward_dynamics`` calls it first and falls back to its general path on
+    TypeError, so that one configuration costs no Python-level type checks. Made on the
+    first call (loaded from numba's cache: the same function and signature as
+    :func:`forward_one`'s)."""
+    if not _STRICT:
         with _STRICT_LOCK:
-            if forward_one._can_compile:
+            if not _STRICT:
                 v = types.float64[::1]
-                forward_one.compile((v, v, v, v, types.int64[:, ::1]))
-                forward_one.disable_compile()
-    return forward_one
+                _STRICT.append(njit([(v, v, v, v, types.int64[:, ::1])], cache=True)(
+                    forward_one.py_func))
+    return _STRICT[0]
 
 
 @functools.lru_cache(maxsize=16)
