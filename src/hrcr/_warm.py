@@ -94,7 +94,7 @@ def after_loop() -> None:
     from .simulate import external_torque
 
     robot = ContinuumRobot.paper()
-    FuzzyLogic.__dict__["law"].get()
+    FuzzyLogic.law  # noqa: B018 (reading a lazy law compiles it)
     q = np.full((2, robot.n_q), 0.3)
     allocate(robot, q, np.zeros_like(q), f_min=1.0)
     lengths_speeds_batch(q, np.zeros_like(q), robot.cable_arrays())

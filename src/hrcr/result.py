@@ -345,7 +345,7 @@ class Result:
 
 def _csv_rows(table: np.ndarray) -> str:
     """The rows of a (T, K) float64 table as CSV text, each value the shortest decimal
-    that reads back to the same float (pyarrow's writer: about 2.5× faster than
+    that reads back to the same float (pyarrow's writer: about 2× faster than
     ``np.savetxt(fmt="%.17g")``, which the rows of a 10 s run at 1 ms took 80 ms)."""
     import pyarrow as pa
     import pyarrow.csv as pacsv

@@ -1142,6 +1142,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
     f0 = np.zeros(AA.cab.beta.shape[0])
     DA = no_dob(z.shape[0])
     work = _loop_work(n, tau.shape[0], z.shape[0], AA.cab.beta.shape[0])  # one per run
+    hold = _hold_law.get()
     controller.reset()
     rows = 0
     refined = 0
@@ -1159,7 +1160,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
         steps = min(period, nsteps - k)
         first = rows
         st, kf, jf, nr, rows, _ = _run(
-            _hold_law.get(), np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
+            hold, np.ascontiguousarray(cmd, dtype=np.float64), controller.model.arrays,
             robot.arrays, same, LA, ideal_sa, AA, DA, q, qd, z, tau, ref, float(dt), k, steps,
             nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, rows, ybuf, 0, f0, work)
         refined += nr

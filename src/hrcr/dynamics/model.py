@@ -37,7 +37,6 @@ Two evaluators of the same model:
 from __future__ import annotations
 
 import functools
-import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -232,10 +231,7 @@ def forward_one(q, qd, tau, buf, lay):
     return qdd
 
 
-_STRICT: list = []
-_STRICT_LOCK = threading.Lock()
-
-
+@functools.cache
 def strict_forward_one():
     """:func:`forward_one` as a dispatcher of its own typed for exactly (three (n,)
     C-contiguous writable float64 arrays, the flattened model) and closed to other types,
@@ -244,13 +240,8 @@ def strict_forward_one():
     TypeError, so that one configuration costs no Python-level type checks. Made on the
     first call (loaded from numba's cache: the same function and signature as
     :func:`forward_one`'s)."""
-    if not _STRICT:
-        with _STRICT_LOCK:
-            if not _STRICT:
-                v = types.float64[::1]
-                _STRICT.append(njit([(v, v, v, v, types.int64[:, ::1])], cache=True)(
-                    forward_one.py_func))
-    return _STRICT[0]
+    v = types.float64[::1]
+    return njit([(v, v, v, v, types.int64[:, ::1])], cache=True)(forward_one.py_func)
 
 
 @functools.lru_cache(maxsize=16)
