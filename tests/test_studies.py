@@ -286,3 +286,61 @@ def test_prepare_loads_the_kernels():
     seen = []
     prepare(ContinuumRobot.paper(2), ["pid", "smc", "pid"], progress=seen.append)
     assert seen == ["pid", "smc"]
+
+
+def _figure_jobs(tmp_path, short_step, short_circle) -> list[tuple[str, tuple]]:
+    jobs: list[tuple[str, tuple]] = []
+
+    def draw(builder, args, path):
+        jobs.append((builder, args))
+        return str(path)
+
+    write_step_outputs(short_step[1], tmp_path, draw=draw)
+    sc, robot, res = short_circle
+    write_track_outputs(sc, res, tmp_path, robot, draw=draw)
+    tips = workspace_samples(robot, 500)
+    jobs.append(("workspace_figure", (tips, robot.params.gravity)))
+    return jobs
+
+
+def test_fixed_figure_margins_keep_every_label_on_the_canvas(tmp_path, short_step,
+                                                              short_circle):
+    """The report's figures are laid out with fixed margins (no tight layout, which cost
+    40 % of their drawing time): every text lies inside the figure and no two 2D axes'
+    decorations (tick labels, axis labels, titles) overlap."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hrcr.viz import figures
+
+    jobs = _figure_jobs(tmp_path, short_step, short_circle)
+    assert {b for b, _ in jobs} >= {"response_figure", "error_figure", "membership_figure",
+                                    "control_surface", "validation_figure",
+                                    "sliding_surface_figure", "tracking_figure",
+                                    "tip_error_figure", "workspace_figure"}
+    for builder, args in jobs:
+        fig = getattr(figures, builder)(*args)
+        assert fig in figures._LAID_OUT, builder
+        fig.canvas.draw()
+        r = fig.canvas.get_renderer()
+        W, H = fig.bbox.width, fig.bbox.height
+        # the drawn decorations of each axes (tick labels in view, labels, title, legend)
+        # and the figure's own texts (suptitle)
+        boxes = [(a.name, a.get_tightbbox(r)) for a in fig.axes if a.get_visible()]
+        boxes += [("text", t.get_window_extent(r)) for t in fig.texts
+                  if t.get_visible() and t.get_text().strip()]
+        if fig._suptitle is not None:
+            boxes.append(("suptitle", fig._suptitle.get_window_extent(r)))
+        for kind, b in boxes:
+            assert b.x0 >= -1 and b.y0 >= -1 and b.x1 <= W + 1 and b.y1 <= H + 1, \
+                (builder, kind, b, (W, H))
+        flat = [a for a in fig.axes if a.get_visible() and a.name == "rectilinear"]
+        boxes = [a.get_tightbbox(r) for a in flat]
+        for i in range(len(boxes)):
+            for j in range(i + 1, len(boxes)):
+                inter = boxes[i].intersection(boxes[i], boxes[j])
+                assert inter is None or inter.width < 1 or inter.height < 1, \
+                    (builder, i, j, boxes[i], boxes[j])
+        plt.close(fig)

@@ -89,9 +89,11 @@ def after_loop() -> None:
 
     from .actuation import allocate, lengths_speeds_batch
     from .controllers import FuzzyLogic
+    from .controllers.fuzzy_engine import flc_output
     from .loads import PointForce
     from .robot import ContinuumRobot
     from .simulate import external_torque
+    from .viz.figures import surface_grid
 
     robot = ContinuumRobot.paper()
     FuzzyLogic.law  # noqa: B018 (reading a lazy law compiles it)
@@ -100,6 +102,10 @@ def after_loop() -> None:
     lengths_speeds_batch(q, np.zeros_like(q), robot.cable_arrays())
     external_torque(robot, [PointForce(section=1, s=0.25, force=(1.0, 0.0, 0.0))],
                     np.zeros(2), q, np.zeros_like(q))
+    # the figures' data computed in the main process: Fig. 7's surface, Fig. 14's backbones
+    sets = FuzzyLogic(robot).sets
+    flc_output(*surface_grid(sets, 3), sets)
+    robot.backbone(q, 30)
 
 
 if __name__ == "__main__":

@@ -233,20 +233,24 @@ def _cmd_reproduce(args) -> int:
 
     t0 = time.perf_counter()
     from . import _warm
-    from .report import N_STAGES, reproduce
+    from .report import N_STAGES, FigurePool, default_workers, reproduce
     from .robot import ContinuumRobot
 
     out = _out_dir(args, "hrcr-out/reproduce")
     # on a cold cache, a second process compiles the later stages' kernels meanwhile
     helper = _warm.start()
+    # the drawing processes import matplotlib while this one loads the compiled code
+    pool = None if args.no_figures else FigurePool(default_workers())
     try:
         _prepare(ContinuumRobot.paper(), ["pid", "flc", "smc", "amouri_pid"], False)
         startup = time.perf_counter() - t0
         with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
             summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
                                 progress=lambda label: (bar.set_postfix_str(label),
-                                                        bar.update(1)))
+                                                        bar.update(1)), pool=pool)
     finally:
+        if pool is not None:
+            pool.close()
         _warm.stop(helper)
     t = summary["timings_s"]
     print(f"wrote {out}/report.md, report.html, summary.json, figures and data/")
@@ -833,5 +837,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def run() -> None:
+    """The ``hrcr`` console script: :func:`main`, then a quick exit.
+
+    Once a command is done (its files written atomically and closed, its processes
+    waited for), the exit handlers run and the output streams are flushed; the
+    interpreter's own teardown — freeing the compiled code numba loaded, object by
+    object — is skipped: it took 0.3–0.4 s of a warm ``hrcr reproduce``."""
+    import atexit
+    import os
+
+    rc = main()
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can reach it
+            pass
+    os._exit(rc)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    run()

@@ -27,6 +27,7 @@ from .robot import ContinuumRobot
 from .scenario import Scenario, load_scenario
 from .studies import (
     cable_study,
+    draw_inline,
     pid_linear_theory,
     run_scenario,
     step_summary,
@@ -274,6 +275,14 @@ def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw
     timings["plot_s"] += time.perf_counter() - t0
     summary_step = step_summary(step_res)
 
+    # --- workspace (queued early: the costliest figure) ----------------------------------
+    t0 = time.perf_counter()
+    if figures:
+        draw("workspace_figure", (workspace_samples(robot, 20000), robot.params.gravity),
+             out / "fig04_workspace.png")
+    timings["plot_s"] += time.perf_counter() - t0
+    tick("workspace")
+
     # --- trajectories ------------------------------------------------------------------
     track = {}
     track_res = {}
@@ -298,15 +307,8 @@ def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw
               "needed": cable_study(all_res, robot, f_min=1.0),
               "tension_step": tension_mode_step(step_sc, robot, step_res, f_min=1.0)}
     timings["simulate_s"] += time.perf_counter() - t0
-    tick("cables")
 
-    # --- workspace -----------------------------------------------------------------------
-    t0 = time.perf_counter()
-    if figures:
-        draw("workspace_figure", (workspace_samples(robot, 20000), robot.params.gravity),
-             out / "fig04_workspace.png")
-    timings["plot_s"] += time.perf_counter() - t0
-    tick("workspace; drawing the figures" if figures else "workspace")
+    tick("cables; drawing the figures" if figures else "cables")
     return (summary_step, step_res, step_sc, robot, step_figs, track, track_figs, scenarios,
             cables)
 
@@ -319,6 +321,7 @@ def reproduce(
     progress: Callable[[str], None] | None = None,
     workers: int | None = None,
     robustness_samples: int | None = None,
+    pool: FigurePool | None = None,
 ) -> dict:
     """Run the whole study and write the report into ``out``.
 
@@ -333,6 +336,8 @@ def reproduce(
     robustness_samples : samples per uncertainty of the robustness section (default
         :data:`hrcr.robustness.REPRODUCE_SAMPLES`, on the step in angle coordinates; 0
         leaves the section out)
+    pool : FigurePool, optional — drawing processes the caller started earlier (their
+        start-up then overlaps the caller's; ``workers`` is ignored); closed on return
 
     Returns
     -------
@@ -344,14 +349,17 @@ def reproduce(
     t_start = time.perf_counter()
     timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
     tick = progress or (lambda label: None)
-    pool = FigurePool((workers or default_workers()) if figures else 1)
+    if pool is None or not figures:
+        if pool is not None:
+            pool.close()
+        pool = FigurePool((workers or default_workers()) if figures else 1)
     try:
         (summary_step, step_res, step_sc, _robot, step_figs, track, track_figs, scenarios,
          cables) = _run_all(out, t_scale, figures, tick, timings, pool)
         # the drawing processes go on with the queued figures while this one computes the
         # PCC accuracy and the robustness section; they are waited for at the end
         t0 = time.perf_counter()
-        pcc = pcc_accuracy(out if figures else None)
+        pcc = pcc_accuracy(out if figures else None, draw=pool)
         timings["pcc_s"] = time.perf_counter() - t0
         tick("how good is PCC")
 
@@ -631,12 +639,14 @@ def _build_report(summary: dict, step_figs: dict, track_figs: dict, figures: boo
 # --- how good is PCC for this robot (issue 13) ----------------------------------------------
 
 
-def pcc_accuracy(out: Path | None = None, arcs: tuple[int, ...] = (1, 2, 5, 10)) -> dict:
+def pcc_accuracy(out: Path | None = None, arcs: tuple[int, ...] = (1, 2, 5, 10), *,
+                 draw: Callable[[str, tuple, Path], str] | None = None) -> dict:
     """The PCC statics against the Cosserat rod for the paper's robot with a consistent
     backbone (``paper_consistent(2)``: the literal preset cannot hold its own weight),
     hanging as a horizontal cantilever under its own weight with slack cables
     (:func:`hrcr.cosserat.compare_pcc`). Writes ``fig_pcc_validation.png`` into ``out``
-    when given. A few seconds."""
+    when given, by ``draw`` (as :func:`hrcr.studies.write_step_outputs`'s; default
+    here and now). About a second."""
     from .cosserat import compare_pcc
     from .params import paper_consistent
 
@@ -646,10 +656,9 @@ def pcc_accuracy(out: Path | None = None, arcs: tuple[int, ...] = (1, 2, 5, 10))
     d = {"preset": "paper_consistent(2)", "tensions_N": 0.0,
          "base_curvature_rad_m": float(kappa[0]), **cmp.to_dict()}
     if out is not None:
-        from .viz.figures import pcc_validation_figure, save
-
         k = 5 if 5 in arcs else arcs[-1]
-        save(pcc_validation_figure(cmp, (1, k)), Path(out) / "fig_pcc_validation.png")
+        (draw or draw_inline)("pcc_validation_figure", (cmp, (1, k)),
+                              Path(out) / "fig_pcc_validation.png")
         d["figure"] = "fig_pcc_validation.png"
     d["time_s"] = time.perf_counter() - t0
     return d

@@ -308,7 +308,13 @@ def write_step_outputs(results: dict[str, Result], out: Path, *, figures: bool =
         sets = FuzzySets(**{k: d[k] for k in ("e_peaks", "edot_peaks", "u_peaks", "k_e",
                                               "k_edot", "k_u")})
         written["fig06"] = draw("membership_figure", (sets,), out / "fig06_flc_membership.png")
-        written["fig07"] = draw("control_surface", (sets,), out / "fig07_flc_surface.png")
+        # the surface is computed here, where the compiled FLC is loaded: a drawing
+        # process then never starts numba (half a second of its own)
+        from .controllers.fuzzy_engine import flc_output
+        from .viz.figures import surface_grid
+
+        U = flc_output(*surface_grid(sets, 61), sets)
+        written["fig07"] = draw("control_surface", (sets, 61, U), out / "fig07_flc_surface.png")
     if "amouri_pid" in results:
         written["fig08"] = draw("validation_figure", (results["amouri_pid"],),
                                 out / "fig08_amouri_validation.png")
@@ -348,7 +354,10 @@ def write_track_outputs(scenario: Scenario, results: dict[str, Result], out: Pat
                  json.dumps(track_summary(results), indent=2).encode())
     written: dict[str, str] = {}
     if figures:
-        written["path"] = draw("tracking_figure", (results, robot, scenario.title),
+        from .viz.figures import tracking_backbones
+
+        written["path"] = draw("tracking_figure", (results, robot, scenario.title,
+                                                   tracking_backbones(results, robot)),
                                out / f"{scenario.name}_path.png")
         written["config"] = draw(
             "response_figure", (results, f"{scenario.title}: configuration response"),

@@ -7,6 +7,7 @@ matplotlib is imported lazily so that ``import hrcr`` stays light.
 from __future__ import annotations
 
 import io
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -20,15 +21,21 @@ __all__ = [
     "error_figure",
     "inputs_figure",
     "membership_figure",
+    "pcc_validation_figure",
     "plot_result",
     "response_figure",
     "save",
     "sliding_surface_figure",
+    "surface_grid",
     "tip_error_figure",
+    "tracking_backbones",
     "tracking_figure",
     "validation_figure",
     "workspace_figure",
 ]
+
+#: names in __all__ that draw_figure does not run (helpers, not figure builders)
+_NOT_BUILDERS = ("save", "draw_figure", "surface_grid", "tracking_backbones")
 
 #: line colours and short labels per controller, from the registry
 COLORS = RegistryView("color")
@@ -52,15 +59,50 @@ def coord_label(name: str) -> str:
     return rf"${COORD_TEX.get(base, base)}_{{{idx}}}$"
 
 
+#: figures laid out by :func:`_fixed` (saved as they are, not cropped)
+_LAID_OUT: weakref.WeakSet = weakref.WeakSet()
+
+
+def _fixed(fig, *, left: float = 0.8, right: float = 0.15, bottom: float = 0.6,
+           top: float = 0.4, wspace: float = 0.85, hspace: float = 0.8):
+    """Lay ``fig`` out now with fixed margins and gaps between subplots (inches); returns
+    ``fig``.
+
+    matplotlib's ``tight`` layout measures every tick label of every axes, and any layout
+    engine makes ``savefig`` draw the figure twice: for these figures 40 % of their
+    drawing time. The builders' texts are known (axis labels, titles, tick labels of a
+    few digits), so each sets margins chosen to match what ``tight`` gave for the
+    paper's study: ``left``/``bottom`` hold the tick and axis labels (0.75–0.9 in for
+    y tick labels of up to five characters), ``top`` the titles (0.7 with a suptitle).
+    Call it after the last subplot is added."""
+    w, h = fig.get_size_inches()
+    nrow, ncol = 1, 1
+    for ax in fig.axes:
+        spec = ax.get_subplotspec()
+        if spec is not None:
+            nrow, ncol = spec.get_gridspec().get_geometry()
+            break
+    x0, x1 = left / w, 1.0 - right / w
+    y0, y1 = bottom / h, 1.0 - top / h
+    # subplots_adjust takes the gaps as fractions of the mean axes width / height
+    ax_w = ((x1 - x0) * w - (ncol - 1) * wspace) / ncol
+    ax_h = ((y1 - y0) * h - (nrow - 1) * hspace) / nrow
+    fig.subplots_adjust(left=x0, right=x1, bottom=y0, top=y1,
+                        wspace=wspace / max(ax_w, 1e-3), hspace=hspace / max(ax_h, 1e-3))
+    _LAID_OUT.add(fig)
+    return fig
+
+
 def save(fig, path: str | Path, dpi: int = 110) -> Path:
     """Write a figure as PNG (atomically) and close it.
 
-    A figure with a layout engine (the builders here set ``tight``) is laid out and drawn
-    once; others are cropped to their content (``bbox_inches="tight"``, a second draw).
+    A figure laid out by its builder (fixed margins, :func:`_fixed`) or with a layout
+    engine is written as it is; others are cropped to their content
+    (``bbox_inches="tight"``, a second draw).
     """
     plt = _plt()
     buf = io.BytesIO()
-    bbox = None if fig.get_layout_engine() is not None else "tight"
+    bbox = None if fig in _LAID_OUT or fig.get_layout_engine() is not None else "tight"
     # zlib level 1: a third of the encoding time of the default, files ~20 % larger
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches=bbox, pil_kwargs={"compress_level": 1})
     plt.close(fig)
@@ -71,7 +113,7 @@ def save(fig, path: str | Path, dpi: int = 110) -> Path:
 def draw_figure(builder: str, args: tuple, path: str | Path) -> str:
     """``save(builder(*args), path)`` for the figure function named ``builder`` (a
     picklable job, so that a pool of processes can draw the report's figures)."""
-    if builder not in __all__ or builder in ("save", "draw_figure"):
+    if builder not in __all__ or builder in _NOT_BUILDERS:
         raise ValueError(f"builder = {builder!r} is invalid: allowed are the figure "
                          "functions of hrcr.viz.figures")
     return str(save(globals()[builder](*args), path))
@@ -156,8 +198,7 @@ def response_figure(results: dict, title: str = "", order=("theta1", "theta2", "
     axes[0, 0].legend(fontsize=8)
     if title:
         fig.suptitle(title)
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.9, top=0.7 if title else 0.4, wspace=0.9)
 
 
 def error_figure(result, title: str = ""):
@@ -175,8 +216,7 @@ def error_figure(result, title: str = ""):
         a.legend(fontsize=8, ncol=2)
     fig.suptitle(title or f"{LABELS.get(result.meta.get('controller', {}).get('controller'), '')}"
                  " error and error rate")
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.8, top=0.5)
 
 
 def sliding_surface_figure(result, lam: np.ndarray):
@@ -196,8 +236,7 @@ def sliding_surface_figure(result, lam: np.ndarray):
     ax.set_title("SMC sliding surface and boundary layer")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.8)
 
 
 def membership_figure(sets):
@@ -220,19 +259,30 @@ def membership_figure(sets):
         ax.set_ylim(-0.05, 1.1)
         ax.legend(fontsize=7, ncol=5, loc="upper center")
         ax.grid(alpha=0.3)
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.5, wspace=0.5)
 
 
-def control_surface(sets, n: int = 61):
-    """Fig. 7: FLC output q̈_f over (e, ė)."""
-    from ..controllers.fuzzy_engine import flc_output
-
-    plt = _plt()
+def surface_grid(sets, n: int = 61) -> tuple[np.ndarray, np.ndarray]:
+    """The (e, ė) grid of Fig. 7: (n, n) arrays E (rad), ED (rad/s), ±1.2 universes."""
     e = np.linspace(-1.2 / sets.k_e, 1.2 / sets.k_e, n)
     ed = np.linspace(-1.2 / sets.k_edot, 1.2 / sets.k_edot, n)
-    E, ED = np.meshgrid(e, ed)
-    U = flc_output(E, ED, sets)
+    return np.meshgrid(e, ed)
+
+
+def control_surface(sets, n: int = 61, U: np.ndarray | None = None):
+    """Fig. 7: FLC output q̈_f over (e, ė).
+
+    ``U``: the output (rad/s²) on :func:`surface_grid` ``(sets, n)``, if the caller has
+    it (the report computes it where the compiled FLC is loaded, so that its drawing
+    processes never start numba); default computed here."""
+    plt = _plt()
+    E, ED = surface_grid(sets, n)
+    if U is None:
+        from ..controllers.fuzzy_engine import flc_output
+
+        U = flc_output(E, ED, sets)
+    elif np.shape(U) != E.shape:
+        raise ValueError(f"U has shape {np.shape(U)}: expected {E.shape}")
     fig = plt.figure(figsize=(6.5, 5))
     ax = fig.add_subplot(111, projection="3d")
     ax.plot_surface(np.rad2deg(E), np.rad2deg(ED), U, cmap="viridis", linewidth=0)
@@ -240,8 +290,7 @@ def control_surface(sets, n: int = 61):
     ax.set_ylabel("ė [deg/s]")
     ax.set_zlabel("q̈_f [rad/s²]")
     ax.set_title("FLC control surface")
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.15, bottom=0.2)
 
 
 def validation_figure(result):
@@ -259,8 +308,7 @@ def validation_figure(result):
         a.set_ylabel("[deg]")
         a.grid(alpha=0.3)
         a.legend(fontsize=8)
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.75, wspace=0.75)
 
 
 def _set_equal_3d(ax, pts: np.ndarray) -> None:
@@ -284,8 +332,20 @@ def _orient_3d(ax, gravity) -> None:
         put(max(lo, hi), min(lo, hi))
 
 
-def tracking_figure(results: dict, robot, title: str = ""):
-    """Figs. 14/16/18: (a) the 3D path with the robot's backbone, (b) a magnified view."""
+def tracking_backbones(results: dict, robot) -> np.ndarray:
+    """The backbones drawn in Fig. 14/16/18 (a): of the SMC run (else the first) at 4
+    instants, 30 points per section; (4, 30 N + 1, 3) m."""
+    res = results.get("smc", next(iter(results.values())))
+    idx = np.linspace(0, len(res.t) - 1, 4).astype(int)
+    return robot.backbone(res.q[idx], 30)
+
+
+def tracking_figure(results: dict, robot, title: str = "",
+                    backbones: np.ndarray | None = None):
+    """Figs. 14/16/18: (a) the 3D path with the robot's backbone, (b) a magnified view.
+
+    ``backbones``: :func:`tracking_backbones` ``(results, robot)`` if the caller has
+    them (default computed here)."""
     plt = _plt()
     first = next(iter(results.values()))
     ref = first.tip_ref
@@ -294,11 +354,12 @@ def tracking_figure(results: dict, robot, title: str = ""):
     ax.plot(*ref.T, "k--", lw=1.2, label="desired path")
     for ctrl, res in results.items():
         ax.plot(*res.tip.T, color=COLORS.get(ctrl), lw=1.0, label=LABELS.get(ctrl, ctrl))
-    res = results.get("smc", first)
-    idx = np.linspace(0, len(res.t) - 1, 4).astype(int)
-    bb = robot.backbone(res.q[idx], 30)
+    bb = tracking_backbones(results, robot) if backbones is None else np.asarray(backbones)
+    if bb.ndim != 3 or bb.shape[1:] != (30 * robot.n_sections + 1, 3):
+        raise ValueError(f"backbones has shape {bb.shape}: expected (K, "
+                         f"{30 * robot.n_sections + 1}, 3), see tracking_backbones")
     sec_colors = plt.get_cmap("tab10")
-    for k in range(len(idx)):
+    for k in range(bb.shape[0]):
         for i in range(robot.n_sections):
             seg = bb[k, i * 30: (i + 1) * 30 + 1]
             ax.plot(*seg.T, color=sec_colors(i + 4), lw=2.5, alpha=0.35 + 0.65 * (k == 0))
@@ -347,8 +408,8 @@ def tracking_figure(results: dict, robot, title: str = ""):
     ax2.set_title("(b) magnified around the start point")
     if title:
         fig.suptitle(title)
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.15, right=0.18, bottom=0.6 if planar < 1e-9 else 0.15,
+                  top=0.7 if title else 0.4, wspace=0.6 if planar < 1e-9 else 0.0)
 
 
 def tip_error_figure(results: dict, title: str = ""):
@@ -363,8 +424,7 @@ def tip_error_figure(results: dict, title: str = ""):
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     ax.set_title(title or "tip tracking error")
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.8)
 
 
 def workspace_figure(tips: np.ndarray, gravity=None):
@@ -400,8 +460,7 @@ def workspace_figure(tips: np.ndarray, gravity=None):
     ax2.set_aspect("equal")
     ax2.grid(alpha=0.3)
     ax2.set_title("section through the z axis")
-    fig.set_layout_engine("tight")  # laid out once, when it is drawn
-    return fig
+    return _fixed(fig, left=0.15, bottom=0.15, wspace=0.85)
 
 
 def pcc_validation_figure(comparison, arcs: tuple[int, ...] | None = None, title: str = ""):
@@ -430,4 +489,4 @@ def pcc_validation_figure(comparison, arcs: tuple[int, ...] | None = None, title
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8, loc="upper left")
     ax.set_title(title or "How good is PCC: backbones at the static equilibrium")
-    return fig
+    return _fixed(fig, left=0.15, bottom=0.15)
