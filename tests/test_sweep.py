@@ -8,7 +8,15 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from hrcr.sweep import builtin_sweeps, load_spec, read_table, run_sweep, spec_from_text, summarize
+from hrcr.sweep import (
+    builtin_sweeps,
+    latin_hypercube,
+    load_spec,
+    read_table,
+    run_sweep,
+    spec_from_text,
+    summarize,
+)
 
 SPEC = """
 [sweep]
@@ -53,6 +61,20 @@ def test_samplers_cover_their_ranges():
     assert len(grid.runs()) == 12
     rnd = spec_from_text(SPEC.replace('"lhs"', '"random"'))
     assert np.all((rnd.samples()[:, 0] >= 0.8) & (rnd.samples()[:, 0] <= 1.2))
+
+
+@pytest.mark.parametrize(("n", "d", "seed"), [(1, 1, 0), (1, 4, 0), (10, 2, 1), (32, 3, 7),
+                                            (257, 5, 123456789)])
+def test_latin_hypercube_is_scipys(n, d, seed):
+    """The sweep's Latin hypercube (written out to spare importing scipy.stats) gives
+    SciPy's samples exactly, and is a Latin hypercube: one sample per stratum per axis."""
+    from scipy.stats import qmc
+
+    u = latin_hypercube(n, d, seed)
+    np.testing.assert_array_equal(u, qmc.LatinHypercube(d=d, seed=seed).random(n))
+    assert u.shape == (n, d) and np.all((u >= 0) & (u < 1))
+    for j in range(d):
+        assert sorted(np.floor(u[:, j] * n).astype(int)) == list(range(n))
 
 
 def test_bad_keys_name_themselves():

@@ -23,8 +23,8 @@ import sys
 
 def _free_cpus() -> int:
     """The CPUs this process may use that are at least half idle (the figure pool's
-    count, :func:`hrcr.report.default_workers`)."""
-    from .report import default_workers
+    count, :func:`hrcr.viz.pool.default_workers`)."""
+    from .viz.pool import default_workers
 
     return default_workers()
 

@@ -232,16 +232,20 @@ def _cmd_reproduce(args) -> int:
     import time
 
     t0 = time.perf_counter()
-    from . import _warm
-    from .report import N_STAGES, FigurePool, default_workers, reproduce
-    from .robot import ContinuumRobot
+    from .viz.pool import FigurePool, default_workers
 
     out = _out_dir(args, "hrcr-out/reproduce")
-    # on a cold cache, a second process compiles the later stages' kernels meanwhile
-    helper = _warm.start()
-    # the drawing processes import matplotlib while this one loads the compiled code
+    # the drawing processes start first (this module is light): they import matplotlib
+    # while this one imports the model and loads the compiled code
     pool = None if args.no_figures else FigurePool(default_workers())
+    helper = None
     try:
+        from . import _warm
+        from .report import N_STAGES, reproduce
+        from .robot import ContinuumRobot
+
+        # on a cold cache, a second process compiles the later stages' kernels meanwhile
+        helper = _warm.start()
         _prepare(ContinuumRobot.paper(), ["pid", "flc", "smc", "amouri_pid"], False)
         startup = time.perf_counter() - t0
         with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
@@ -251,7 +255,8 @@ def _cmd_reproduce(args) -> int:
     finally:
         if pool is not None:
             pool.close()
-        _warm.stop(helper)
+        if helper is not None:
+            _warm.stop(helper)
     t = summary["timings_s"]
     print(f"wrote {out}/report.md, report.html, summary.json, figures and data/")
     print(f"time: startup (imports and compiled-code cache; compilation on a cold cache) "
@@ -808,6 +813,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     ap = build_parser()
     args = ap.parse_args(argv)
+    import os
+
+    # the commands' parallel regions are whole runs: threads that finish theirs sleep
+    # (OpenMP's default spins a while, which steals the CPU from the figure processes
+    # and the other runs: 0.4 s of a warm reproduce's 12 s of CPU). Read when numba
+    # first starts its threads; a user's setting wins.
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     if not getattr(args, "debug", False):
         import logging
         import warnings

@@ -159,19 +159,25 @@ class Result:
         path = Path(path)
         if path.suffix == ".npz":
             import io
+            import zipfile
 
             self.check()
-            buf = io.BytesIO()
-            np.savez_compressed(
-                buf,
+            arrays = {
                 **{f.name: np.asarray(getattr(self, f.name), dtype=np.float64)
                    for f in self._present()},
                 **{attr: np.array(getattr(self, attr), dtype=str) for attr in NAME_LISTS},
-                meta=np.array(json.dumps(self.meta)),
-                status=np.array(self.status),
-                message=np.array(self.message),
-                hrcr_result=np.array(FORMAT_VERSION),
-            )
+                "meta": np.array(json.dumps(self.meta)),
+                "status": np.array(self.status),
+                "message": np.array(self.message),
+                "hrcr_result": np.array(FORMAT_VERSION),
+            }
+            # np.savez_compressed's layout (one .npy per array in a deflated zip) at zlib
+            # level 1: a third of its time (level 6), files ~10 % larger
+            buf = io.BytesIO()
+            with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+                for name, arr in arrays.items():
+                    with zf.open(name + ".npy", "w", force_zip64=True) as fh:
+                        np.lib.format.write_array(fh, arr, allow_pickle=False)
             write_atomic(path, buf.getvalue())
         elif path.suffix == ".csv":
             write_atomic(path, self.to_csv().encode())

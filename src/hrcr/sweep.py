@@ -86,6 +86,7 @@ __all__ = [
     "Parameter",
     "SweepSpec",
     "builtin_sweeps",
+    "latin_hypercube",
     "load_spec",
     "read_table",
     "run_sweep",
@@ -264,9 +265,7 @@ class SweepSpec:
         if self.sampler == "random":
             u = np.random.default_rng(self.seed).random((self.n_samples, P))
         else:
-            from scipy.stats import qmc
-
-            u = qmc.LatinHypercube(d=P, seed=self.seed).random(self.n_samples)
+            u = latin_hypercube(self.n_samples, P, self.seed)
         return np.column_stack([p.from_unit(u[:, j]) for j, p in enumerate(self.parameters)])
 
     @property
@@ -289,6 +288,20 @@ class SweepSpec:
                             for seed in self.seeds:
                                 out.append((len(out), sc, c, d, s, seed, co))
         return out
+
+
+def latin_hypercube(n: int, d: int, seed: int) -> np.ndarray:
+    """(n, d) Latin-hypercube samples in [0, 1): the values of SciPy's
+    ``qmc.LatinHypercube(d, seed=seed).random(n)`` (scrambled, strength 1, no
+    optimisation; the tests hold the two equal). Written out because importing
+    ``scipy.stats`` for it took 0.34 s, a twentieth of a warm ``hrcr reproduce``: each
+    column is a random permutation of the n strata, jittered uniformly inside them."""
+    rng = np.random.default_rng(seed)
+    jitter = rng.uniform(size=(n, d))
+    perms = np.tile(np.arange(1, n + 1), (d, 1))
+    for i in range(d):
+        rng.shuffle(perms[i, :])
+    return (perms.T - jitter) / n
 
 
 def _doc_for(name_or_path: str, base: Path | None) -> tuple[str, dict, str | None]:

@@ -438,20 +438,27 @@ def workspace_figure(tips: np.ndarray, gravity=None):
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     cm = plt.get_cmap("tab10")
     N = tips.shape[1]
-    for i in range(N):
-        ax.scatter(*tips[:, i].T, s=0.3, alpha=0.35, color=cm(i), label=f"section {i + 1} tip")
+    # markers of a line, not a scatter: Agg stamps one cached marker, where a scatter
+    # renders each point's path (9 µs each: 0.4 s for the report's 2 × 20000). A line is
+    # not depth-sorted: the outer sections are drawn first, light, so that the inner
+    # ones' reach shows through
+    for i in reversed(range(N)):
+        ax.plot(*tips[:, i].T, ls="none", marker="o", ms=0.55, mew=1.0,
+                alpha=0.2 if i == 0 else 0.15, color=cm(i), label=f"section {i + 1} tip")
+    handles, labels = ax.get_legend_handles_labels()
+    order = slice(None, None, -1)  # the legend in section order
     _set_equal_3d(ax, tips.reshape(-1, 3))
     _orient_3d(ax, gravity)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.legend(markerscale=20, fontsize=8)
+    ax.legend(handles[order], labels[order], markerscale=20, fontsize=8)
     ax.set_title("workspace (3D)")
     ax2 = fig.add_subplot(1, 2, 2)
     for i in range(N):
         rr = np.hypot(tips[:, i, 0], tips[:, i, 1])
         xy = (rr, tips[:, i, 2]) if up == 2 else (tips[:, i, 2], rr)
-        ax2.scatter(*xy, s=0.3, alpha=0.35, color=cm(i))
+        ax2.plot(*xy, ls="none", marker="o", ms=0.55, mew=1.0, alpha=0.35, color=cm(i))
     labels = ("distance from the z axis [m]", "z [m]")
     ax2.set_xlabel(labels[0] if up == 2 else labels[1])
     ax2.set_ylabel(labels[1] if up == 2 else labels[0])
