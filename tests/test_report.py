@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from hrcr.report import FigurePool, default_workers
+from hrcr.viz.pool import busy_cpus
 
 
 @pytest.mark.parametrize("workers", [1, 2])
@@ -29,6 +30,25 @@ def test_figure_pool_draws_every_figure_and_reraises(tmp_path, workers):
 
 def test_default_workers_is_small():
     assert 1 <= default_workers() <= 4
+
+
+def test_busy_cpus_sees_a_running_process_and_not_its_own_past():
+    """The figure pool counts the CPUs busy now: a spinning process counts, and so
+    does nothing of a load that ended (the 1-minute load average would)."""
+    import subprocess
+    import sys
+    import time
+
+    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        time.sleep(0.3)
+        during = busy_cpus()
+    finally:
+        spin.kill()
+        spin.wait()
+    time.sleep(0.05)
+    after = busy_cpus()
+    assert during >= 1 and after <= during - 1, (during, after)
 
 
 def test_a_failed_worker_hands_its_figures_back(tmp_path):

@@ -200,3 +200,24 @@ def test_threads_backend_stops_at_the_first_error(monkeypatch):
     assert written[0] == [0, 1]
     assert [2, 3] not in written
     assert len(started) <= 4 < len(chunks)  # the chunks not yet started were cancelled
+
+
+def test_chunk_tables_are_joined_in_run_order():
+    """A sweep's table is its chunks' tables ordered by run_id: chunks of consecutive runs
+    are put in order without sorting rows (pyarrow.compute is slow to import), any
+    other mix (chunks whose runs interleave) is sorted row by row."""
+    import pyarrow as pa
+
+    from hrcr.sweep import _ordered
+
+    def t(ids):
+        return pa.table({"run_id": pa.array(ids, pa.int64()),
+                         "x": pa.array([float(i) for i in ids])})
+
+    out = _ordered([t([4, 5]), t([0, 1]), t([]), t([2, 3])])
+    assert out.column("run_id").to_pylist() == [0, 1, 2, 3, 4, 5]
+    assert out.column("x").to_pylist() == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    mixed = _ordered([t([1, 3]), t([0, 2])])
+    assert mixed.column("run_id").to_pylist() == [0, 1, 2, 3]
+    assert mixed.column("x").to_pylist() == [0.0, 1.0, 2.0, 3.0]
+    assert _ordered([t([])]).num_rows == 0

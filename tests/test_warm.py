@@ -28,8 +28,8 @@ def test_stop_ends_a_running_process():
 
 
 def test_it_fills_the_cache_that_the_main_process_reads():
-    """Run as the CLI runs it (same cache as this process): afterwards the Cosserat
-    kernels are in the cache, so a reproduce started now would start no helper."""
+    """Run as the CLI runs it (same cache as this process): afterwards its kernels are
+    in the cache, so a reproduce started now would start no helper."""
     src = str(Path(_warm.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
     out = subprocess.run([sys.executable, "-m", "hrcr._warm"], env=env, capture_output=True,

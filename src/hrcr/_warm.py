@@ -30,13 +30,16 @@ def _free_cpus() -> int:
 
 
 def cache_is_cold() -> bool:
-    """True when the Cosserat kernels have no usable entry in numba's cache (never
-    compiled, or compiled from another version of the source). False if that cannot be
-    told (numba's cache internals differ): then nothing is started."""
-    from .cosserat import _rhs
+    """True when a kernel this process compiles (the cable allocation's) has no usable
+    entry in numba's cache (never compiled, or compiled from another version of the
+    source). False if that cannot be told (numba's cache internals differ): then
+    nothing is started. (Its module is loaded with the model; asking the Cosserat
+    kernels instead imported SciPy's integrators, 0.3 s, before the report's first
+    figure could be queued.)"""
+    from .actuation import _allocate_batch
 
     try:
-        return not _rhs._cache._cache_file._load_index()
+        return not _allocate_batch._cache._cache_file._load_index()
     except Exception:  # an internal of numba's: be conservative
         return False
 

@@ -237,7 +237,9 @@ def _cmd_reproduce(args) -> int:
     out = _out_dir(args, "hrcr-out/reproduce")
     # the drawing processes start first (this module is light): they import matplotlib
     # while this one imports the model and loads the compiled code
-    pool = None if args.no_figures else FigurePool(default_workers())
+    pool = getattr(args, "pool", None)
+    if pool is None and not args.no_figures:
+        pool = FigurePool(default_workers())
     helper = None
     try:
         from . import _warm
@@ -804,6 +806,19 @@ def error_line(exc: BaseException) -> str:
     return "hrcr: error: " + " ".join(text.split())
 
 
+def _early_pool(argv: list[str]):
+    """For ``hrcr reproduce`` with figures: its drawing processes, started before the
+    parser is built (which imports the controllers' registry, 0.3 s), so that their
+    start-up overlaps this process's; None for any other command."""
+    words = [a for a in argv if not a.startswith("-")]
+    if not words or words[0] != "reproduce" or any(
+            a in ("-h", "--help", "--no-figures", "--version") for a in argv):
+        return None
+    from .viz.pool import FigurePool, default_workers
+
+    return FigurePool(default_workers())
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hrcr`` command.
 
@@ -811,8 +826,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ends in one line ``hrcr: error: …`` on stderr and exit status 2; with ``--debug`` the
     traceback is shown instead. Ctrl+C exits with status 130.
     """
-    ap = build_parser()
-    args = ap.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    pool = _early_pool(argv)
+    try:
+        ap = build_parser()
+        args = ap.parse_args(argv)
+        from .simulate import DivergenceError
+    except BaseException:
+        if pool is not None:
+            pool.close()
+        raise
+    if pool is not None:
+        args.pool = pool
     import os
 
     # the commands' parallel regions are whole runs: threads that finish theirs sleep
@@ -827,8 +852,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         # matplotlib's notes (font cache, layout) are not the user's business
         warnings.filterwarnings("ignore", module="matplotlib")
         logging.getLogger("matplotlib").setLevel(logging.ERROR)
-    from .simulate import DivergenceError
-
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:  # stdout closed early (hrcr … | head): stop quietly
@@ -847,6 +870,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         print("hrcr: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if pool is not None:
+            pool.close()  # idempotent: the command closed it, unless it failed early
 
 
 def run() -> None:

@@ -234,6 +234,7 @@ def reproduce(
         n_rob = REPRODUCE_SAMPLES if robustness_samples is None else int(robustness_samples)
         robust = None
         if n_rob > 0:
+            pool.warm_here()  # the runs release the GIL: matplotlib loads meanwhile
             t0 = time.perf_counter()
             study = robustness_study(out / "robustness", n_samples=n_rob,
                                      scenarios=("step",), coordinates=("angles",), seeds=(0,),

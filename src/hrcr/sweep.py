@@ -881,16 +881,32 @@ def run_sweep(
                 _run_processes(bare, chunks, workers or os.cpu_count() or 1, finished)
             else:
                 _run_dask(bare, chunks, workers, scheduler, finished)
-    table = pa.concat_tables([t.replace_schema_metadata(None) for t in tables]) if tables \
-        else _to_table(spec, {n: [] for n, _ in _columns(spec)}, {})
-    table = table.sort_by("run_id").replace_schema_metadata(
-        {k.encode(): v.encode() for k, v in meta.items()})
+    table = _ordered(tables) if tables else _to_table(spec, {n: [] for n, _ in _columns(spec)},
+                                                       {})
+    table = table.replace_schema_metadata({k.encode(): v.encode() for k, v in meta.items()})
     buf = pa.BufferOutputStream()
     pq.write_table(table, buf)
     write_atomic(out, buf.getvalue().to_pybytes())
     for f in parts.glob("chunk-*.parquet"):
         f.unlink()
     parts.rmdir()
+    return table
+
+
+def _ordered(tables):
+    """The chunks' tables as one, ordered by ``run_id``: each chunk holds consecutive
+    runs in order, so sorting the chunks is enough (``Table.sort_by`` imports
+    pyarrow.compute, 0.35 s); any other case is sorted row by row."""
+    import numpy as np
+    import pyarrow as pa
+
+    tables = sorted((t.replace_schema_metadata(None) for t in tables if t.num_rows),
+                    key=lambda t: t.column("run_id")[0].as_py()) or \
+        [t.replace_schema_metadata(None) for t in tables[:1]]
+    table = pa.concat_tables(tables)
+    ids = table.column("run_id").to_numpy()
+    if ids.size > 1 and not np.all(np.diff(ids) > 0):
+        table = table.sort_by("run_id")
     return table
 
 

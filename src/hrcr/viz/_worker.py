@@ -44,7 +44,11 @@ def main() -> None:
     while True:
         job = read_message(sys.stdin.buffer)
         if job is None:
-            return
+            # done: every figure is written and answered; skip the interpreter's teardown
+            # (0.1 s, which the caller would wait for)
+            proto.close()
+            sys.stderr.flush()
+            os._exit(0)
         try:
             answer = ("ok", draw_figure(*job))
         except Exception as exc:  # sent back to the caller, which re-raises it

@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-__all__ = ["FigurePool", "default_workers"]
+__all__ = ["FigurePool", "busy_cpus", "default_workers"]
 
 
 class FigurePool:
@@ -30,6 +30,7 @@ class FigurePool:
         self.errors: list[BaseException] = []
         self.threads: list[threading.Thread] = []
         self.procs: list = []
+        self._warming = None
         for _ in range(max(0, workers - 1)):
             try:
                 proc = self._start()
@@ -104,15 +105,28 @@ class FigurePool:
             except Exception as exc:
                 self.errors.append(exc)
 
+    def warm_here(self) -> None:
+        """Start importing matplotlib and loading its fonts in this process, in a thread
+        (call it where this process's own work runs in compiled code that releases the
+        GIL): :meth:`wait` can then draw here at once. Without it, this process's first
+        figure costs 0.7 s, about four of a worker's."""
+        import threading
+
+        if self.threads and self._warming is None:
+            self._warming = threading.Thread(target=_warm_matplotlib, daemon=True)
+            self._warming.start()
+
     def wait(self) -> None:
         """Draw the figures still queued here too, wait for the workers' last ones (and
         draw any a failed worker handed back); re-raise the first error.
 
         This process draws only while more are queued than the workers finish in the
-        time its first figure takes (importing matplotlib and its fonts here, 0.7 s:
-        about four figures per worker)."""
+        time its first figure takes: at once after :meth:`warm_here`, else while more
+        than four per worker are queued."""
         import sys
 
+        if self._warming is not None:
+            self._warming.join()
         started = "matplotlib.pyplot" in sys.modules
         self._drain(keep=0 if started or not self.threads else 4 * len(self.threads))
         self.close()
@@ -135,20 +149,55 @@ class FigurePool:
         self.threads, self.procs = [], []
 
 
+def _warm_matplotlib() -> None:
+    """Import pyplot and draw a small figure with text and math (fonts, mathtext)."""
+    import io
+
+    from .figures import _plt
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(2, 1))
+    ax.plot([0.0, 1.0], [0.0, 1.0], label=r"$\theta_1$")
+    ax.set_title("t [s]")
+    ax.legend()
+    fig.savefig(io.BytesIO(), format="png", dpi=20)
+    plt.close(fig)
+
+
+def busy_cpus() -> float:
+    """CPUs that other work keeps busy now: the threads ready to run beyond this one
+    (``/proc/loadavg``'s fourth field, the least of three reads 2 ms apart: an instant
+    view), else the 1-minute load average (which still counts the load of a run that
+    just ended: two ``hrcr reproduce`` in a row then drew the second's figures in one
+    process, 6 s → 8.5 s)."""
+    import os
+    import time
+
+    try:
+        seen = []
+        for k in range(3):
+            if k:
+                time.sleep(0.002)
+            with open("/proc/loadavg") as fh:
+                seen.append(int(fh.read().split()[3].split("/")[0]) - 1)
+        return float(max(0, min(seen)))
+    except (OSError, ValueError, IndexError):
+        try:
+            return float(os.getloadavg()[0])
+        except (AttributeError, OSError):
+            return 0.0
+
+
 def default_workers() -> int:
     """Processes for the report's figures (this one included): the CPUs this process may
-    use that are at least half idle (by the 1-minute load average), 1 to 4.
+    use that are at least half idle (:func:`busy_cpus`), 1 to 4.
     On a busy machine extra processes only add their start-up, so the figures are then
-    drawn here (1). (On the 2-CPU development machine, whose load average idles near 0.9,
-    two processes take 13 s for a warm reproduce and one 18 s.)"""
+    drawn here (1). (On the 2-CPU development machine a warm reproduce takes 6 s with
+    two processes and 8.5 s with one.)"""
     import os
 
     try:
         n = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         n = os.cpu_count() or 1
-    try:
-        idle = n - os.getloadavg()[0]
-    except (AttributeError, OSError):
-        idle = n
-    return max(1, min(4, n, math.ceil(idle + 0.5)))
+    return max(1, min(4, n, math.ceil(n - busy_cpus() + 0.5)))
