@@ -375,6 +375,24 @@ def test_batch_equals_single_runs():
         assert batch[b].status == single.status == "ok"
 
 
+def test_a_batch_for_metrics_only_skips_the_derived_series():
+    """Sweeps keep only metrics: their batches (``derived=False``) skip the loads'
+    generalised force and the cable speeds computed after a run, and change nothing else."""
+    from hrcr.simulate import _prepare_batch, run_jobs
+
+    robot = hrcr.ContinuumRobot.paper()
+    ctrls = [PID(robot), SlidingMode(robot)]
+    loads = [[Disturbance(torque=(0.1, 0.0, -0.1, 0.0))], [TipPayload(mass=0.05)]]
+    kw = dict(t_final=0.5, q0=Q1, loads=loads)
+    full = simulate_batch(robot, ctrls, StepReference(QT), **kw)
+    jobs, finish, _ = _prepare_batch(robot, ctrls, StepReference(QT), derived=False, **kw)
+    run_jobs(jobs)
+    for a, b in zip(full, finish(), strict=True):
+        assert a.tau_ext is not None and b.tau_ext is None
+        for name in ("t", "q", "qd", "tau", "states", "tips"):
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+
+
 def test_batch_runs_on_threads_identically_and_reports_divergence_per_run():
     robot = hrcr.ContinuumRobot.paper()
     ctrls = [SlidingMode(robot) for _ in range(300)]

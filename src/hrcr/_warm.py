@@ -72,8 +72,8 @@ def stop(proc: subprocess.Popen | None) -> None:
 def main() -> None:
     """The calls whose kernels the later stages need (their results are discarded): the
     PCC comparison, the paths' references, then what the main process compiles after the
-    loop (the FLC's law, the cable study's allocation and cable speeds, the external
-    torque of the robustness runs with loads: ~11 s of a first reproduce)."""
+    loop (the FLC's law, the cable study's allocation and cable speeds, the data of
+    Figs. 7 and 14; ~11 s of a first reproduce)."""
     from .report import pcc_accuracy
     from .robot import ContinuumRobot
     from .scenario import load_scenario
@@ -93,9 +93,7 @@ def after_loop() -> None:
     from .actuation import allocate, lengths_speeds_batch
     from .controllers import FuzzyLogic
     from .controllers.fuzzy_engine import flc_output
-    from .loads import PointForce
     from .robot import ContinuumRobot
-    from .simulate import external_torque
     from .viz.figures import surface_grid
 
     robot = ContinuumRobot.paper()
@@ -103,8 +101,6 @@ def after_loop() -> None:
     q = np.full((2, robot.n_q), 0.3)
     allocate(robot, q, np.zeros_like(q), f_min=1.0)
     lengths_speeds_batch(q, np.zeros_like(q), robot.cable_arrays())
-    external_torque(robot, [PointForce(section=1, s=0.25, force=(1.0, 0.0, 0.0))],
-                    np.zeros(2), q, np.zeros_like(q))
     # the figures' data computed in the main process: Fig. 7's surface, Fig. 14's backbones
     sets = FuzzyLogic(robot).sets
     flc_output(*surface_grid(sets, 3), sets)

@@ -1175,12 +1175,16 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
 
 def _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit, lim,
             t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref, state_names,
-            names, stat, P=None) -> Result:
+            names, stat, P=None, derived=True) -> Result:
     """The Result of a run. With a finer plant (P, :func:`_fidelity`), q and q̇ are what
     the controller's coordinates are of the plant's state (P q), the plant's own state is
     in ``q_plant``/``qd_plant``, the tips are the plant's physical section tips, and the
     loads' generalised force is given on the model's coordinates (Eᵀτ, E the equal-
-    curvature split, so that the cables' Pᵀτ reads τ)."""
+    curvature split, so that the cables' Pᵀτ reads τ).
+
+    ``derived=False`` leaves out what is computed from the rows after the run (the loads'
+    generalised force ``tau_ext``, the cable lengths and speeds): for callers that keep
+    only the metrics (sweeps), where ``tau_ext`` cost more than a tenth of a run."""
     if P is None:
         tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
         Qc, QDc = Q, QD
@@ -1225,7 +1229,7 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
     if QM is not None:
         nc = QM.shape[1] // 2
         res.q_meas, res.qd_meas = QM[:, :nc], QM[:, nc:]
-    if loads and len(t):
+    if loads and len(t) and derived:
         res.tau_ext = external_torque(robot, loads, t, Q, QD)
         if P is not None:
             from .fidelity import split_map
@@ -1233,6 +1237,7 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
             res.tau_ext = res.tau_ext @ split_map(robot, controller.model)
     if FT is not None:
         res.tensions = FT
+    if FT is not None and derived:
         res.cable_lengths, res.cable_speeds = lengths_speeds_batch(
             np.ascontiguousarray(Q), np.ascontiguousarray(QD),
             robot.cable_arrays(actuation.routing))
@@ -1432,12 +1437,13 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
                    loads=None, sensor=None, actuation=None, torque_limit=None,
                    q_bound=DEFAULT_Q_BOUND, qd_bound=DEFAULT_QD_BOUND,
                    tau_bound=DEFAULT_TAU_BOUND, save_every=1, refine=DEFAULT_REFINE,
-                   memory_limit=DEFAULT_BATCH_MEMORY, meta=None):
+                   memory_limit=DEFAULT_BATCH_MEMORY, meta=None, derived=True):
     """:func:`simulate_batch` in parts: its compiled runs as (cost, job) pairs for
     :func:`run_jobs`, a function that returns the B results once they have run (it runs
     the Python controllers' runs itself, on the calling thread: their state is not for
     threads), and the bytes the batch allocates (checked against ``memory_limit`` before
-    anything is allocated; so that several batches can share one pool of threads)."""
+    anything is allocated; so that several batches can share one pool of threads).
+    ``derived``: as :func:`_result`'s."""
     controllers = list(controllers)
     B = len(controllers)
     if B == 0:
@@ -1509,7 +1515,7 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
             _rows(QD0, idx, plants[idx[0]].n_q, "qd0"),
             [per_loads[b] for b in idx],
             [sensors[b] for b in idx], actuation or Actuation(), torque_limit, q_bound,
-            qd_bound, tau_bound, save_every, m, meta)
+            qd_bound, tau_bound, save_every, m, meta, derived)
         jobs.extend(gjobs)
         finishers.append((idx, gfinish))
 
@@ -1642,9 +1648,11 @@ def _rows(rows: list, idx: list[int], n: int, name: str) -> np.ndarray | None:
 
 
 def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, loads, sensors,
-                 actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta):
+                 actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta,
+                 derived=True):
     """Runs sharing a compiled law: their (cost, job) pairs (one :func:`_run` each) and a
-    function returning their results once the jobs have run."""
+    function returning their results once the jobs have run (``derived``: as
+    :func:`_result`'s)."""
     B = len(controllers)
     n = plants[0].n_q
     robot0 = plants[0]
@@ -1705,7 +1713,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
                                torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
                                QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft,
                                *_reference_rows(ref, m, save_every, rows), state_names, names,
-                               stat))
+                               stat, derived=derived))
         return out
 
     cost = float(nsteps * n)

@@ -720,7 +720,8 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
         gjobs, finish, need = _prepare_batch(
             [b[0] for _, b in items], [b[1] for _, b in items], ref_, t_final=sc.t_final,
             dt=dt, q0=q0, loads=[b[4] for _, b in items], sensor=[b[5] for _, b in items],
-            torque_limit=sc.torque_limit, save_every=spec.save_every, memory_limit=budget)
+            torque_limit=sc.torque_limit, save_every=spec.save_every, memory_limit=budget,
+            derived=False)  # only the metrics are kept
         budget -= need
         jobs.extend(gjobs)
         finishers.append((items, finish))
