@@ -1175,7 +1175,7 @@ def _run_python(controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nst
 
 def _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit, lim,
             t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref, state_names,
-            names, stat, P=None, derived=True) -> Result:
+            names, stat, P=None, derived=True, tips=None) -> Result:
     """The Result of a run. With a finer plant (P, :func:`_fidelity`), q and q̇ are what
     the controller's coordinates are of the plant's state (P q), the plant's own state is
     in ``q_plant``/``qd_plant``, the tips are the plant's physical section tips, and the
@@ -1184,9 +1184,12 @@ def _result(robot, controller, reference, loads, sensor, actuation, same, torque
 
     ``derived=False`` leaves out what is computed from the rows after the run (the loads'
     generalised force ``tau_ext``, the cable lengths and speeds): for callers that keep
-    only the metrics (sweeps), where ``tau_ext`` cost more than a tenth of a run."""
+    only the metrics (sweeps), where ``tau_ext`` cost more than a tenth of a run.
+    ``tips``: the section tips of Q if the caller has them (a batch computes them on its
+    runs' threads)."""
     if P is None:
-        tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
+        if tips is None:
+            tips = robot.section_tips(Q) if len(Q) else np.zeros((0, robot.n_sections, 3))
         Qc, QDc = Q, QD
     else:
         tips = robot.physical_section_tips(Q) if len(Q) else np.zeros(
@@ -1683,6 +1686,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     FT = np.empty((B, S if actuation.tension else 0, C))
     info = np.zeros((B, 5), dtype=np.int64)
     nbuf = max(int(s.delay_samples) for s in sensors) + 1
+    tips: list = [None] * B
 
     def one(b: int) -> None:
         # the single runs' compiled loop (_run releases the GIL): the same numbers
@@ -1693,6 +1697,12 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             Q[b], QD[b], Z[b], TAU[b], QM[b], FT[b], 0, np.zeros((nbuf, 2, n)), 0,
             np.zeros(C))
         info[b] = (st, kf, jf, nr, rows)
+        # the tips here, on the job's thread (their compiled loop overlaps the other
+        # threads' runs; in results() they were serial: 0.6 of 9.8 s for 1000 runs)
+        try:
+            tips[b] = plants[b].section_tips(Q[b, :rows]) if rows else None
+        except ValueError:
+            tips[b] = None  # results() computes them again and raises as a single run does
 
     def results() -> list[Result]:
         """The group's results, once its runs have run."""
@@ -1713,7 +1723,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
                                torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],
                                QD[b, :rows], Z[b, :rows], TAU[b, :rows], qm, ft,
                                *_reference_rows(ref, m, save_every, rows), state_names, names,
-                               stat, derived=derived))
+                               stat, derived=derived, tips=tips[b]))
         return out
 
     cost = float(nsteps * n)
