@@ -257,3 +257,20 @@ def test_numpy_reprs_do_not_reach_the_error_line():
                      "t = np.float64(0.5) s")
     assert error_line(exc) == ("hrcr: error: q contains a non-finite value at index (0, 3); "
                                "t = 0.5 s")
+
+
+def test_reproduce_starts_its_drawing_processes_before_the_parser_only_when_it_draws():
+    """``hrcr reproduce`` starts its figure processes first (their start-up overlaps the
+    parser's imports); not for another command, help, --version or --no-figures,
+    abbreviations included. An early pool that is aborted leaves no process running."""
+    from hrcr.cli import _early_pool
+
+    for argv in (["step"], ["reproduce", "--help"], ["reproduce", "--he"], ["-h"],
+                 ["reproduce", "--no-fig"], ["--version"], ["track", "reproduce"], []):
+        assert _early_pool(list(argv)) is None, argv
+    pool = _early_pool(["--debug", "reproduce", "--out", "x"])
+    assert pool is not None
+    procs = list(pool.procs)  # none on a busy machine (the figures drawn in this one)
+    pool.abort()
+    assert all(p.poll() is not None for p in procs)
+    pool.abort()  # twice: nothing left to stop

@@ -391,6 +391,20 @@ def test_a_batch_for_metrics_only_skips_the_derived_series():
         assert a.tau_ext is not None and b.tau_ext is None
         for name in ("t", "q", "qd", "tau", "states", "tips"):
             np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    # tension actuation: the tensions are kept, the cable lengths and speeds are not
+    from hrcr.actuation import Actuation
+
+    act = Actuation("tension", f_min=1.0)
+    full = simulate_batch(robot, ctrls[:1], StepReference(QT), t_final=0.2, q0=Q1,
+                          actuation=act)[0]
+    jobs, finish, _ = _prepare_batch(robot, ctrls[:1], StepReference(QT), t_final=0.2, q0=Q1,
+                                     actuation=act, derived=False)
+    run_jobs(jobs)
+    light = finish()[0]
+    assert full.cable_speeds is not None and light.cable_speeds is None
+    assert light.cable_lengths is None
+    np.testing.assert_array_equal(full.tensions, light.tensions)
+    np.testing.assert_array_equal(full.q, light.q)
 
 
 def test_batch_runs_on_threads_identically_and_reports_divergence_per_run():

@@ -316,10 +316,25 @@ def test_fixed_figure_margins_keep_every_label_on_the_canvas(tmp_path, short_ste
     from hrcr.viz import figures
 
     jobs = _figure_jobs(tmp_path, short_step, short_circle)
+    # tick labels of six and seven characters (|q| ~ 1e5 deg): the margins grow
+    from dataclasses import replace
+
+    big = {k: replace(r, q=-1e3 * r.q, q_ref=-1e3 * r.q_ref, qd=1e3 * r.qd)
+           for k, r in short_step[1].items() if k in ("pid", "smc")}
+    jobs += [("response_figure", (big, "large values")),
+             ("error_figure", (big["pid"], "large values"))]
+    # the PCC figure with a title naming a long robot path (wrapped, the margin grows)
+    from hrcr.cosserat import compare_pcc
+    from hrcr.params import paper_consistent
+
+    cmp = compare_pcc(paper_consistent(1), 0.0, arcs=(1, 2))
+    jobs.append(("pcc_validation_figure",
+                 (cmp, (1, 2), "How good is PCC: " + "/a/long/folder/name" * 8 + "/robot.toml")))
     assert {b for b, _ in jobs} >= {"response_figure", "error_figure", "membership_figure",
                                     "control_surface", "validation_figure",
                                     "sliding_surface_figure", "tracking_figure",
-                                    "tip_error_figure", "workspace_figure"}
+                                    "tip_error_figure", "workspace_figure",
+                                    "pcc_validation_figure"}
     for builder, args in jobs:
         fig = getattr(figures, builder)(*args)
         assert fig in figures._LAID_OUT, builder

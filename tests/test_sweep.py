@@ -221,3 +221,17 @@ def test_chunk_tables_are_joined_in_run_order():
     assert mixed.column("run_id").to_pylist() == [0, 1, 2, 3]
     assert mixed.column("x").to_pylist() == [0.0, 1.0, 2.0, 3.0]
     assert _ordered([t([])]).num_rows == 0
+    # the chunks of consecutive runs are joined without pyarrow.compute (its import is
+    # what the fast path saves; Table.sort_by imports it)
+    import subprocess
+    import sys
+
+    code = ("import sys, pyarrow as pa\n"
+            "from hrcr.sweep import _ordered\n"
+            "t = lambda ids: pa.table({'run_id': pa.array(ids, pa.int64())})\n"
+            "assert _ordered([t([2, 3]), t([0, 1])]).column('run_id').to_pylist() == "
+            "[0, 1, 2, 3]\n"
+            "print('pyarrow.compute' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False", out.stdout + out.stderr

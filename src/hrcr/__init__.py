@@ -9,9 +9,7 @@ imported when first used, so that ``import hrcr`` (and the ``hrcr`` command's st
 ``--help``, ``--version``, the processes it starts) does not load numba and the model.
 """
 
-from __future__ import annotations
-
-import importlib
+import importlib as _importlib
 from typing import TYPE_CHECKING
 
 __version__ = "0.1.0"
@@ -25,16 +23,17 @@ _NAMES = {"ContinuumRobot": "robot", "Material": "params", "RobotParams": "param
 if TYPE_CHECKING:  # pragma: no cover
     from .params import Material, RobotParams, Section
     from .robot import ContinuumRobot
+del TYPE_CHECKING
 
 
 def __getattr__(name: str):
     if name in _NAMES:
-        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
+        value = getattr(_importlib.import_module(f".{_NAMES[name]}", __name__), name)
         globals()[name] = value
         return value
     if not name.startswith("__"):
         try:
-            return importlib.import_module(f".{name}", __name__)
+            return _importlib.import_module(f".{name}", __name__)
         except ModuleNotFoundError as exc:
             if exc.name != f"{__name__}.{name}":
                 raise  # the submodule exists but needs something missing
@@ -42,4 +41,5 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+    return sorted({n for n in globals() if not n.startswith("_")} | set(__all__)
+                  | {"__version__"})

@@ -254,6 +254,10 @@ def _cmd_reproduce(args) -> int:
             summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
                                 progress=lambda label: (bar.set_postfix_str(label),
                                                         bar.update(1)), pool=pool)
+    except BaseException:
+        if pool is not None:
+            pool.abort()  # the run failed: its remaining figures are not drawn
+        raise
     finally:
         if pool is not None:
             pool.close()
@@ -811,8 +815,10 @@ def _early_pool(argv: list[str]):
     parser is built (which imports the controllers' registry, 0.3 s), so that their
     start-up overlaps this process's; None for any other command."""
     words = [a for a in argv if not a.startswith("-")]
+    # argparse also takes unambiguous prefixes (--he, --no-fig)
+    stop = ("--help", "--no-figures", "--version")
     if not words or words[0] != "reproduce" or any(
-            a in ("-h", "--help", "--no-figures", "--version") for a in argv):
+            a == "-h" or (len(a) > 3 and any(o.startswith(a) for o in stop)) for a in argv):
         return None
     from .viz.pool import FigurePool, default_workers
 
@@ -834,7 +840,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from .simulate import DivergenceError
     except BaseException:
         if pool is not None:
-            pool.close()
+            pool.abort()
         raise
     if pool is not None:
         args.pool = pool
@@ -872,7 +878,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     finally:
         if pool is not None:
-            pool.close()  # idempotent: the command closed it, unless it failed early
+            pool.abort()  # the command closed it (nothing left to stop), unless it failed
 
 
 def run() -> None:

@@ -245,6 +245,9 @@ def reproduce(
         t0 = time.perf_counter()
         pool.wait()
         timings["plot_s"] += time.perf_counter() - t0
+    except BaseException:
+        pool.abort()  # the run failed: the figures still queued are not drawn
+        raise
     finally:
         pool.close()
     tick("figures" if figures else "report")

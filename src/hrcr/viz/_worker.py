@@ -1,4 +1,4 @@
-"""A figure-drawing process for :class:`hrcr.report.FigurePool` (``python -m``).
+"""A figure-drawing process for :class:`hrcr.viz.pool.FigurePool` (``python -m``).
 
 Reads jobs ``(builder, args, path)`` from stdin and answers ``("ok", path)`` or
 ``("error", exception)`` on its stdout; each message is a pickle with an 8-byte length
@@ -47,6 +47,7 @@ def main() -> None:
             # done: every figure is written and answered; skip the interpreter's teardown
             # (0.1 s, which the caller would wait for)
             proto.close()
+            sys.stdout.flush()  # a builder's prints (stdout is stderr here)
             sys.stderr.flush()
             os._exit(0)
         try:

@@ -63,6 +63,26 @@ def coord_label(name: str) -> str:
 _LAID_OUT: weakref.WeakSet = weakref.WeakSet()
 
 
+def _ytick_room(ax) -> float:
+    """Inches a 2D axes needs left of it for its y tick labels and axis label, from the
+    labels' text (nothing drawn): 0.45 in plus a digit's width (0.64 em of the tick
+    labels' font) per character of the longest label; log axes count five."""
+    import matplotlib as mpl
+    from matplotlib.font_manager import FontProperties
+
+    if ax.name != "rectilinear" or not ax.get_visible():
+        return 0.0
+    chars = 5
+    if ax.get_yscale() == "linear":
+        lo, hi = sorted(ax.get_ylim())
+        tol = 1e-9 * max(abs(lo), abs(hi), 1e-300)
+        ticks = [t for t in ax.get_yticks() if lo - tol <= t <= hi + tol]
+        labels = ax.yaxis.get_major_formatter().format_ticks(ticks) if ticks else []
+        chars = max((len(lab) for lab in labels), default=0)
+    size = FontProperties(size=mpl.rcParams["ytick.labelsize"]).get_size_in_points()
+    return 0.45 + chars * 0.64 * size / 72.0
+
+
 def _fixed(fig, *, left: float = 0.8, right: float = 0.15, bottom: float = 0.6,
            top: float = 0.4, wspace: float = 0.85, hspace: float = 0.8):
     """Lay ``fig`` out now with fixed margins and gaps between subplots (inches); returns
@@ -70,11 +90,12 @@ def _fixed(fig, *, left: float = 0.8, right: float = 0.15, bottom: float = 0.6,
 
     matplotlib's ``tight`` layout measures every tick label of every axes, and any layout
     engine makes ``savefig`` draw the figure twice: for these figures 40 % of their
-    drawing time. The builders' texts are known (axis labels, titles, tick labels of a
-    few digits), so each sets margins chosen to match what ``tight`` gave for the
-    paper's study: ``left``/``bottom`` hold the tick and axis labels (0.75–0.9 in for
-    y tick labels of up to five characters), ``top`` the titles (0.7 with a suptitle).
-    Call it after the last subplot is added."""
+    drawing time. The builders' texts are known (axis labels, titles), so each sets
+    margins chosen to match what ``tight`` gave for the paper's study: ``left``/``bottom``
+    hold the tick and axis labels, ``top`` the titles (0.7 with a suptitle). Only the
+    y tick labels' width depends on the data: ``left`` and ``wspace`` grow to what the
+    longest label needs (:func:`_ytick_room`: "−100000" needs 1.1 in). Call it after the
+    last subplot is added and the data are plotted."""
     w, h = fig.get_size_inches()
     nrow, ncol = 1, 1
     for ax in fig.axes:
@@ -82,6 +103,15 @@ def _fixed(fig, *, left: float = 0.8, right: float = 0.15, bottom: float = 0.6,
         if spec is not None:
             nrow, ncol = spec.get_gridspec().get_geometry()
             break
+    for ax in fig.axes:
+        spec = ax.get_subplotspec()
+        if spec is None:
+            continue
+        need = _ytick_room(ax)
+        if spec.colspan.start == 0:
+            left = max(left, need)
+        else:
+            wspace = max(wspace, need)
     x0, x1 = left / w, 1.0 - right / w
     y0, y1 = bottom / h, 1.0 - top / h
     # subplots_adjust takes the gaps as fractions of the mean axes width / height
@@ -495,5 +525,10 @@ def pcc_validation_figure(comparison, arcs: tuple[int, ...] | None = None, title
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8, loc="upper left")
-    ax.set_title(title or "How good is PCC: backbones at the static equilibrium")
-    return _fixed(fig, left=0.15, bottom=0.15)
+    import textwrap
+
+    # a title that names a robot file can be long: wrapped to the figure's width
+    lines = textwrap.wrap(title or "How good is PCC: backbones at the static equilibrium",
+                          70)
+    ax.set_title("\n".join(lines))
+    return _fixed(fig, left=0.15, bottom=0.15, top=0.2 + 0.2 * len(lines))

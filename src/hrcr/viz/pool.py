@@ -17,8 +17,8 @@ class FigurePool:
     Each other worker is a fresh interpreter (``python -m hrcr.viz._worker``): it re-runs
     no caller's ``__main__`` and shares no threads with this process's compiled kernels.
     They start at once, import matplotlib while the simulations run and draw the figures
-    as they are queued; :meth:`wait` then draws what is left here too, returns once every
-    figure is written and re-raises a worker's error. Use as ``draw`` of
+    as they are queued; :meth:`wait` draws some of what is left here too (see there),
+    returns once every figure is written and re-raises a worker's error. Use as ``draw`` of
     :func:`hrcr.studies.write_step_outputs`.
     """
 
@@ -134,8 +134,16 @@ class FigurePool:
         if self.errors:
             raise self.errors[0]
 
+    def abort(self) -> None:
+        """Stop the workers at once, drawing nothing more (the command failed); a worker
+        still importing matplotlib is not waited for."""
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+        self.close()
+
     def close(self) -> None:
-        """Stop the workers (each finishes the figure it is drawing)."""
+        """Stop the workers (each finishes the figures queued before it)."""
         for _ in self.threads:
             self.jobs.put(None)
         for t in self.threads:
@@ -189,8 +197,9 @@ def busy_cpus() -> float:
 
 
 def default_workers() -> int:
-    """Processes for the report's figures (this one included): the CPUs this process may
-    use that are at least half idle (:func:`busy_cpus`), 1 to 4.
+    """Processes for the report's figures (this one included): one more than the CPUs
+    this process may use that are idle now (:func:`busy_cpus`), 1 to 4 and at most the
+    CPUs.
     On a busy machine extra processes only add their start-up, so the figures are then
     drawn here (1). (On the 2-CPU development machine a warm reproduce takes 6 s with
     two processes and 8.5 s with one.)"""
