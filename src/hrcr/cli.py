@@ -237,9 +237,9 @@ def _cmd_reproduce(args) -> int:
     out = _out_dir(args, "hrcr-out/reproduce")
     # the drawing processes start first (this module is light): they import matplotlib
     # while this one imports the model and loads the compiled code
+    if getattr(args, "pool", None) is None and not args.no_figures:
+        args.pool = FigurePool(default_workers())  # main() aborts it if the run fails
     pool = getattr(args, "pool", None)
-    if pool is None and not args.no_figures:
-        pool = FigurePool(default_workers())
     helper = None
     try:
         from . import _warm
@@ -254,13 +254,7 @@ def _cmd_reproduce(args) -> int:
             summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
                                 progress=lambda label: (bar.set_postfix_str(label),
                                                         bar.update(1)), pool=pool)
-    except BaseException:
-        if pool is not None:
-            pool.abort()  # the run failed: its remaining figures are not drawn
-        raise
     finally:
-        if pool is not None:
-            pool.close()
         if helper is not None:
             _warm.stop(helper)
     t = summary["timings_s"]
@@ -877,8 +871,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("hrcr: interrupted", file=sys.stderr)
         return 130
     finally:
-        if pool is not None:
-            pool.abort()  # the command closed it (nothing left to stop), unless it failed
+        if getattr(args, "pool", None) is not None:
+            # the figure pool of reproduce: closed by the run (nothing left to stop),
+            # unless it failed before or while drawing
+            args.pool.abort()
 
 
 def run() -> None:

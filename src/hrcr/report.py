@@ -147,7 +147,6 @@ def _run_all(out: Path, t_scale: float, figures: bool, tick, timings: dict, draw
     timings["plot_s"] += time.perf_counter() - t0
     summary_step = step_summary(step_res)
 
-
     # --- trajectories ------------------------------------------------------------------
     track = {}
     track_res = {}
@@ -214,9 +213,10 @@ def reproduce(
     t_start = time.perf_counter()
     timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
     tick = progress or (lambda label: None)
-    if pool is None or not figures:
-        if pool is not None:
-            pool.close()
+    if pool is not None and not figures:
+        pool.close()
+        pool = None
+    if pool is None:
         pool = FigurePool((workers or default_workers()) if figures else 1)
     try:
         (summary_step, step_res, step_sc, _robot, step_figs, track, track_figs, scenarios,

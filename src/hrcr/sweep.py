@@ -898,7 +898,6 @@ def _ordered(tables):
     """The chunks' tables as one, ordered by ``run_id``: each chunk holds consecutive
     runs in order, so sorting the chunks is enough (``Table.sort_by`` imports
     pyarrow.compute, 0.35 s); any other case is sorted row by row."""
-    import numpy as np
     import pyarrow as pa
 
     tables = sorted((t.replace_schema_metadata(None) for t in tables if t.num_rows),

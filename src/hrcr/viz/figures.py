@@ -7,6 +7,7 @@ matplotlib is imported lazily so that ``import hrcr`` stays light.
 from __future__ import annotations
 
 import io
+import textwrap
 import weakref
 from pathlib import Path
 
@@ -475,14 +476,13 @@ def workspace_figure(tips: np.ndarray, gravity=None):
     for i in reversed(range(N)):
         ax.plot(*tips[:, i].T, ls="none", marker="o", ms=0.55, mew=1.0,
                 alpha=0.2 if i == 0 else 0.15, color=cm(i), label=f"section {i + 1} tip")
-    handles, labels = ax.get_legend_handles_labels()
-    order = slice(None, None, -1)  # the legend in section order
+    handles, labels = ax.get_legend_handles_labels()  # in section order below
     _set_equal_3d(ax, tips.reshape(-1, 3))
     _orient_3d(ax, gravity)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.legend(handles[order], labels[order], markerscale=20, fontsize=8)
+    ax.legend(handles[::-1], labels[::-1], markerscale=20, fontsize=8)
     ax.set_title("workspace (3D)")
     ax2 = fig.add_subplot(1, 2, 2)
     for i in range(N):
@@ -525,8 +525,6 @@ def pcc_validation_figure(comparison, arcs: tuple[int, ...] | None = None, title
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend(fontsize=8, loc="upper left")
-    import textwrap
-
     # a title that names a robot file can be long: wrapped to the figure's width
     lines = textwrap.wrap(title or "How good is PCC: backbones at the static equilibrium",
                           70)
