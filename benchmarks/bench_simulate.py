@@ -1,7 +1,8 @@
 """Speed and accuracy of the closed-loop simulator on the §7.1 step study (issue 3).
 
 Run: ``python benchmarks/bench_simulate.py`` (``--repeats`` sets the timed runs, default 3;
-``--dts`` extra RK4 steps in ms, default 1 2 5). Takes about half a minute.
+``--dts`` extra RK4 steps in ms, default 1 2 5; ``--no-paths`` skips the §7.2 paths). Takes
+about a minute.
 
 For each controller (pid, flc, smc) on ``load_scenario("step")`` (paper() robot, q0 =
 [0.001°, 0, 0.001°, 0] → q_d = [80°, 90°, 110°, 180°], 10 s, exact model) it prints:
@@ -9,10 +10,12 @@ For each controller (pid, flc, smc) on ``load_scenario("step")`` (paper() robot,
 * the first call's wall time (numba cache load or compilation included) and its excess
   over the steady-state time;
 * the median wall time of ``--repeats`` runs after that warm-up, the real-time factor
-  (10 s / wall) and µs per RK4 step, at each controller's default dt (5 ms, with the
+  (10 s / wall) and µs per RK4 step, at each controller's default dt (10 ms, with the
   refinement at the laws' kinks) and at the ``--dts`` steps;
 * the largest joint deviation from a tight reference solution (``method="adaptive"``,
-  SciPy DOP853 at rtol = 1e-10, atol = 1e-12, sampled every 10 ms) at the common times.
+  SciPy DOP853 at rtol = 1e-10, atol = 1e-12, sampled every 10 ms) at the common times;
+* the same deviation on the §7.2 paths (circle, sine, helix) at the default dt and at
+  5 ms (the step the paper's scenario files set).
 
 Targets of the issue: ≥ 300× real time for PID and SMC, ≥ 100× for FLC, at the default
 settings, and agreement with the reference to 1e-6 rad. PASS/FAIL is printed; nothing is
@@ -58,6 +61,7 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--dts", type=float, nargs="+", default=[1.0, 2.0, 5.0], help="RK4 dt, ms")
+    ap.add_argument("--no-paths", action="store_true", help="skip the §7.2 paths")
     args = ap.parse_args(argv)
 
     sc = load_scenario("step")
@@ -92,11 +96,8 @@ def main(argv=None) -> None:
                 res, w = run(robot, name, ref, sc, dt=dt)
                 walls.append(w)
             wall = statistics.median(walls)
-            # common sample times of the RK4 grid and the reference's 10 ms grid (in µs)
-            _, i, j = np.intersect1d(np.round(res.t * 1e6).astype(np.int64),
-                                     np.round(tight[name].t * 1e6).astype(np.int64),
-                                     return_indices=True)
-            dev = float(np.max(np.abs(res.q[i] - tight[name].q[j])))
+            # at the common sample times of the RK4 grid and the reference's 10 ms grid
+            dev = deviation(res, tight[name])
             rows.append((name, dt, wall, sc.t_final / wall, wall / (sc.t_final / dt) * 1e6, dev))
 
     base = {r[0]: r[2] for r in rows if r[1] == default_dt[r[0]]}
@@ -117,6 +118,38 @@ def main(argv=None) -> None:
         verdicts.append(f"{'PASS' if dev <= ACC_TARGET else 'FAIL'} (<= {ACC_TARGET:g})")
         print(f"{name:<5} {dt * 1e3:>6g} {wall:>8.3f} {rtf:>12.1f} {us:>8.1f} {dev:>20.3e}  "
               + " / ".join(verdicts))
+    if not args.no_paths:
+        paths(default_dt)
+
+
+def deviation(res, tight) -> float:
+    """max |q − q_ref| (rad) at the common sample times of two results."""
+    _, i, j = np.intersect1d(np.round(res.t * 1e6).astype(np.int64),
+                             np.round(tight.t * 1e6).astype(np.int64), return_indices=True)
+    return float(np.max(np.abs(res.q[i] - tight.q[j])))
+
+
+def paths(default_dt: dict) -> None:
+    """Deviation from DOP853 on the §7.2 paths at the default step and at 5 ms."""
+    from hrcr.studies import reference_for
+
+    print(f"\n§7.2 paths: max |q - q_ref| rad against DOP853 (rtol 1e-10), default dt and "
+          f"5 ms (target <= {ACC_TARGET:g})")
+    for scn in ("circle", "sine", "helix"):
+        sc = load_scenario(scn)
+        robot = sc.robot_model()
+        ref, q0 = reference_for(sc, robot)
+        for name in CONTROLLERS:
+            ctrl = make(name, robot)
+            tight = simulate(robot, ctrl, ref, t_final=sc.t_final, q0=q0, dt=REF_DT,
+                             method="adaptive", rtol=1e-10, atol=1e-12)
+            out = []
+            for dt in (default_dt[name], 5e-3):
+                dev = deviation(simulate(robot, ctrl, ref, t_final=sc.t_final, q0=q0, dt=dt),
+                                tight)
+                out.append(f"{dt * 1e3:g} ms {dev:.1e} "
+                           f"{'PASS' if dev <= ACC_TARGET else 'FAIL'}")
+            print(f"  {scn:<7}{name:<5}" + "   ".join(out))
 
 
 if __name__ == "__main__":

@@ -113,7 +113,7 @@ CASES = {
         ["s.toml", "t_final_s = 1e+07", "GiB of memory", "shorten t_final_s"]),
     "scenario-dt-tiny": (
         lambda t: ["step", "--scenario", _write(t, "s.toml", STEP.replace(
-            "t_final_s = 10.0", "t_final_s = 10.0\ndt_s = 1e-6"))],
+            "dt_s = 0.005", "dt_s = 1e-6"))],
         ["dt_s = 1e-06", "GiB of memory", "larger dt_s"]),
     "waypoints-missing": (
         lambda t: ["track", _write(t, "w.toml", 'name = "w"\nkind = "csv"\nt_final_s = 1.0\n'

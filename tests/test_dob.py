@@ -77,8 +77,11 @@ def test_under_mass_mismatch_the_estimate_is_the_model_error(robot):
 def test_without_disturbance_the_dob_changes_nothing(robot, name):
     from hrcr.metrics import result_step_metrics
 
-    a = simulate(robot, make(name, robot), REF, t_final=10.0, q0=Q0)
+    # one step for both (the observer's default step, 5 ms at 10 Hz; the plain
+    # controllers' default is 10 ms)
+    a = simulate(robot, make(name, robot), REF, t_final=10.0, dt=5e-3, q0=Q0)
     b = simulate(robot, with_dob(make(name, robot), 10.0), REF, t_final=10.0, q0=Q0)
+    assert b.meta["integrator"]["dt_s"] == 5e-3
     # the estimate stays at the level of the integration error (RK4 of ξ against p̂ of
     # the integrated state) …
     d = estimate(robot, b, 2 * np.pi * 10.0)

@@ -656,7 +656,7 @@ def test_tension_limits_saturate_and_the_plant_feels_it():
     free = simulate(robot, PID(robot), ref, t_final=3.0, q0=Q1)
     assert np.abs(r.q[-1] - free.q[-1]).max() > 1e-3  # saturation changes the motion
     # sampled controller: tensions held over each control period
-    rs = simulate(robot, PID(robot), ref, t_final=0.5, q0=Q1, actuation=act,
+    rs = simulate(robot, PID(robot), ref, t_final=0.5, dt=5e-3, q0=Q1, actuation=act,
                   sensor=Sensor(rate_hz=100.0), on_divergence="return")
     blocks = rs.tensions[:100].reshape(-1, 2, 6)
     np.testing.assert_array_equal(blocks[:, 0], blocks[:, 1])

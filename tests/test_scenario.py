@@ -60,7 +60,8 @@ def error_of(tmp_path, text: str) -> str:
 def test_builtin_scenarios_load_in_si_units():
     assert set(builtin_scenarios()) >= {"step", "circle", "sine", "helix"}
     sc = load_scenario("step")
-    assert (sc.kind, sc.t_final, sc.dt) == ("step", 10.0, None)  # controllers' default dt
+    # the paper's studies keep the 5 ms step their published numbers were computed with
+    assert (sc.kind, sc.t_final, sc.dt) == ("step", 10.0, 0.005)
     np.testing.assert_allclose(sc.step["q0"], np.deg2rad([0.001, 0, 0.001, 0]), rtol=1e-15)
     np.testing.assert_allclose(sc.step["q_target"], np.deg2rad([80, 90, 110, 180]), rtol=1e-15)
     assert sc.controllers == ("pid", "flc", "smc", "amouri_pid")

@@ -145,6 +145,44 @@ def test_rk4_agrees_with_adaptive_dop853(plant, ref, short_runs, name):
                                         "atol": 1e-12}
 
 
+@pytest.mark.parametrize("name", ["pid", "flc", "smc"])
+def test_the_default_step_meets_its_accuracy_on_the_paper_step(plant, ref, name):
+    """Each controller's default step (10 ms) is chosen so that the §7.1 step agrees with
+    DOP853 at rtol 1e-10 to 1e-6 rad (measured over 10 s: 8e-8, 2.5e-7, 1.2e-7 rad for
+    PID, FLC, SMC; the first 3 s hold the transient, where the deviation peaks)."""
+    ctrl = make(name, plant)
+    assert ctrl.default_dt == 1e-2
+    tight = simulate(plant, ctrl, ref, t_final=3.0, dt=0.01, q0=Q0, method="adaptive",
+                     rtol=1e-10, atol=1e-12)
+    rk = simulate(plant, ctrl, ref, t_final=3.0, q0=Q0)
+    assert rk.meta["integrator"]["dt_s"] == 1e-2
+    np.testing.assert_allclose(tight.t, rk.t, atol=1e-12)
+    assert 1e-9 < np.max(np.abs(tight.q - rk.q)) < 1e-6
+
+
+def test_the_default_step_fits_the_observer_the_sensor_and_the_scenario():
+    from hrcr.controllers.dob import with_dob
+    from hrcr.scenario import load_scenario
+    from hrcr.sensors import Sensor
+    from hrcr.simulate import default_step
+
+    robot = ContinuumRobot.paper()
+    pid = make("pid", robot)
+    assert default_step(pid) == 1e-2
+    # an observer's pole −2πf is resolved: dt ≤ 1/(20 f), the default divided by an integer
+    assert default_step(with_dob(pid, 10.0)) == 5e-3
+    assert default_step(with_dob(pid, 8.0)) == 5e-3
+    assert default_step(with_dob(pid, 30.0)) == pytest.approx(1e-2 / 6)
+    assert default_step(with_dob(pid, 2.0)) == 1e-2
+    # a sensor rate: the largest divisor of its period not above the base
+    assert default_step(pid, Sensor(rate_hz=1000.0)) == pytest.approx(1e-3)
+    assert default_step(pid, Sensor(rate_hz=60.0)) == pytest.approx(1 / 120)
+    assert default_step(pid, Sensor(rate_hz=200.0), base=5e-3) == pytest.approx(5e-3)
+    # the paper's scenarios keep the 5 ms step of the published numbers
+    for name in ("step", "circle", "sine", "helix"):
+        assert load_scenario(name).dt == 5e-3
+
+
 def test_save_every_subsamples_the_same_integration(plant, ref, short_runs):
     full = short_runs["smc"]
     sub = simulate(plant, make("smc", plant), ref, t_final=1.0, dt=DT, q0=Q0, save_every=10)

@@ -250,7 +250,7 @@ def test_cli_reports_divergence_as_an_error(tmp_path, capsys):
     −6.4 1/s pole) is reported by hrcr.cli.main as "hrcr: error: …" with exit code 2."""
     sc = _short_toml(tmp_path, "step", 10.0)
     p = tmp_path / "coarse.toml"
-    p.write_text(open(sc).read().replace("t_final_s = 10.0", "t_final_s = 10.0\ndt_s = 0.5"))
+    p.write_text(open(sc).read().replace("dt_s = 0.005", "dt_s = 0.5"))
     rc = main(["step", "--scenario", str(p), "--json", "--controller", "pid"])
     err = capsys.readouterr().err
     assert rc != 0 and "hrcr: error:" in err and "diverged at t = " in err

@@ -22,10 +22,14 @@ compiled loop (no Python per stage); the controller's states (PID integral, SMC 
 layer) are integrated with the plant. ``method="adaptive"`` uses SciPy's DOP853
 (tolerances ``rtol``/``atol``, an evaluation and wall-time budget) as a reference solution.
 
-Default step: each controller's ``default_dt``, 5 ms, with the kink refinement of
+Default step: each controller's ``default_dt``, 10 ms, with the kink refinement of
 :func:`simulate` for the SMC's saturation and the FLC's min/max switching. On the paper's
 step study every controller then agrees with an adaptive DOP853 solution at rtol = 1e-10
-to better than 1e-6 rad in all joints (``benchmarks/bench_simulate.py`` checks this).
+to better than 1e-6 rad in all joints (PID ~8e-8, SMC ~1.2e-7, FLC ~3e-7 rad;
+``benchmarks/bench_simulate.py`` checks this). On the §7.2 paths PID and FLC stay below
+2e-8 rad; the SMC reaches ~4e-6 rad there (~5e-7 at 5 ms), from its first 0.1 s, where
+the thin initial boundary layer makes its gain μ/δ(0) = 90 1/s. The paper's scenario files
+set 5 ms (``dt_s``), the step ``hrcr reproduce``'s numbers were computed with.
 
 A run diverges — :class:`DivergenceError`, or a result with ``status = "diverged"`` in a
 batch — on a non-finite state, |q̇| > ``qd_bound``, |θ| > ``q_bound`` (the bending
@@ -1534,16 +1538,28 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
 
 
 def default_step(controller: Controller, sensor: Sensor | None = None,
-                 plant: ContinuumRobot | None = None) -> float:
-    """The plant step when none is given: the controller's ``default_dt``, or, with a
-    sensor rate, the largest step not above it that divides the control period.
+                 plant: ContinuumRobot | None = None, base: float | None = None) -> float:
+    """The plant step when none is given: ``base`` (s; default the controller's
+    ``default_dt``), or, with a sensor rate, the largest step not above it that divides
+    the control period.
+
+    With a disturbance observer of bandwidth f, the step is first divided by the smallest
+    integer that brings it to 1/(20 f) or below (the observer's pole −K_o = −2πf resolved,
+    K_o·dt ≤ π/10: 5 ms at the default 10 Hz).
 
     With a ``plant`` that has more arcs than the controller's model (:mod:`hrcr.fidelity`),
     whose short arcs are stiffer than anything the controller's step was chosen for, the
     step is first divided by the smallest integer that brings it under the plant's
     :func:`~hrcr.fidelity.stable_step` (the closed loop's fastest rate, at straight).
     """
-    dt = controller.default_dt
+    dt = controller.default_dt if base is None else base
+    dob = getattr(controller, "dob", None)
+    if dob is not None:
+        # the observer's pole −K_o resolved: K_o·dt ≤ π/10, i.e. dt ≤ 1/(20 f) (5 ms at the
+        # default 10 Hz)
+        limit = 1.0 / (20.0 * dob.bandwidth_hz)
+        if dt > limit * (1.0 + 1e-9):
+            dt = dt / math.ceil(dt / limit - 1e-9)
     if plant is not None and plant.n_q != controller.n_q and controller.compiled:
         limit = _stable_step(plant, controller)
         if dt > limit:

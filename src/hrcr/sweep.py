@@ -40,6 +40,11 @@ Parameter keys are dotted paths with the unit in the last part, as in the files 
   ``dob.*``, ``step.*`` and ``path.*`` are short for ``scenario.controller.*`` etc.;
 - ``load.tip_payload_kg`` — a tip payload on the plant that no controller knows of.
 
+Each run's step: the scenario's ``dt_s`` (or, without one, the controller's default) as
+the base of :func:`hrcr.simulate.default_step`, which divides it to fit the run's
+disturbance observer, sensor rate and finer plant, so a sweep of those keys needs no step
+of its own.
+
 Runs sharing a reference are batched (:func:`hrcr.simulate.simulate_batch`); from each
 run only its metrics are kept (:mod:`hrcr.metrics`), the time series are dropped. The
 table is written to Parquet with the spec and provenance in the file's metadata; each
@@ -620,7 +625,9 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     if sensor is not None:
         sensor = replace(sensor, seed=int(seed))
     loads = list(sc.loads) + ([TipPayload(mass=payload)] if payload > 0 else [])
-    dt = sc.dt if sc.dt is not None else default_step(ctrl, sensor, plant)
+    # the scenario's step (or the controller's default) as the base, so that a sweep of
+    # the sensor rate or of the plant's arcs gets a step that fits each run
+    dt = default_step(ctrl, sensor, plant, base=sc.dt)
     gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},

@@ -35,9 +35,9 @@ class FuzzyLogic(InverseDynamicsController):
     """
 
     name = "flc"
-    #: with kink refinement, 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~1e-7 rad
-    #: on §7.1 (benchmarks/bench_simulate.py)
-    default_dt = 5e-3
+    #: with kink refinement, 10 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~3e-7 rad
+    #: on §7.1 and ~1e-8 rad on the §7.2 paths (benchmarks/bench_simulate.py)
+    default_dt = 1e-2
 
     def __init__(self, model: ContinuumRobot, sets: FuzzySets | None = None, *,
                  k_e: float | None = None, k_edot: float | None = None,

@@ -35,8 +35,9 @@ class PID(InverseDynamicsController):
 
     name = "pid"
     state_names = ("integral",)
-    #: smooth law: 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~5e-9 rad on §7.1
-    default_dt = 5e-3
+    #: smooth law: 10 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~8e-8 rad on §7.1 and
+    #: ~3e-9 rad on the §7.2 paths (benchmarks/bench_simulate.py)
+    default_dt = 1e-2
 
     def __init__(self, model: ContinuumRobot, kp=PAPER_GAINS["kp"], kd=PAPER_GAINS["kd"],
                  ki=PAPER_GAINS["ki"]) -> None:

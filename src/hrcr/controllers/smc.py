@@ -46,9 +46,10 @@ class SlidingMode(InverseDynamicsController):
 
     name = "smc"
     state_names = ("delta",)
-    #: with kink refinement, 5 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~6e-8 rad
-    #: on §7.1 (benchmarks/bench_simulate.py)
-    default_dt = 5e-3
+    #: with kink refinement, 10 ms RK4 steps agree with DOP853 (rtol 1e-10) to ~1.2e-7 rad
+    #: on §7.1; on the §7.2 paths to ~4e-6 rad (5 ms: ~5e-7), set by the first 0.1 s, where
+    #: the thin initial layer makes the gain μ/δ(0) = 90 1/s (benchmarks/bench_simulate.py)
+    default_dt = 1e-2
 
     def __init__(self, model: ContinuumRobot, lam=PAPER_GAINS["lam"], mu=PAPER_GAINS["mu"],
                  delta0=DELTA0_DEFAULT) -> None:
