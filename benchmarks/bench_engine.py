@@ -6,7 +6,8 @@ size, default 1000; ``--cold`` adds a first ``hrcr reproduce`` with an empty num
 a subprocess, a few minutes more). Nothing is asserted; PASS/FAIL is printed.
 
 1. One 10 s step of §7.1 per controller at default settings: real-time factor (target
-   ≥ 1000× for PID and SMC, ≥ 300× for FLC), and its ratio to the model-evaluation floor
+   ≥ 1000× for PID and SMC, ≥ 300× for FLC, at a deviation from DOP853 at rtol 1e-10 of at
+   most 1e-6 rad, printed beside it), and its ratio to the model-evaluation floor
    (4 RK4 stages × steps × one ``eval_fast_ws``, timed here) — the loop's own overhead.
    The floor evaluates the model at the run's own states (near θ = 0 the exact moments
    use their series, which cost more than at the 80° target).
@@ -75,7 +76,7 @@ def main(argv=None) -> None:
     q = sc.step["q_target"]
     print("\n1. one 10 s step, default settings (best / median of 15)")
     print(f"{'ctrl':<5}{'wall ms':>9}{'x real time':>13}{'target':>9}{'floor ms':>10}"
-          f"{'loop/floor':>12}")
+          f"{'loop/floor':>12}{'dt ms':>7}{'vs DOP853 rad':>15}")
     for name in ("pid", "smc", "flc"):
         ctrl = make(name, robot)
         res = simulate(robot, ctrl, ref, t_final=T, q0=q0)
@@ -87,9 +88,18 @@ def main(argv=None) -> None:
         floor, _ = best(lambda Qs=Qs, QDs=QDs, reps=reps: eval_loop(Qs, QDs, robot.arrays, reps))
         w, wmed = best(lambda ctrl=ctrl: simulate(robot, ctrl, ref, t_final=T, q0=q0),
                        repeat=15)
+        # the target's accuracy: the default step against DOP853 at rtol 1e-10, at the
+        # common sample times (every 10 ms)
+        tight = simulate(robot, ctrl, ref, t_final=T, q0=q0, dt=0.01, method="adaptive",
+                         rtol=1e-10, atol=1e-12)
+        _, i, j = np.intersect1d(np.round(res.t * 1e6).astype(np.int64),
+                                 np.round(tight.t * 1e6).astype(np.int64), return_indices=True)
+        dev = float(np.max(np.abs(res.q[i] - tight.q[j])))
+        dt = res.meta["integrator"]["dt_s"]
+        ok = T / w >= RT_TARGET[name] and dev <= 1e-6
         print(f"{name:<5}{w * 1e3:9.2f}{T / w:13.0f}{RT_TARGET[name]:9.0f}{floor * 1e3:10.2f}"
-              f"{w / floor:12.2f}  {verdict(T / w >= RT_TARGET[name])} (median "
-              f"{T / wmed:.0f}x)")
+              f"{w / floor:12.2f}{dt * 1e3:7g}{dev:15.1e}  {verdict(ok)} (median "
+              f"{T / wmed:.0f}x; target also <= 1e-6 rad)")
 
     # 2. batch
     rng = np.random.default_rng(0)

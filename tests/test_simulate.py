@@ -178,6 +178,8 @@ def test_the_default_step_fits_the_observer_the_sensor_and_the_scenario():
     assert default_step(pid, Sensor(rate_hz=1000.0)) == pytest.approx(1e-3)
     assert default_step(pid, Sensor(rate_hz=60.0)) == pytest.approx(1 / 120)
     assert default_step(pid, Sensor(rate_hz=200.0), base=5e-3) == pytest.approx(5e-3)
+    assert default_step(pid, Sensor(rate_hz=1000.0), base=5e-3) == pytest.approx(1e-3)
+    assert default_step(with_dob(pid, 10.0), base=2e-2) == 5e-3
     # the paper's scenarios keep the 5 ms step of the published numbers
     for name in ("step", "circle", "sine", "helix"):
         assert load_scenario(name).dt == 5e-3

@@ -1541,7 +1541,8 @@ def default_step(controller: Controller, sensor: Sensor | None = None,
                  plant: ContinuumRobot | None = None, base: float | None = None) -> float:
     """The plant step when none is given: ``base`` (s; default the controller's
     ``default_dt``), or, with a sensor rate, the largest step not above it that divides
-    the control period.
+    the control period. A ``base`` (a sweep's scenario step) is taken as right for the
+    plant: the finer-plant rule below applies to the controller's default only.
 
     With a disturbance observer of bandwidth f, the step is first divided by the smallest
     integer that brings it to 1/(20 f) or below (the observer's pole −K_o = −2πf resolved,
@@ -1560,7 +1561,8 @@ def default_step(controller: Controller, sensor: Sensor | None = None,
         limit = 1.0 / (20.0 * dob.bandwidth_hz)
         if dt > limit * (1.0 + 1e-9):
             dt = dt / math.ceil(dt / limit - 1e-9)
-    if plant is not None and plant.n_q != controller.n_q and controller.compiled:
+    if (base is None and plant is not None and plant.n_q != controller.n_q
+            and controller.compiled):
         limit = _stable_step(plant, controller)
         if dt > limit:
             dt = dt / math.ceil(dt / limit)

@@ -40,10 +40,10 @@ Parameter keys are dotted paths with the unit in the last part, as in the files 
   ``dob.*``, ``step.*`` and ``path.*`` are short for ``scenario.controller.*`` etc.;
 - ``load.tip_payload_kg`` — a tip payload on the plant that no controller knows of.
 
-Each run's step: the scenario's ``dt_s`` (or, without one, the controller's default) as
-the base of :func:`hrcr.simulate.default_step`, which divides it to fit the run's
-disturbance observer, sensor rate and finer plant, so a sweep of those keys needs no step
-of its own.
+Each run's step: :func:`hrcr.simulate.default_step` — the controller's default divided to
+fit the run's disturbance observer, sensor rate and finer plant, or, where the scenario
+sets ``dt_s``, that step divided to fit the observer and the sensor rate — so a sweep of
+those keys needs no step of its own.
 
 Runs sharing a reference are batched (:func:`hrcr.simulate.simulate_batch`); from each
 run only its metrics are kept (:mod:`hrcr.metrics`), the time series are dropped. The
@@ -626,7 +626,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
         sensor = replace(sensor, seed=int(seed))
     loads = list(sc.loads) + ([TipPayload(mass=payload)] if payload > 0 else [])
     # the scenario's step (or the controller's default) as the base, so that a sweep of
-    # the sensor rate or of the plant's arcs gets a step that fits each run
+    # the sensor rate or the observer gets a step that fits each run
     dt = default_step(ctrl, sensor, plant, base=sc.dt)
     gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},

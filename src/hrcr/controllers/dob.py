@@ -43,8 +43,9 @@ import numpy as np
 __all__ = ["DEFAULT_BANDWIDTH_HZ", "DOBArrays", "DisturbanceObserver", "with_dob"]
 
 #: default observer bandwidth, Hz: the estimate's time constant is 1/(2π·10) ≈ 16 ms, 3×
-#: the default 5 ms RK4 step and far faster than the paper's closed loops (λ = 3 1/s);
-#: see :class:`DisturbanceObserver` for the trade-off
+#: the 5 ms RK4 step it gets by default (:func:`hrcr.simulate.default_step`: 1/(20 f)) and
+#: far faster than the paper's closed loops (λ = 3 1/s); see :class:`DisturbanceObserver`
+#: for the trade-off
 DEFAULT_BANDWIDTH_HZ = 10.0
 
 
@@ -59,7 +60,9 @@ class DisturbanceObserver:
         estimate converges as e^(−K_o t). Default :data:`DEFAULT_BANDWIDTH_HZ` (10 Hz).
         Higher rejects faster-changing disturbances and passes more measurement noise
         (d̂ contains K_o·M̂·noise_q̇); with the explicit RK4 step h the observer itself is
-        stable for K_o·h < 2.8, i.e. f < 89 Hz at the default 5 ms step.
+        stable for K_o·h < 2.8; the default step keeps K_o·h ≤ π/10 (h ≤ 1/(20 f),
+        :func:`hrcr.simulate.default_step`), so that its pole is resolved, not only
+        stable.
     """
 
     bandwidth_hz: float = DEFAULT_BANDWIDTH_HZ
