@@ -100,8 +100,8 @@ def test_the_default_step_follows_the_closed_loop():
     dt = default_step(c, None, plant)
     assert dt <= stable_step(plant, c) < c.default_dt
     assert c.default_dt / dt == pytest.approx(round(c.default_dt / dt), abs=1e-9)
-    # a sweep's scenario step is taken as right for the plant (the fidelity sweep's own)
-    assert default_step(c, None, plant, base=5e-5) == 5e-5
+    # a scenario's step is fitted the same way (a 5 ms dt_s with a 2-arc [plant])
+    assert default_step(c, None, plant, base=5e-3) < stable_step(plant, c)
     a = simulate(plant, c, StepReference(TARGET), t_final=0.5, q0=Q0)
     b = simulate(plant, c, StepReference(TARGET), t_final=0.5, q0=Q0, dt=dt / 2)
     np.testing.assert_allclose(a.q_plant[-1], b.q_plant[-1], atol=1e-6)

@@ -180,6 +180,15 @@ def test_the_default_step_fits_the_observer_the_sensor_and_the_scenario():
     assert default_step(pid, Sensor(rate_hz=200.0), base=5e-3) == pytest.approx(5e-3)
     assert default_step(pid, Sensor(rate_hz=1000.0), base=5e-3) == pytest.approx(1e-3)
     assert default_step(with_dob(pid, 10.0), base=2e-2) == 5e-3
+    assert default_step(with_dob(pid, 10.0), base=5e-3) == 5e-3  # on the limit: kept
+    # a duration that is not a whole number of default steps: the step divided to fit
+    assert default_step(pid, t_final=0.125) == pytest.approx(5e-3)
+    assert default_step(pid, t_final=0.002) == pytest.approx(2e-3)
+    assert default_step(pid, t_final=0.3) == 1e-2
+    r = simulate(robot, pid, StepReference(np.zeros(4)), t_final=0.125, q0=np.full(4, 1e-3))
+    assert r.t.size == 26 and r.meta["integrator"]["dt_s"] == pytest.approx(5e-3)
+    with pytest.raises(ValueError, match="bandwidth_hz"):
+        with_dob(pid, 1e307)
     # the paper's scenarios keep the 5 ms step of the published numbers
     for name in ("step", "circle", "sine", "helix"):
         assert load_scenario(name).dt == 5e-3

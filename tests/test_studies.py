@@ -63,7 +63,7 @@ def test_run_scenario_on_a_shortened_step(short_step):
     assert list(res) == seen == ["pid", "flc", "smc", "amouri_pid"]
     assert set(timings) == {"build_s", "simulate_s"} and timings["simulate_s"] > 0
     for name, r in res.items():
-        assert r.t[-1] == pytest.approx(1.0) and r.t.size == 201  # default dt 5 ms
+        assert r.t[-1] == pytest.approx(1.0) and r.t.size == 201  # the file's dt_s, 5 ms
         np.testing.assert_allclose(r.q[0], sc.step["q0"])
         np.testing.assert_allclose(r.q_ref[-1], sc.step["q_target"])
         assert r.meta["scenario"] == "step" and r.meta["integrator"]["dt_s"] == 0.005
@@ -243,6 +243,22 @@ def test_cli_workspace(tmp_path, capsys):
     assert main(["workspace", "--samples", "300", "--out", str(tmp_path)]) == 0
     assert_png(tmp_path / "fig04_workspace.png")
     assert "section 2 tip" in capsys.readouterr().out
+
+
+def test_a_scenario_run_steps_as_its_sweep(tmp_path):
+    """A scenario's dt_s is fitted to its sensor rate and observer as a sweep of it
+    fits it (a 150 Hz controller on the 5 ms step file: 1/300 s; its 50 Hz observer:
+    1 ms), so one run and the sweep's row of the same scenario agree."""
+    from dataclasses import replace
+
+    from hrcr.controllers.dob import DisturbanceObserver
+    from hrcr.sensors import Sensor
+
+    sc = load_scenario("step").with_duration(0.2)
+    res = run_scenario(replace(sc, sensor=Sensor(rate_hz=150.0)), ["pid"])
+    assert res["pid"].meta["integrator"]["dt_s"] == pytest.approx(1 / 300)
+    res = run_scenario(replace(sc, dob=DisturbanceObserver(50.0)), ["pid"])
+    assert res["pid"].meta["integrator"]["dt_s"] == pytest.approx(1e-3)
 
 
 def test_cli_reports_divergence_as_an_error(tmp_path, capsys):

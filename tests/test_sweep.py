@@ -122,10 +122,19 @@ def test_resume_skips_finished_rows(spec, reference_table, tmp_path):
     t = run_sweep(spec, out, progress=lambda d, n: calls.append(d))
     assert calls == [2, 4, 6]
     assert t.equals(reference_table)
-    # another spec may not reuse the file
+    # another spec may not reuse the file …
     other = spec_from_text(SPEC.replace("seed = 1", "seed = 2"))
     with pytest.raises(ValueError, match="another sweep spec"):
         run_sweep(other, out)
+    # … unless it replaces stale tables (hrcr reproduce's robustness section, rerun into
+    # a folder an earlier version wrote): then it runs every row of its own
+    calls.clear()
+    t = run_sweep(other, out, replace_stale=True, progress=lambda d, n: calls.append(d))
+    assert calls == [0, 2, 4, 6] and not t.equals(reference_table)
+    assert read_table(out)[1]["digest"] == other.digest
+    calls.clear()
+    run_sweep(other, out, replace_stale=True, progress=lambda d, n: calls.append(d))
+    assert calls == [6]  # its own rows are resumed, not replaced
 
 
 def test_processes_backend_gives_the_same_table(spec, reference_table, tmp_path):
@@ -163,6 +172,27 @@ def test_builtin_uncertainty_sweeps_parse(name):
     assert {s for s, _, _ in spec.scenarios} == {"step", "circle", "sine", "helix"}
     assert set(spec.controllers) == {"pid", "flc", "smc"}
     assert spec.dob == (False, True)
+
+
+@pytest.mark.parametrize(("name", "step"), [("mass", 5e-3), ("payload", 5e-3),
+                                            ("delay", 1e-3), ("noise", 5e-3),
+                                            ("fidelity", 5e-5)])
+def test_builtin_sweeps_step_their_runs_as_before(name, step):
+    """Every run of the built-in sweeps keeps the step it had when the scenario files set
+    none and the controllers' default was 5 ms: the files' 5 ms fitted to a 1 kHz
+    sensor (delay) and to the 10 Hz observer (5 ms: unchanged); the fidelity sweep's own
+    0.05 ms taken as right for its 2-arc plant (no stable-step computation)."""
+    from hrcr.sweep import _build
+
+    spec = load_spec(name)
+    assert spec.fixed_step == (name == "fidelity")
+    coords = spec.coordinates[0]
+    vals = spec.samples()[0]
+    for dob in spec.dob:
+        for scen in ("step", "circle"):
+            dt = _build(spec, scen, "pid", dob, vals, spec.seeds[0], coords,
+                        reference=False)[-1]
+            assert dt == pytest.approx(step, rel=1e-12)
 
 
 def test_threads_backend_stops_at_the_first_error(monkeypatch):

@@ -187,7 +187,7 @@ def closed_loop_rates(plant, controller, q: np.ndarray | None = None) -> np.ndar
     the plant can change a section's Σκ by bending its light distal arcs alone, so the
     loop's effective gains there are the model's inertia over the arc's — for the PID on
     the paper-consistent robot with 5 arcs per section about 1270 times the model's, a
-    real mode at ~1e4 1/s that RK4 at the controller's 5 ms step does not survive.
+    real mode at ~1e4 1/s that RK4 at the controller's 5–10 ms step does not survive.
     """
     from .simulate import closed_loop_jacobian
 

@@ -238,7 +238,7 @@ def reproduce(
             t0 = time.perf_counter()
             study = robustness_study(out / "robustness", n_samples=n_rob,
                                      scenarios=("step",), coordinates=("angles",), seeds=(0,),
-                                     t_scale=t_scale)
+                                     t_scale=t_scale, replace_stale=True)
             robust = robustness_tables(study)
             timings["robustness_s"] = time.perf_counter() - t0
             tick("robustness")

@@ -71,6 +71,7 @@ def robustness_study(
     workers: int | None = None,
     scheduler: str | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    replace_stale: bool = False,
 ) -> dict:
     """Run the robustness study; one Parquet table per uncertainty in ``out``.
 
@@ -87,6 +88,8 @@ def robustness_study(
     t_scale : scale every duration (0 < s ≤ 1; tests use less)
     backend, workers, scheduler : as :func:`hrcr.sweep.run_sweep`
     progress : called as ``progress(uncertainty, done, total)``
+    replace_stale : replace tables in ``out`` that another spec or hrcr version wrote
+        (``hrcr reproduce``), instead of refusing them (:func:`hrcr.sweep.run_sweep`)
 
     Returns
     -------
@@ -123,7 +126,7 @@ def robustness_study(
         path = out / f"{name}.parquet"
         cb = (lambda d, n, name=name: progress(name, d, n)) if progress else None
         table = run_sweep(spec, path, backend=backend, workers=workers, scheduler=scheduler,
-                          progress=cb)
+                          progress=cb, replace_stale=replace_stale)
         tables[name] = table.to_pylist()
         files[name] = str(path)
     return {"tables": tables, "files": files, "n_samples": n_samples,

@@ -946,9 +946,10 @@ def simulate(
         Duration, s (> 0).
     dt : float, optional
         RK4 step, s; default: the controller's ``default_dt`` (chosen so that the paper's
-        step study agrees with an adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad), or
-        with a sensor rate the largest step not above it that divides the control period
-        (:func:`default_step`); with ``method="adaptive"``, the output sampling.
+        step study agrees with an adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad),
+        divided to fit a disturbance observer, a plant with more arcs, a sensor rate and
+        ``t_final`` (:func:`default_step`); with ``method="adaptive"``, the output
+        sampling.
     q0, qd0 : (2N,) arrays, optional
         Initial state (default: the reference at t = 0 for q, zero for q̇).
     loads : list, optional
@@ -1010,7 +1011,7 @@ def simulate(
         from dataclasses import replace
 
         sensor = replace(sensor, rate_hz=controller.rate_hz)
-    dt = default_step(controller, sensor, robot) if dt is None else dt
+    dt = default_step(controller, sensor, robot, t_final=t_final) if dt is None else dt
     nsteps = _check_time(t_final, dt, save_every, refine)
     lim = _limits(torque_limit, nc, robot, q_bound, qd_bound, tau_bound)
     if P is None:
@@ -1473,7 +1474,7 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
     sensors = [Sensor() if s is None else s for s in sensors]
     Q0 = _per_run_rows(q0, B, "q0")
     QD0 = _per_run_rows(qd0, B, "qd0")
-    dts = {default_step(c, s, p) if dt is None else dt
+    dts = {default_step(c, s, p, t_final=t_final) if dt is None else dt
            for c, s, p in zip(controllers, sensors, plants, strict=True)}
     if len(dts) > 1:
         raise ValueError(f"controllers have different default steps {sorted(dts)}: pass dt")
@@ -1538,38 +1539,48 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
 
 
 def default_step(controller: Controller, sensor: Sensor | None = None,
-                 plant: ContinuumRobot | None = None, base: float | None = None) -> float:
-    """The plant step when none is given: ``base`` (s; default the controller's
-    ``default_dt``), or, with a sensor rate, the largest step not above it that divides
-    the control period. A ``base`` (a sweep's scenario step) is taken as right for the
-    plant: the finer-plant rule below applies to the controller's default only.
+                 plant: ContinuumRobot | None = None, base: float | None = None,
+                 t_final: float | None = None) -> float:
+    """The plant step when none is given: ``base`` (s; a scenario's ``dt_s``; default the
+    controller's ``default_dt``), fitted to what the run contains.
 
-    With a disturbance observer of bandwidth f, the step is first divided by the smallest
-    integer that brings it to 1/(20 f) or below (the observer's pole −K_o = −2πf resolved,
-    K_o·dt ≤ π/10: 5 ms at the default 10 Hz).
-
-    With a ``plant`` that has more arcs than the controller's model (:mod:`hrcr.fidelity`),
-    whose short arcs are stiffer than anything the controller's step was chosen for, the
-    step is first divided by the smallest integer that brings it under the plant's
-    :func:`~hrcr.fidelity.stable_step` (the closed loop's fastest rate, at straight).
+    1. With a disturbance observer of bandwidth f, divided by the smallest integer that
+       brings it to 1/(20 f) or below (the observer's pole −K_o = −2πf resolved,
+       K_o·dt ≤ π/10: 5 ms at the default 10 Hz).
+    2. With a ``plant`` that has more arcs than the controller's model
+       (:mod:`hrcr.fidelity`), whose short arcs are stiffer than anything the controller's
+       step was chosen for, divided by the smallest integer that brings it under the
+       plant's :func:`~hrcr.fidelity.stable_step` (the closed loop's fastest rate, at
+       straight). Pass no plant to take the step as right for it.
+    3. With a sensor rate, the largest step not above it that divides the control period.
+    4. With ``t_final`` (s) that is not a whole number of those steps, divided by the
+       smallest integer up to 64 that makes it one (a 10 ms default and t_final = 0.125 s:
+       5 ms); if none does, the step is returned as it is (``simulate`` then says so).
     """
-    dt = controller.default_dt if base is None else base
+    dt = controller.default_dt if base is None else float(base)
     dob = getattr(controller, "dob", None)
     if dob is not None:
-        # the observer's pole −K_o resolved: K_o·dt ≤ π/10, i.e. dt ≤ 1/(20 f) (5 ms at the
-        # default 10 Hz)
         limit = 1.0 / (20.0 * dob.bandwidth_hz)
         if dt > limit * (1.0 + 1e-9):
             dt = dt / math.ceil(dt / limit - 1e-9)
-    if (base is None and plant is not None and plant.n_q != controller.n_q
-            and controller.compiled):
+    if plant is not None and plant.n_q != controller.n_q and controller.compiled:
         limit = _stable_step(plant, controller)
         if dt > limit:
             dt = dt / math.ceil(dt / limit)
-    if sensor is None or sensor.rate_hz is None:
-        return dt
-    period = 1.0 / sensor.rate_hz
-    return period / math.ceil(period / dt - 1e-9)
+    if sensor is not None and sensor.rate_hz is not None:
+        period = 1.0 / sensor.rate_hz
+        dt = period / math.ceil(period / dt - 1e-9)
+    if (isinstance(t_final, int | float) and not isinstance(t_final, bool)
+            and math.isfinite(t_final) and t_final > 0 and not _whole(t_final / dt)):
+        for k in range(2, 65):
+            if _whole(t_final * k / dt):
+                return dt / k
+    return dt
+
+
+def _whole(x: float) -> bool:
+    """x is an integer ≥ 1 to within 1e-9 relative (the test of :func:`_check_time`)."""
+    return x >= 1.0 - 1e-9 and abs(x - round(x)) <= 1e-9 * x
 
 
 _STABLE_STEPS: dict = {}

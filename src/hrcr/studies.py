@@ -19,7 +19,7 @@ from .io import write_atomic
 from .metrics import result_step_metrics
 from .robot import ContinuumRobot
 from .scenario import Scenario
-from .simulate import DEFAULT_MEMORY_LIMIT, Result, simulate
+from .simulate import DEFAULT_MEMORY_LIMIT, Result, default_step, simulate
 from .simulate import run_memory as sim_run_memory
 from .trajectories import StepReference
 
@@ -75,6 +75,16 @@ def check_run_size(scenario: Scenario, dt: float, n_q: int, n_states: int = 2) -
         )
 
 
+def scenario_step(scenario: Scenario, controller, plant: ContinuumRobot | None = None
+                  ) -> float:
+    """The RK4 step of a scenario's run (s): its ``dt_s`` (or the controller's default),
+    fitted to the run's disturbance observer (on ``controller``), sensor rate, finer
+    ``plant`` and duration by :func:`hrcr.simulate.default_step` — as a sweep of the
+    scenario steps its runs."""
+    return default_step(controller, scenario.sensor, plant, base=scenario.dt,
+                        t_final=scenario.t_final)
+
+
 def check_scenario(scenario: Scenario, controllers: Iterable[str] | None = None, *,
                    robot: ContinuumRobot | None = None,
                    gains: dict[str, dict] | None = None) -> dict:
@@ -88,8 +98,12 @@ def check_scenario(scenario: Scenario, controllers: Iterable[str] | None = None,
     ctrls = {name: make(name, robot, **{**scenario.gains.get(name, {}),
                                         **(gains or {}).get(name, {})}) for name in names}
     for ctrl in ctrls.values():
-        check_run_size(scenario, scenario.dt or ctrl.default_dt, robot.n_q,
-                       len(ctrl.state_names))
+        if scenario.dob is not None:
+            from .controllers.dob import with_dob
+
+            ctrl = with_dob(ctrl, scenario.dob)
+        check_run_size(scenario, scenario_step(scenario, ctrl), robot.n_q,
+                       len(ctrl.state_names) + (1 if scenario.dob is not None else 0))
     return ctrls
 
 
@@ -145,7 +159,8 @@ def run_scenario(
 
             ctrl = with_dob(ctrl, scenario.dob)
         out[name] = simulate(
-            plant, ctrl, reference, t_final=scenario.t_final, dt=scenario.dt,
+            plant, ctrl, reference, t_final=scenario.t_final,
+            dt=scenario_step(scenario, ctrl, plant),
             q0=q0, torque_limit=scenario.torque_limit, loads=list(scenario.loads),
             sensor=scenario.sensor, actuation=scenario.actuation,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},

@@ -40,10 +40,10 @@ Parameter keys are dotted paths with the unit in the last part, as in the files 
   ``dob.*``, ``step.*`` and ``path.*`` are short for ``scenario.controller.*`` etc.;
 - ``load.tip_payload_kg`` — a tip payload on the plant that no controller knows of.
 
-Each run's step: :func:`hrcr.simulate.default_step` — the controller's default divided to
-fit the run's disturbance observer, sensor rate and finer plant, or, where the scenario
-sets ``dt_s``, that step divided to fit the observer and the sensor rate — so a sweep of
-those keys needs no step of its own.
+Each run's step: :func:`hrcr.simulate.default_step` from the scenario's ``dt_s`` (or the
+controller's default), divided to fit the run's disturbance observer, sensor rate and
+finer plant, so a sweep of those keys needs no step of its own; a ``dt_s`` the spec sets
+itself (in its ``[scenario]`` table or as a parameter) is taken as right for the plant.
 
 Runs sharing a reference are batched (:func:`hrcr.simulate.simulate_batch`); from each
 run only its metrics are kept (:mod:`hrcr.metrics`), the time series are dropped. The
@@ -246,6 +246,9 @@ class SweepSpec:
     description: str = ""
     text: str = ""
     source: str = "<text>"
+    #: the spec itself sets the step (``dt_s`` in its ``[scenario]`` table or its
+    #: parameters): taken as right for the plant (no finer-plant rule)
+    fixed_step: bool = False
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -257,6 +260,8 @@ class SweepSpec:
                "dob": self.dob, "coordinates": self.coordinates,
                "parameters": [p.__dict__ for p in self.parameters],
                "save_every": self.save_every, "fail_rms_mm": self.fail_rms_mm}
+        if self.fixed_step:
+            doc["fixed_step"] = True
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
 
     def samples(self) -> np.ndarray:
@@ -408,7 +413,8 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
         seeds=tuple(seeds), dob=tuple(dob), coordinates=tuple(coords), parameters=params,
         chunk_size=integer("chunk_size", 64, 1), save_every=integer("save_every", 1, 1),
         fail_rms_mm=float(fail), description=str(sw.get("description", "")), text=text,
-        source=source,
+        source=source, fixed_step="dt_s" in overlay or any(
+            p.key == "scenario.dt_s" for p in params),
     )
     # every key must apply: build the first run of each scenario with the low values
     vals = spec.samples()[0] if spec.samples().size else np.zeros(0)
@@ -625,9 +631,10 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     if sensor is not None:
         sensor = replace(sensor, seed=int(seed))
     loads = list(sc.loads) + ([TipPayload(mass=payload)] if payload > 0 else [])
-    # the scenario's step (or the controller's default) as the base, so that a sweep of
-    # the sensor rate or the observer gets a step that fits each run
-    dt = default_step(ctrl, sensor, plant, base=sc.dt)
+    # the scenario's step (or the controller's default) fitted to each run's observer,
+    # sensor rate and finer plant; a step the spec sets is right for its plant as it is
+    dt = default_step(ctrl, sensor, None if spec.fixed_step else plant, base=sc.dt,
+                      t_final=sc.t_final)
     gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},
@@ -788,8 +795,11 @@ def read_table(path: str | Path):
                "provenance": json.loads(md.get("hrcr.sweep.provenance", "{}"))}
 
 
-def _done(spec: SweepSpec, out: Path, parts: Path, overwrite: bool) -> tuple[list, set]:
-    """Existing tables (final file and chunk files) and their run ids."""
+def _done(spec: SweepSpec, out: Path, parts: Path, overwrite: bool,
+          replace_stale: bool = False) -> tuple[list, set]:
+    """Existing tables (final file and chunk files) and their run ids; with
+    ``replace_stale``, tables of another spec are removed (all of them) instead of
+    refused."""
     import pyarrow.parquet as pq
 
     tables, done = [], set()
@@ -801,6 +811,10 @@ def _done(spec: SweepSpec, out: Path, parts: Path, overwrite: bool) -> tuple[lis
         t = pq.read_table(f)
         digest = (t.schema.metadata or {}).get(b"hrcr.sweep.digest", b"").decode()
         if digest != spec.digest:
+            if replace_stale:
+                for g in files:
+                    g.unlink(missing_ok=True)
+                return [], set()
             raise ValueError(f"{f} was written by another sweep spec (or none): pass "
                              "--overwrite to replace it, or another output file")
         tables.append(t)
@@ -817,6 +831,7 @@ def run_sweep(
     scheduler: str | None = None,
     chunk_size: int | None = None,
     overwrite: bool = False,
+    replace_stale: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ):
     """Run a sweep and write its table to ``out`` (Parquet); returns the table.
@@ -834,7 +849,9 @@ def run_sweep(
         ``dask``: tasks on a Dask cluster — ``scheduler`` (``tcp://HOST:PORT``) or, when
         None, a ``LocalCluster`` of ``workers`` processes (one thread each)
     chunk_size : runs per task (default the spec's)
-    overwrite : replace an ``out`` written by another spec instead of refusing
+    overwrite : remove what ``out`` and its parts hold and run every row again
+    replace_stale : resume the rows this spec wrote, but replace tables another spec (or
+        another hrcr version's) wrote instead of refusing them
     progress : called as ``progress(done, total)`` after each chunk
 
     Returns
@@ -857,7 +874,7 @@ def run_sweep(
     out.parent.mkdir(parents=True, exist_ok=True)
     parts = out.with_name(out.name + ".parts")
     parts.mkdir(exist_ok=True)
-    tables, done = _done(spec, out, parts, overwrite)
+    tables, done = _done(spec, out, parts, overwrite, replace_stale)
     total = len(spec.runs())
     todo = [r for r in range(total) if r not in done]
     size = int(chunk_size or spec.chunk_size)

@@ -47,6 +47,8 @@ __all__ = ["DEFAULT_BANDWIDTH_HZ", "DOBArrays", "DisturbanceObserver", "with_dob
 #: far faster than the paper's closed loops (λ = 3 1/s); see :class:`DisturbanceObserver`
 #: for the trade-off
 DEFAULT_BANDWIDTH_HZ = 10.0
+#: the largest bandwidth accepted, Hz (its default step, 1/(20 f), is then 50 ns)
+MAX_BANDWIDTH_HZ = 1e6
 
 
 @dataclass(frozen=True)
@@ -70,9 +72,9 @@ class DisturbanceObserver:
     def __post_init__(self) -> None:
         f = self.bandwidth_hz
         if not (isinstance(f, int | float) and not isinstance(f, bool) and math.isfinite(f)
-                and f > 0):
+                and 0 < f <= MAX_BANDWIDTH_HZ):
             raise ValueError(f"dob.bandwidth_hz = {f!r} is invalid: allowed range is "
-                             "(0, inf) Hz")
+                             f"(0, {MAX_BANDWIDTH_HZ:g}] Hz")
         object.__setattr__(self, "bandwidth_hz", float(f))
 
     @property
