@@ -539,9 +539,10 @@ def _cmd_robustness(args) -> int:
             bar.n = done
             bar.refresh()
 
+        # the built-in sweeps' tables: resumed, or replaced where another hrcr wrote them
         study = robustness_study(out, uncertainties=names, n_samples=args.samples,
                                  scenarios=scen, coordinates=args.coordinates.split(","),
-                                 progress=tick, **backend)
+                                 progress=tick, replace_stale=True, **backend)
     tables = robustness_tables(study)
     if args.json:
         print(json.dumps(tables, indent=2, default=str))
