@@ -253,12 +253,21 @@ def test_a_scenario_run_steps_as_its_sweep(tmp_path):
 
     from hrcr.controllers.dob import DisturbanceObserver
     from hrcr.sensors import Sensor
+    from hrcr.sweep import _build, spec_from_text
 
     sc = load_scenario("step").with_duration(0.2)
-    res = run_scenario(replace(sc, sensor=Sensor(rate_hz=150.0)), ["pid"])
-    assert res["pid"].meta["integrator"]["dt_s"] == pytest.approx(1 / 300)
-    res = run_scenario(replace(sc, dob=DisturbanceObserver(50.0)), ["pid"])
-    assert res["pid"].meta["integrator"]["dt_s"] == pytest.approx(1e-3)
+    head = '[sweep]\nscenarios = ["step"]\ncontrollers = ["pid"]\nsampler = "grid"\n'
+    for edit, table, dob, step in (
+            (dict(sensor=Sensor(rate_hz=150.0)), "[scenario.sensor]\nrate_hz = 150.0\n",
+             False, 1 / 300),
+            (dict(dob=DisturbanceObserver(50.0)), "[scenario.dob]\nbandwidth_hz = 50.0\n",
+             True, 1e-3)):
+        res = run_scenario(replace(sc, **edit), ["pid"])
+        # the sweep's row of the same scenario
+        spec = spec_from_text(head + f"dob = {str(dob).lower()}\n[scenario]\n"
+                              "t_final_s = 0.2\n" + table)
+        dt = _build(spec, "step", "pid", dob, np.zeros(0), 0, reference=False)[-1]
+        assert res["pid"].meta["integrator"]["dt_s"] == pytest.approx(step) == dt
 
 
 def test_cli_reports_divergence_as_an_error(tmp_path, capsys):

@@ -127,14 +127,33 @@ def test_resume_skips_finished_rows(spec, reference_table, tmp_path):
     with pytest.raises(ValueError, match="another sweep spec"):
         run_sweep(other, out)
     # … unless it replaces stale tables (hrcr reproduce's robustness section, rerun into
-    # a folder an earlier version wrote): then it runs every row of its own
+    # a folder an earlier version wrote): it moves them aside, deleting nothing, and
+    # runs every row of its own; a chunk of the old spec goes aside with the file
+    import warnings
+
+    from hrcr.sweep import StaleTableWarning
+
+    pq.write_table(pq.read_table(out).slice(0, 2), parts / "chunk-000000000.parquet")
     calls.clear()
-    t = run_sweep(other, out, replace_stale=True, progress=lambda d, n: calls.append(d))
+    with pytest.warns(StaleTableWarning, match="moved aside"):
+        t = run_sweep(other, out, replace_stale=True, progress=lambda d, n: calls.append(d))
     assert calls == [0, 2, 4, 6] and not t.equals(reference_table)
     assert read_table(out)[1]["digest"] == other.digest
+    aside = sorted(p.name for p in tmp_path.glob("r.parquet*.stale-*"))
+    assert len(aside) == 2 and not parts.exists()
+    old_file = tmp_path / next(a for a in aside if a.startswith("r.parquet.stale-"))
+    assert pq.read_table(old_file).equals(reference_table)  # the old file, intact
     calls.clear()
-    run_sweep(other, out, replace_stale=True, progress=lambda d, n: calls.append(d))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        run_sweep(other, out, replace_stale=True, progress=lambda d, n: calls.append(d))
     assert calls == [6]  # its own rows are resumed, not replaced
+    # a Parquet file no sweep wrote is moved aside too, never deleted
+    foreign = tmp_path / "f.parquet"
+    pq.write_table(pq.read_table(out).slice(0, 1).replace_schema_metadata({}), foreign)
+    with pytest.warns(StaleTableWarning):
+        run_sweep(other, foreign, replace_stale=True)
+    assert len(list(tmp_path.glob("f.parquet.stale-none*"))) == 1
 
 
 def test_processes_backend_gives_the_same_table(spec, reference_table, tmp_path):
@@ -174,25 +193,35 @@ def test_builtin_uncertainty_sweeps_parse(name):
     assert spec.dob == (False, True)
 
 
-@pytest.mark.parametrize(("name", "step"), [("mass", 5e-3), ("payload", 5e-3),
-                                            ("delay", 1e-3), ("noise", 5e-3),
-                                            ("fidelity", 5e-5)])
-def test_builtin_sweeps_step_their_runs_as_before(name, step):
+@pytest.mark.parametrize(("name", "step"), [("mass", 5e-3), ("stiffness", 5e-3),
+                                            ("payload", 5e-3), ("disturbance_constant", 5e-3),
+                                            ("disturbance_sine", 5e-3), ("delay", 1e-3),
+                                            ("noise", 5e-3), ("fidelity", 5e-5)])
+def test_builtin_sweeps_step_their_runs_as_before(name, step, monkeypatch):
     """Every run of the built-in sweeps keeps the step it had when the scenario files set
     none and the controllers' default was 5 ms: the files' 5 ms fitted to a 1 kHz
     sensor (delay) and to the 10 Hz observer (5 ms: unchanged); the fidelity sweep's own
-    0.05 ms taken as right for its 2-arc plant (no stable-step computation)."""
+    0.05 ms taken as right for its 2-arc plant (no stable-step computation, which would
+    compile the closed loop's right-hand side on a first hrcr reproduce)."""
+    import hrcr.simulate
     from hrcr.sweep import _build
 
+    def refuse(*_):
+        raise AssertionError("the stable step was computed")
+
+    monkeypatch.setattr(hrcr.simulate, "_stable_step", refuse)
+    assert set(builtin_sweeps()) == {"mass", "stiffness", "payload", "disturbance_constant",
+                                     "disturbance_sine", "delay", "noise", "fidelity"}
     spec = load_spec(name)
     assert spec.fixed_step == (name == "fidelity")
     coords = spec.coordinates[0]
     vals = spec.samples()[0]
     for dob in spec.dob:
         for scen in ("step", "circle"):
-            dt = _build(spec, scen, "pid", dob, vals, spec.seeds[0], coords,
-                        reference=False)[-1]
-            assert dt == pytest.approx(step, rel=1e-12)
+            for ctrl in spec.controllers:
+                dt = _build(spec, scen, ctrl, dob, vals, spec.seeds[0], coords,
+                            reference=False)[-1]
+                assert dt == pytest.approx(step, rel=1e-12)
 
 
 def test_threads_backend_stops_at_the_first_error(monkeypatch):

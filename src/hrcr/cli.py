@@ -539,7 +539,8 @@ def _cmd_robustness(args) -> int:
             bar.n = done
             bar.refresh()
 
-        # the built-in sweeps' tables: resumed, or replaced where another hrcr wrote them
+        # the built-in sweeps' tables: resumed, or moved aside where another spec or hrcr
+        # version wrote them (a StaleTableWarning names where)
         study = robustness_study(out, uncertainties=names, n_samples=args.samples,
                                  scenarios=scen, coordinates=args.coordinates.split(","),
                                  progress=tick, replace_stale=True, **backend)
@@ -853,6 +854,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # matplotlib's notes (font cache, layout) are not the user's business
         warnings.filterwarnings("ignore", module="matplotlib")
         logging.getLogger("matplotlib").setLevel(logging.ERROR)
+        # the others as one line each, like the errors (no source line)
+        warnings.formatwarning = lambda message, *_a, **_k: f"hrcr: warning: {message}\n"
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:  # stdout closed early (hrcr … | head): stop quietly

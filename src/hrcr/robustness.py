@@ -88,8 +88,9 @@ def robustness_study(
     t_scale : scale every duration (0 < s ≤ 1; tests use less)
     backend, workers, scheduler : as :func:`hrcr.sweep.run_sweep`
     progress : called as ``progress(uncertainty, done, total)``
-    replace_stale : replace tables in ``out`` that another spec or hrcr version wrote
-        (``hrcr reproduce``), instead of refusing them (:func:`hrcr.sweep.run_sweep`)
+    replace_stale : move tables in ``out`` that another spec or hrcr version wrote aside
+        (renamed ``….stale-<digest>``) instead of refusing them (``hrcr reproduce``,
+        ``hrcr robustness``; :func:`hrcr.sweep.run_sweep`)
 
     Returns
     -------

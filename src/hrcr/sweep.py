@@ -795,31 +795,57 @@ def read_table(path: str | Path):
                "provenance": json.loads(md.get("hrcr.sweep.provenance", "{}"))}
 
 
+class StaleTableWarning(UserWarning):
+    """Tables another sweep spec wrote were moved aside (``run_sweep(replace_stale=True)``)."""
+
+
 def _done(spec: SweepSpec, out: Path, parts: Path, overwrite: bool,
           replace_stale: bool = False) -> tuple[list, set]:
-    """Existing tables (final file and chunk files) and their run ids; with
-    ``replace_stale``, tables of another spec are removed (all of them) instead of
-    refused."""
+    """Existing tables (final file and chunk files) and their run ids. With
+    ``replace_stale``, if any of them was written by another spec, all of them are moved
+    aside (renamed ``….stale-<their digest>``, nothing deleted) instead of refused."""
     import pyarrow.parquet as pq
 
-    tables, done = [], set()
+    tables, done, digests = [], set(), []
     files = ([out] if out.is_file() else []) + sorted(parts.glob("chunk-*.parquet"))
-    for f in files:
-        if overwrite:
+    if overwrite:
+        for f in files:
             f.unlink()
-            continue
+        return [], set()
+    for f in files:
         t = pq.read_table(f)
-        digest = (t.schema.metadata or {}).get(b"hrcr.sweep.digest", b"").decode()
-        if digest != spec.digest:
-            if replace_stale:
-                for g in files:
-                    g.unlink(missing_ok=True)
-                return [], set()
+        digests.append((t.schema.metadata or {}).get(b"hrcr.sweep.digest", b"").decode())
+        tables.append(t)
+    if any(d != spec.digest for d in digests):
+        f = files[next(k for k, d in enumerate(digests) if d != spec.digest)]
+        if not replace_stale:
             raise ValueError(f"{f} was written by another sweep spec (or none): pass "
                              "--overwrite to replace it, or another output file")
-        tables.append(t)
+        # beside ``out`` (the parts folder is removed when the sweep ends)
+        moved = [_move_aside(g, d, out.parent / (g.name if g == out else
+                                                 f"{parts.name}-{g.name}"))
+                 for g, d in zip(files, digests, strict=True)]
+        import warnings
+
+        warnings.warn(f"{out}: written by another sweep spec (or hrcr version); moved "
+                      f"aside to {moved[0]}" + (f" and {len(moved) - 1} more"
+                                                if len(moved) > 1 else ""),
+                      StaleTableWarning, stacklevel=3)
+        return [], set()
+    for t in tables:
         done.update(t.column("run_id").to_pylist())
     return tables, done
+
+
+def _move_aside(f: Path, digest: str, to: Path) -> Path:
+    """Rename ``f`` to a free ``<to>.stale-<digest[:12]>[-k]``; the new path."""
+    base = to.with_name(f"{to.name}.stale-{(digest or 'none')[:12]}")
+    g, k = base, 1
+    while g.exists():
+        g = base.with_name(f"{base.name}-{k}")
+        k += 1
+    f.rename(g)
+    return g
 
 
 def run_sweep(
@@ -850,8 +876,10 @@ def run_sweep(
         None, a ``LocalCluster`` of ``workers`` processes (one thread each)
     chunk_size : runs per task (default the spec's)
     overwrite : remove what ``out`` and its parts hold and run every row again
-    replace_stale : resume the rows this spec wrote, but replace tables another spec (or
-        another hrcr version's) wrote instead of refusing them
+    replace_stale : resume the rows this spec wrote, but where ``out`` or its parts hold a
+        table another spec (or hrcr version) wrote, move them all aside (renamed
+        ``….stale-<digest>``, a :class:`StaleTableWarning`) and run every row, instead of
+        refusing them
     progress : called as ``progress(done, total)`` after each chunk
 
     Returns
