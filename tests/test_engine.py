@@ -343,6 +343,22 @@ def test_python_pid_equals_the_compiled_pid_sampled_at_the_same_rate():
     np.testing.assert_allclose(py.tau, cc.tau, rtol=1e-9, atol=1e-9)
 
 
+def test_a_python_controllers_own_rate_steps_a_batch_as_a_single_run():
+    """PythonController(rate_hz=150): a single run samples it at 150 Hz on a step that
+    divides the period (1/300 s from the 5 ms default); a batch of it took the 5 ms
+    default as it is, which does not divide the period, and refused to run."""
+    robot = hrcr.ContinuumRobot.paper()
+
+    def hold(t, q, qd, ref, state):
+        return robot.inverse_dynamics(q, qd, ref[2] + 16.0 * (ref[0] - q) - 8.5 * qd)
+
+    py = PythonController(robot, hold, rate_hz=150.0)
+    one = simulate(robot, py, StepReference(QT), t_final=0.2, q0=Q0)
+    assert one.meta["integrator"]["dt_s"] == pytest.approx(1 / 300)
+    (both,) = simulate_batch(robot, [py], StepReference(QT), t_final=0.2, q0=Q0)
+    np.testing.assert_array_equal(both.q, one.q)
+
+
 def test_python_controller_shape_error_is_named():
     robot = hrcr.ContinuumRobot.paper()
     bad = PythonController(robot, lambda t, q, qd, r, s: np.zeros(3), name="bad")

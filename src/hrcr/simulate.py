@@ -1006,11 +1006,7 @@ def simulate(
     sensor = Sensor() if sensor is None else sensor
     if not isinstance(sensor, Sensor):
         raise TypeError(f"sensor must be a Sensor, got {type(sensor).__name__}")
-    if isinstance(controller, PythonController) and controller.rate_hz is not None \
-            and sensor.rate_hz is None:
-        from dataclasses import replace
-
-        sensor = replace(sensor, rate_hz=controller.rate_hz)
+    sensor = _python_rate(controller, sensor)
     dt = default_step(controller, sensor, robot, t_final=t_final) if dt is None else dt
     nsteps = _check_time(t_final, dt, save_every, refine)
     lim = _limits(torque_limit, nc, robot, q_bound, qd_bound, tau_bound)
@@ -1471,7 +1467,8 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
         raise ValueError("robots must all have the same number of sections")
     per_loads = _per_run(loads, B, "loads", is_list=True)
     sensors = _per_run(sensor, B, "sensor", is_list=False)
-    sensors = [Sensor() if s is None else s for s in sensors]
+    sensors = [_python_rate(c, Sensor() if s is None else s)
+               for c, s in zip(controllers, sensors, strict=True)]
     Q0 = _per_run_rows(q0, B, "q0")
     QD0 = _per_run_rows(qd0, B, "qd0")
     dts = {default_step(c, s, p, t_final=t_final) if dt is None else dt
@@ -1536,6 +1533,17 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
         return results  # type: ignore[return-value]
 
     return jobs, finish, need
+
+
+def _python_rate(controller: Controller, sensor: Sensor) -> Sensor:
+    """The sensor a run uses: a Python controller's own ``rate_hz`` where the sensor has
+    none (so that single and batch runs sample it, and step, alike)."""
+    if isinstance(controller, PythonController) and controller.rate_hz is not None \
+            and sensor.rate_hz is None:
+        from dataclasses import replace
+
+        return replace(sensor, rate_hz=controller.rate_hz)
+    return sensor
 
 
 def default_step(controller: Controller, sensor: Sensor | None = None,
