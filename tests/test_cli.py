@@ -274,3 +274,20 @@ def test_reproduce_starts_its_drawing_processes_before_the_parser_only_when_it_d
     pool.abort()
     assert all(p.poll() is not None for p in procs)
     pool.abort()  # twice: nothing left to stop
+
+
+def test_a_stale_table_is_one_warning_line_and_kept(tmp_path, capsys):
+    """hrcr robustness over a folder holding a table no sweep wrote: the table is moved
+    aside (not deleted) and said so in one "hrcr: warning:" line, without the warning's
+    class or source line."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table({"x": [1, 2]}), tmp_path / "mass.parquet")
+    assert main(["robustness", "--uncertainty", "mass", "--samples", "1", "--scenarios",
+                 "step", "--coordinates", "angles", "--out", str(tmp_path), "--quiet"]) == 0
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith("hrcr: warning: ") and "moved aside" in err[0]
+    assert "StaleTableWarning" not in err[0]
+    (aside,) = tmp_path.glob("mass.parquet.stale-none")
+    assert pq.read_table(aside).column("x").to_pylist() == [1, 2]

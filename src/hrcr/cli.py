@@ -821,6 +821,14 @@ def _early_pool(argv: list[str]):
     return FigurePool(default_workers())
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """A warning as one ``hrcr: warning:`` line on stderr (tqdm's write: a progress bar
+    on the terminal is cleared, the line printed, the bar drawn again below it)."""
+    from tqdm import tqdm
+
+    tqdm.write(f"hrcr: warning: {message}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``hrcr`` command.
 
@@ -854,8 +862,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         # matplotlib's notes (font cache, layout) are not the user's business
         warnings.filterwarnings("ignore", module="matplotlib")
         logging.getLogger("matplotlib").setLevel(logging.ERROR)
-        # the others as one line each, like the errors (no source line)
-        warnings.formatwarning = lambda message, *_a, **_k: f"hrcr: warning: {message}\n"
+        # the others as one line each, like the errors (no source line), above a progress
+        # bar rather than on its line
+        warnings.showwarning = _show_warning
     try:
         return int(args.func(args) or 0)
     except BrokenPipeError:  # stdout closed early (hrcr … | head): stop quietly
