@@ -1568,13 +1568,9 @@ def default_step(controller: Controller, sensor: Sensor | None = None,
     dt = controller.default_dt if base is None else float(base)
     dob = getattr(controller, "dob", None)
     if dob is not None:
-        limit = 1.0 / (20.0 * dob.bandwidth_hz)
-        if dt > limit * (1.0 + 1e-9):
-            dt = dt / math.ceil(dt / limit - 1e-9)
+        dt = _at_most(dt, 1.0 / (20.0 * dob.bandwidth_hz))
     if plant is not None and plant.n_q != controller.n_q and controller.compiled:
-        limit = _stable_step(plant, controller)
-        if dt > limit:
-            dt = dt / math.ceil(dt / limit)
+        dt = _at_most(dt, _stable_step(plant, controller))
     if sensor is not None and sensor.rate_hz is not None:
         period = 1.0 / sensor.rate_hz
         dt = period / math.ceil(period / dt - 1e-9)
@@ -1586,8 +1582,14 @@ def default_step(controller: Controller, sensor: Sensor | None = None,
     return dt
 
 
+def _at_most(dt: float, limit: float) -> float:
+    """dt divided by the smallest integer that brings it to ``limit`` or below (to 1e-9
+    relative)."""
+    return dt / math.ceil(dt / limit - 1e-9) if dt > limit * (1.0 + 1e-9) else dt
+
+
 def _whole(x: float) -> bool:
-    """x is an integer ≥ 1 to within 1e-9 relative (the test of :func:`_check_time`)."""
+    """x is an integer ≥ 1 to within 1e-9 relative (the tolerance of :func:`_check_time`)."""
     return x >= 1.0 - 1e-9 and abs(x - round(x)) <= 1e-9 * x
 
 

@@ -79,6 +79,7 @@ import math
 import os
 import platform
 import tomllib
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from importlib import resources
@@ -569,7 +570,7 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     from .loads import TipPayload
     from .robot import ContinuumRobot
     from .scenario import scenario_from_dict
-    from .simulate import default_step
+    from .studies import scenario_step
 
     name, doc0, base = next(s for s in spec.scenarios if s[0] == scenario)
     sc_edits, plant_edits, model_edits = [], [], []
@@ -631,10 +632,9 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     if sensor is not None:
         sensor = replace(sensor, seed=int(seed))
     loads = list(sc.loads) + ([TipPayload(mass=payload)] if payload > 0 else [])
-    # the scenario's step (or the controller's default) fitted to each run's observer,
-    # sensor rate and finer plant; a step the spec sets is right for its plant as it is
-    dt = default_step(ctrl, sensor, None if spec.fixed_step else plant, base=sc.dt,
-                      t_final=sc.t_final)
+    # the step a run of this scenario takes (its sensor's rate is the seeded one's); a
+    # step the spec sets is right for its plant as it is
+    dt = scenario_step(sc, ctrl, None if spec.fixed_step else plant)
     gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},
@@ -816,17 +816,15 @@ def _done(spec: SweepSpec, out: Path, parts: Path, overwrite: bool,
         t = pq.read_table(f)
         digests.append((t.schema.metadata or {}).get(b"hrcr.sweep.digest", b"").decode())
         tables.append(t)
-    if any(d != spec.digest for d in digests):
-        f = files[next(k for k, d in enumerate(digests) if d != spec.digest)]
+    stale = [f for f, d in zip(files, digests, strict=True) if d != spec.digest]
+    if stale:
         if not replace_stale:
-            raise ValueError(f"{f} was written by another sweep spec (or none): pass "
+            raise ValueError(f"{stale[0]} was written by another sweep spec (or none): pass "
                              "--overwrite to replace it, or another output file")
         # beside ``out`` (the parts folder is removed when the sweep ends)
         moved = [_move_aside(g, d, out.parent / (g.name if g == out else
                                                  f"{parts.name}-{g.name}"))
                  for g, d in zip(files, digests, strict=True)]
-        import warnings
-
         warnings.warn(f"{out}: written by another sweep spec (or hrcr version); moved "
                       f"aside to {moved[0]}" + (f" and {len(moved) - 1} more"
                                                 if len(moved) > 1 else ""),
