@@ -103,6 +103,9 @@ _TOP = {
     "controllers": _LIST,
     "t_final": Key("s", low=0.0, open_low=True),  # the run's memory is checked before it
     "dt": Key("s", low=0.0, high=1.0, open_low=True),
+    "method": _TEXT,
+    "rtol": Key("float", low=0.0, high=0.1, open_low=True),
+    "atol": Key("float", low=0.0, high=0.1, open_low=True),
     "torque_limit": Key("N·m", "any", low=0.0, high=1e6, open_low=True),
 }
 _ROBOT = {"preset": _TEXT, "n_sections": Key("int", low=1, high=100), "file": _TEXT,
@@ -445,6 +448,9 @@ class Scenario:
         off), added to every controller
     coordinates : str — ``angles`` or ``curvature`` ([robot] coordinates; q0, q_target
         are in these coordinates); ``rotational_ke`` of [robot] goes into ``robot``
+    method : str — the integrator (``rk4``, ``dopri5``, ``adaptive``: see
+        :func:`hrcr.simulate.simulate`); with an adaptive one, ``dt`` is the rows' spacing
+    rtol, atol : float or None — the adaptive methods' tolerances (None: their defaults)
     """
 
     name: str
@@ -466,6 +472,9 @@ class Scenario:
     plant: RobotParams | None = None
     dob: Any = None
     coordinates: str = "angles"
+    method: str = "rk4"
+    rtol: float | None = None
+    atol: float | None = None
 
     def robot_model(self):
         """The :class:`~hrcr.robot.ContinuumRobot` of this scenario, in its coordinates."""
@@ -585,6 +594,19 @@ def scenario_from_dict(
     if "disturbance" in tables:
         loads.append(_parse_disturbance(tables["disturbance"], where, nq, base_dir))
     sensor = _parse_sensor(tables["sensor"], where, nq) if "sensor" in tables else None
+    from .simulate import METHODS
+
+    method = str(top.get("method", "rk4"))
+    if method not in METHODS:
+        raise ValueError(f"{where}: method = {show(top['method'])} is invalid: allowed are "
+                         + ", ".join(METHODS))
+    if method != "rk4" and sensor is not None and not sensor.ideal:
+        raise ValueError(f"{where}: method = {show(top['method'])} is invalid with the "
+                         "[sensor] (a sampled controller steps at its rate): allowed is rk4")
+    if method == "rk4" and ("rtol" in top or "atol" in top):
+        key = "rtol" if "rtol" in top else "atol"
+        raise ValueError(f"{where}: {key} = {show(top[key])} is set, but method rk4 has a "
+                         "fixed step: allowed with method = dopri5 or adaptive")
     actuation = (_parse_actuation(tables["actuation"], where) if "actuation" in tables
                  else None)
     gains = _parse_gains(tables.get("controller", {}), where, nq)
@@ -621,7 +643,8 @@ def scenario_from_dict(
         description=str(top.get("description", "")), dt=top.get("dt"),
         torque_limit=top.get("torque_limit"), step=parsed["step"], path=parsed["path"],
         source=source, loads=tuple(loads), sensor=sensor, gains=gains, actuation=actuation,
-        coordinates=coordinates, plant=plant, dob=dob,
+        coordinates=coordinates, plant=plant, dob=dob, method=method,
+        rtol=top.get("rtol"), atol=top.get("atol"),
     )
 
 

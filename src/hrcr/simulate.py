@@ -97,6 +97,8 @@ _STATUS = {
     4: "|q| beyond the bound",
     5: "|τ| beyond the bound",
     6: "a non-finite torque",
+    7: "more than max_evaluations closed-loop evaluations (stiff or diverging)",
+    9: "a step below its minimum size (stiff, or a jump the error control cannot pass)",
 }
 
 
@@ -328,11 +330,13 @@ def _reference_at(ref, ir, rq, rqd, rqdd):
 
 @unowned
 def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
-           tau, record=True):
+           tau, record=True, plant=True):
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
 
     ``record``: this stage's tensions are kept (tension mode; the other RK4 stages skip
     an allocation that cannot change τ, see the actuation step below).
+    ``plant``: False stops after the controller's τ (and tensions): q̈ and ż are not
+    computed (the rows of :mod:`hrcr._dopri5` between its steps).
 
     In sampled mode ``tau`` holds the controller's last output and the controller is not
     evaluated (ż = 0). Returns (status, regime): status 0, or the reason (1 a non-finite
@@ -388,6 +392,8 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
                     for j in range(nc):
                         tau[j] = tau_app[j]
             regime = regime * 5 + st + 1
+        if not plant:
+            return 0, regime
         if DA.enabled:
             _dob_rate(DA, Ac, y, yd, W, tau, zdot)
     applied = tau
@@ -886,13 +892,21 @@ def _reference_rows(ref: tuple, m: int, save_every: int, rows: int) -> tuple:
 
 
 def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, states,
-                        controller_name: str, plant_names=None) -> tuple[str, float, str]:
-    """The message, time and coordinate of a divergence. τ (statuses 5, 6) is named in
-    the controller's coordinates ``names``, the state in the plant's (``plant_names``,
-    default the same), then the controller's states."""
-    t_fail = kfail * dt
+                        controller_name: str, plant_names=None, t_fail: float | None = None,
+                        max_evaluations: int | None = None) -> tuple[str, float, str]:
+    """The message, time and coordinate of a divergence at step ``kfail`` of ``dt`` (or at
+    ``t_fail`` s). τ (statuses 5, 6) is named in the controller's coordinates ``names``,
+    the state in the plant's (``plant_names``, default the same), then the controller's
+    states."""
+    t_fail = kfail * dt if t_fail is None else t_fail
     if status == 3:
         coord, where = "mass matrix", ""
+    elif status in (7, 9):
+        coord, where = "all", ""
+        if status == 7 and max_evaluations is not None:
+            return (f"simulation diverged at t = {t_fail:.6g} s: more than max_evaluations = "
+                    f"{max_evaluations} closed-loop evaluations (stiff or diverging) "
+                    f"(controller {controller_name})", t_fail, coord)
     else:
         if status not in (5, 6) and plant_names is not None:
             names = plant_names
@@ -915,8 +929,8 @@ def simulate(
     sensor: Sensor | None = None,
     actuation: Actuation | None = None,
     method: str = "rk4",
-    rtol: float = 1e-10,
-    atol: float = 1e-12,
+    rtol: float | None = None,
+    atol: float | None = None,
     torque_limit: float | np.ndarray | None = None,
     q_bound: float = DEFAULT_Q_BOUND,
     qd_bound: float = DEFAULT_QD_BOUND,
@@ -960,10 +974,17 @@ def simulate(
     actuation : Actuation, optional
         How τ reaches the plant (default torque, as in the paper; ``Actuation("tension")``
         allocates cable tensions, :mod:`hrcr.actuation`).
-    method : {"rk4", "adaptive"}
-        Compiled fixed-step RK4, or SciPy DOP853 with ``rtol``/``atol`` (ideal sensor and
-        compiled controllers only), limited to ``max_evaluations`` right-hand sides and
-        ``time_budget_s`` seconds.
+    method : {"rk4", "dopri5", "adaptive"}
+        Compiled fixed-step RK4; compiled adaptive Dormand–Prince 5(4) with error control
+        (:mod:`hrcr._dopri5`: ``dt`` is then the rows' spacing, ``refine`` the reference
+        grid's subdivision); or SciPy's DOP853 (slow, for reference solutions). The two
+        adaptive methods take ``rtol``/``atol``, an ideal sensor and compiled controllers
+        only, and stop after ``max_evaluations`` closed-loop evaluations (SciPy's also
+        after ``time_budget_s`` seconds).
+    rtol, atol : float, optional
+        The adaptive methods' tolerances (relative; absolute, in each state's unit):
+        default 1e-10, 1e-12 for "adaptive", :data:`DOPRI5_RTOL`, :data:`DOPRI5_ATOL`
+        for "dopri5".
     torque_limit : float or (2N,) array, optional
         Symmetric saturation of τ, N·m.
     q_bound, qd_bound, tau_bound : float
@@ -1001,8 +1022,10 @@ def simulate(
     if on_divergence not in ("raise", "return"):
         raise ValueError(f"on_divergence = {on_divergence!r} is invalid: allowed are 'raise', "
                          "'return'")
-    if method not in ("rk4", "adaptive"):
-        raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'adaptive'")
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r} is invalid: allowed are "
+                         + ", ".join(repr(m) for m in METHODS))
+    rtol, atol = _tolerances(method, rtol, atol)
     sensor = Sensor() if sensor is None else sensor
     if not isinstance(sensor, Sensor):
         raise TypeError(f"sensor must be a Sensor, got {type(sensor).__name__}")
@@ -1036,10 +1059,37 @@ def simulate(
             f"{controller.model.n_sections} runs with a compiled controller and method = "
             "'rk4' only (the adaptive solver and Python controllers take the plant's "
             "coordinates)")
-    if method == "adaptive":
-        if python or not sensor.ideal:
-            raise ValueError("method = 'adaptive' is invalid with a sampled controller (a "
-                             "Python controller or a non-ideal sensor): use method = 'rk4'")
+    if method != "rk4" and (python or not sensor.ideal):
+        raise ValueError(f"method = {method!r} is invalid with a sampled controller (a "
+                         "Python controller or a non-ideal sensor): use method = 'rk4'")
+    if method == "dopri5":
+        m = int(refine)
+        _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
+                      memory_limit, t_final, dt)
+        ref = _reference_grid(reference, nsteps, dt, m, t_final)
+        S = nsteps // save_every + 1
+        Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, nc))
+        Z = np.empty((S, z0.size))
+        FT = np.empty((S if actuation.tension else 0, AA.cab.beta.shape[0]))
+        status, t_fail, jfail, rows, steps, rejected, evals = _dopri5_run(
+            controller, robot, same, LA, AA, DA, q0.copy(), qd0.copy(), z0.copy(), ref, dt, m,
+            save_every, t_final, rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT)
+        Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
+        FT = FT[:rows] if FT.shape[0] else None
+        QM = None
+        stat = ("ok", "")
+        if status:
+            msg = _divergence_message(status, 0, jfail, dt, names, state_names, controller.name,
+                                      coordinate_names(robot.n_sections, robot.coordinates),
+                                      t_fail=t_fail, max_evaluations=max_evaluations)
+            if on_divergence == "raise":
+                raise DivergenceError(*msg)
+            stat = ("diverged", msg[0])
+        t = np.arange(rows) * dt * save_every
+        q_ref, qd_ref, qdd_ref = _reference_rows(ref, m, save_every, rows)
+        info = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol, "steps": steps,
+                "rejected_steps": rejected, "evaluations": evals}
+    elif method == "adaptive":
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, 1),
                       memory_limit, t_final, dt)
         g = np.ascontiguousarray(controller.packed(), dtype=np.float64)
@@ -1094,6 +1144,42 @@ def simulate(
     return _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit,
                    lim, t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref,
                    state_names, names, stat, P)
+
+
+#: the integration methods of :func:`simulate`
+METHODS = ("rk4", "dopri5", "adaptive")
+#: the compiled Dormand–Prince method's default tolerances (relative; absolute, in each
+#: state's unit: rad, rad/s, the controller's states)
+DOPRI5_RTOL, DOPRI5_ATOL = 1e-6, 1e-8
+
+
+def _tolerances(method: str, rtol, atol) -> tuple[float, float]:
+    """The adaptive methods' (rtol, atol): the given ones, checked, or the method's
+    defaults."""
+    d_rtol, d_atol = (DOPRI5_RTOL, DOPRI5_ATOL) if method == "dopri5" else (1e-10, 1e-12)
+    rtol = d_rtol if rtol is None else rtol
+    atol = d_atol if atol is None else atol
+    for name, v in (("rtol", rtol), ("atol", atol)):
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (0.0 < v < 1.0):
+            raise ValueError(f"{name} = {v!r} is invalid: allowed range is (0, 1)")
+    return float(rtol), float(atol)
+
+
+def _dopri5_run(controller, robot, same, LA, AA, DA, q, qd, z, ref, dt, m, save_every, t_final,
+                rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT):
+    """One run of the compiled Dormand–Prince loop (:mod:`hrcr._dopri5`); rows every
+    ``dt·save_every`` s, the reference grid every dt/(2m) s."""
+    from . import _dopri5
+
+    if not (isinstance(max_evaluations, int) and max_evaluations > 0):
+        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
+                         "is integers >= 1")
+    W = _make_work(robot.n_q, controller.n_q, AA.cab.beta.shape[0])
+    return _dopri5.run(controller.law, np.ascontiguousarray(controller.packed(),
+                                                             dtype=np.float64),
+                       controller.model.arrays, robot.arrays, same, LA, AA, DA, q, qd, z, ref,
+                       0.5 * dt / m, dt * save_every, t_final, rtol, atol, max_evaluations,
+                       lim, Q, QD, Z, TAU, FT, W)
 
 
 def _fidelity(robot: ContinuumRobot, controller: Controller) -> np.ndarray | None:
@@ -1386,6 +1472,10 @@ def simulate_batch(
     save_every: int = 1,
     refine: int = DEFAULT_REFINE,
     memory_limit: float = DEFAULT_BATCH_MEMORY,
+    method: str = "rk4",
+    rtol: float | None = None,
+    atol: float | None = None,
+    max_evaluations: int = 2_000_000,
     meta: dict | None = None,
 ) -> list[Result]:
     """B closed-loop runs on numba's thread count of threads (:func:`batch_threads`), each
@@ -1408,6 +1498,7 @@ def simulate_batch(
     sensor : Sensor or B sensors (e.g. with different seeds), optional
     actuation : Actuation, optional — the same for every run
     memory_limit : float — bytes the whole batch may allocate
+    method, rtol, atol, max_evaluations : as :func:`simulate`'s ("rk4" or "dopri5")
 
     Returns
     -------
@@ -1417,7 +1508,8 @@ def simulate_batch(
         robots, controllers, reference, t_final=t_final, dt=dt, q0=q0, qd0=qd0, loads=loads,
         sensor=sensor, actuation=actuation, torque_limit=torque_limit, q_bound=q_bound,
         qd_bound=qd_bound, tau_bound=tau_bound, save_every=save_every, refine=refine,
-        memory_limit=memory_limit, meta=meta)
+        memory_limit=memory_limit, method=method, rtol=rtol, atol=atol,
+        max_evaluations=max_evaluations, meta=meta)
     run_jobs(jobs)
     return finish()
 
@@ -1441,7 +1533,8 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
                    loads=None, sensor=None, actuation=None, torque_limit=None,
                    q_bound=DEFAULT_Q_BOUND, qd_bound=DEFAULT_QD_BOUND,
                    tau_bound=DEFAULT_TAU_BOUND, save_every=1, refine=DEFAULT_REFINE,
-                   memory_limit=DEFAULT_BATCH_MEMORY, meta=None, derived=True):
+                   memory_limit=DEFAULT_BATCH_MEMORY, method="rk4", rtol=None, atol=None,
+                   max_evaluations=2_000_000, meta=None, derived=True):
     """:func:`simulate_batch` in parts: its compiled runs as (cost, job) pairs for
     :func:`run_jobs`, a function that returns the B results once they have run (it runs
     the Python controllers' runs itself, on the calling thread: their state is not for
@@ -1452,6 +1545,13 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
     B = len(controllers)
     if B == 0:
         raise ValueError("controllers is empty: allowed is a list of at least one controller")
+    if method not in ("rk4", "dopri5"):
+        raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'dopri5' (a "
+                         "batch runs compiled)")
+    rtol, atol = _tolerances(method, rtol, atol)
+    if not (isinstance(max_evaluations, int) and max_evaluations > 0):
+        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
+                         "is integers >= 1")
     plants = [robots] * B if isinstance(robots, ContinuumRobot) else list(robots)
     if len(plants) != B:
         raise ValueError(f"robots has {len(plants)} entries: expected 1 or {B} (one per "
@@ -1469,6 +1569,10 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
     sensors = _per_run(sensor, B, "sensor", is_list=False)
     sensors = [_python_rate(c, Sensor() if s is None else s)
                for c, s in zip(controllers, sensors, strict=True)]
+    if method != "rk4" and any(not c.compiled or not s.ideal
+                               for c, s in zip(controllers, sensors, strict=True)):
+        raise ValueError(f"method = {method!r} is invalid with a sampled controller (a Python "
+                         "controller or a non-ideal sensor): use method = 'rk4'")
     Q0 = _per_run_rows(q0, B, "q0")
     QD0 = _per_run_rows(qd0, B, "qd0")
     dts = {default_step(c, s, p, t_final=t_final) if dt is None else dt
@@ -1507,6 +1611,7 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
                     qd0=QD0[b], loads=per_loads[b], sensor=sensors[b], actuation=actuation,
                     torque_limit=torque_limit, q_bound=q_bound, qd_bound=qd_bound,
                     tau_bound=tau_bound, save_every=save_every, refine=refine,
+                    method=method, rtol=rtol, atol=atol, max_evaluations=max_evaluations,
                     on_divergence="return", meta=meta)
 
             if controllers[b].compiled:  # a plant finer than the model: compiled, nogil
@@ -1520,7 +1625,8 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
             _rows(QD0, idx, plants[idx[0]].n_q, "qd0"),
             [per_loads[b] for b in idx],
             [sensors[b] for b in idx], actuation or Actuation(), torque_limit, q_bound,
-            qd_bound, tau_bound, save_every, m, meta, derived)
+            qd_bound, tau_bound, save_every, m, meta, derived, (method, rtol, atol,
+                                                               max_evaluations))
         jobs.extend(gjobs)
         finishers.append((idx, gfinish))
 
@@ -1691,10 +1797,12 @@ def _rows(rows: list, idx: list[int], n: int, name: str) -> np.ndarray | None:
 
 def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, loads, sensors,
                  actuation, torque_limit, q_bound, qd_bound, tau_bound, save_every, m, meta,
-                 derived=True):
-    """Runs sharing a compiled law: their (cost, job) pairs (one :func:`_run` each) and a
+                 derived=True, integrator=("rk4", None, None, 0)):
+    """Runs sharing a compiled law: their (cost, job) pairs (one :func:`_run` each, or one
+    :func:`_dopri5_run`: ``integrator`` = (method, rtol, atol, max_evaluations)) and a
     function returning their results once the jobs have run (``derived``: as
     :func:`_result`'s)."""
+    method, rtol, atol, max_evals = integrator
     B = len(controllers)
     n = plants[0].n_q
     robot0 = plants[0]
@@ -1726,8 +1834,27 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     info = np.zeros((B, 5), dtype=np.int64)
     nbuf = max(int(s.delay_samples) for s in sensors) + 1
     tips: list = [None] * B
+    extra = np.zeros((B, 3))  # dopri5: (t_fail, rejected steps, evaluations)
 
     def one(b: int) -> None:
+        if method == "dopri5":
+            st, tf, jf, rows, steps, rej, ev = _dopri5_run(
+                controllers[b], plants[b], same[b], LAs[b], AAs[b], dobs[b][0], Q0[b].copy(),
+                QD0[b].copy(), Z0[b].copy(), ref, dt, m, save_every, t_final, rtol, atol,
+                max_evals, lim, Q[b], QD[b], Z[b], TAU[b], FT[b])
+            info[b] = (st, 0, jf, steps, rows)
+            extra[b] = (tf, rej, ev)
+        else:
+            _one_rk4(b)
+        # the tips here, on the job's thread (their compiled loop overlaps the other
+        # threads' runs; in results() they were serial: 0.6 of 9.8 s for 1000 runs)
+        rows = int(info[b, 4])
+        try:
+            tips[b] = plants[b].section_tips(Q[b, :rows]) if rows else None
+        except ValueError:
+            tips[b] = None  # results() computes them again and raises as a single run does
+
+    def _one_rk4(b: int) -> None:
         # the single runs' compiled loop (_run releases the GIL): the same numbers
         st, kf, jf, nr, rows, _ = _run(
             controllers[b].law, G[b], controllers[b].model.arrays, plants[b].arrays,
@@ -1736,12 +1863,6 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             Q[b], QD[b], Z[b], TAU[b], QM[b], FT[b], 0, np.zeros((nbuf, 2, n)), 0,
             np.zeros(C))
         info[b] = (st, kf, jf, nr, rows)
-        # the tips here, on the job's thread (their compiled loop overlaps the other
-        # threads' runs; in results() they were serial: 0.6 of 9.8 s for 1000 runs)
-        try:
-            tips[b] = plants[b].section_tips(Q[b, :rows]) if rows else None
-        except ValueError:
-            tips[b] = None  # results() computes them again and raises as a single run does
 
     def results() -> list[Result]:
         """The group's results, once its runs have run."""
@@ -1751,12 +1872,19 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
             state_names = [f"{s}_{cn}" for s in c.state_names for cn in names] + dobs[b][2]
             stat = ("ok", "")
+            tf = float(extra[b, 0]) if method == "dopri5" else None
             if status:
                 stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
-                                                        state_names, c.name)[0])
+                                                        state_names, c.name, t_fail=tf,
+                                                        max_evaluations=max_evals)[0])
             t = np.arange(rows) * dt * save_every
             qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
-            info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
+            if method == "dopri5":
+                info_b = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol,
+                          "steps": n_ref, "rejected_steps": int(extra[b, 1]),
+                          "evaluations": int(extra[b, 2])}
+            else:
+                info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
             ft = FT[b, :rows] if actuation.tension else None
             out.append(_result(p, c, reference, loads[b], sensors[b], actuation, same[b],
                                torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],

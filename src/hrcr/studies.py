@@ -162,7 +162,8 @@ def run_scenario(
             plant, ctrl, reference, t_final=scenario.t_final,
             dt=scenario_step(scenario, ctrl, plant),
             q0=q0, torque_limit=scenario.torque_limit, loads=list(scenario.loads),
-            sensor=scenario.sensor, actuation=scenario.actuation,
+            sensor=scenario.sensor, actuation=scenario.actuation, method=scenario.method,
+            rtol=scenario.rtol, atol=scenario.atol,
             meta={"scenario": scenario.name, "scenario_source": scenario.source},
         )
         if progress is not None:

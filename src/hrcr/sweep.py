@@ -635,7 +635,8 @@ def _build(spec: SweepSpec, scenario: str, controller: str, dob: bool, values: n
     # the step a run of this scenario takes (its sensor's rate is the seeded one's); a
     # step the spec sets is right for its plant as it is
     dt = scenario_step(sc, ctrl, None if spec.fixed_step else plant)
-    gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.torque_limit,
+    gk = json.dumps([name, coordinates, sc.kind, sc.t_final, dt, sc.method, sc.rtol, sc.atol,
+                     sc.torque_limit,
                      {k: np.asarray(v).tolist() for k, v in sc.step.items()},
                      {k: np.asarray(v).tolist() for k, v in sc.path.items()},
                      [s.length for s in model.params.sections], controller])
@@ -735,6 +736,7 @@ def run_chunk(spec: SweepSpec, run_ids: Sequence[int], threads: int | None = Non
             [b[0] for _, b in items], [b[1] for _, b in items], ref_, t_final=sc.t_final,
             dt=dt, q0=q0, loads=[b[4] for _, b in items], sensor=[b[5] for _, b in items],
             torque_limit=sc.torque_limit, save_every=spec.save_every, memory_limit=budget,
+            method=sc.method, rtol=sc.rtol, atol=sc.atol,
             derived=False)  # only the metrics are kept
         budget -= need
         jobs.extend(gjobs)
