@@ -2,10 +2,12 @@
 
 Run: ``python benchmarks/bench_sweep.py`` (``--runs`` sets the sweep size, default
 10000: the 10 s step of §7.1 under the SMC with a random plant mismatch, mass and
-stiffness each uniform in ±30 %). Prints, each beside its target:
+stiffness each uniform in ±30 %, integrated as the built-in mismatch sweeps are, by the
+adaptive ``dopri5`` at its default tolerance). Prints, each beside its target:
 
 1. the local backend (numba's threads in one process): runs/s (target: 10,000 runs in
-   ≤ 60 s on 2 cores);
+   ≤ 60 s on 2 cores), and the baseline: the first ``--baseline-runs`` runs with 5 ms
+   RK4, in the same process;
 2. the same sweep through Dask on a 2-worker ``LocalCluster`` (one thread each): its
    overhead over the local backend (target ≤ 20 %), with and without the cluster's start;
 3. the Dask backend on 1 and on 2 workers (measured scaling) and the per-task overhead
@@ -39,6 +41,9 @@ sampler = "random"
 n_samples = {n}
 seed = 0
 chunk_size = {chunk}
+
+[scenario]
+method = "{method}"
 {extra}
 [parameters]
 "plant.mass_scale" = {{ low = 0.7, high = 1.3 }}
@@ -67,9 +72,9 @@ def dask_round(workers: int, spec, warm, tasks: int, tmp: Path):
         run_sweep(warm, tmp / f"warm{workers}.parquet", backend="dask", scheduler=addr)
         t, tab = timed(lambda: run_sweep(spec, tmp / f"dask{workers}.parquet", backend="dask",
                                          scheduler=addr))
-        short = "[scenario]\nt_final_s = 0.01"
-        probe = spec_from_text(SPEC.format(n=tasks, chunk=1, extra=short))
-        run_sweep(spec_from_text(SPEC.format(n=2, chunk=1, extra=short)),
+        short = "t_final_s = 0.01"
+        probe = spec_from_text(SPEC.format(n=tasks, chunk=1, extra=short, method="dopri5"))
+        run_sweep(spec_from_text(SPEC.format(n=2, chunk=1, extra=short, method="dopri5")),
                   tmp / f"pw{workers}.parquet", backend="dask", scheduler=addr)
         tp, _ = timed(lambda: run_sweep(probe, tmp / f"probe{workers}.parquet",
                                         backend="dask", scheduler=addr))
@@ -85,12 +90,14 @@ def main(argv=None) -> None:
     ap.add_argument("--runs", type=int, default=10000)
     ap.add_argument("--chunk-size", type=int, default=250)
     ap.add_argument("--tasks", type=int, default=200, help="tasks of the overhead probe")
+    ap.add_argument("--baseline-runs", type=int, default=1000,
+                    help="runs of the RK4 baseline")
     args = ap.parse_args(argv)
     import numba
 
     N = args.runs
-    spec = spec_from_text(SPEC.format(n=N, chunk=args.chunk_size, extra=""))
-    warm = spec_from_text(SPEC.format(n=4, chunk=2, extra=""))
+    spec = spec_from_text(SPEC.format(n=N, chunk=args.chunk_size, extra="", method="dopri5"))
+    warm = spec_from_text(SPEC.format(n=4, chunk=2, extra="", method="dopri5"))
     tmp = Path(tempfile.mkdtemp(prefix="hrcr-bench-sweep-"))
     print(f"{os.cpu_count()} CPUs, numba threads {numba.get_num_threads()}; {N} runs of the "
           f"10 s step (SMC, random mass and stiffness ±30 %), chunks of {args.chunk_size}")
@@ -100,6 +107,15 @@ def main(argv=None) -> None:
     target = 60.0 * N / 10000
     print(f"1. local (threads): {t_local:.2f} s, {N / t_local:.1f} runs/s ({ok} ok); target "
           f"{N} runs in <= {target:.1f} s: {'PASS' if t_local <= target else 'FAIL'}")
+    # the baseline, in this process: the first runs again with 5 ms RK4 (the sweeps'
+    # integrator before they took dopri5)
+    nb = min(N, args.baseline_runs)
+    rk4 = spec_from_text(SPEC.format(n=nb, chunk=args.chunk_size, extra="", method="rk4"))
+    run_sweep(spec_from_text(SPEC.format(n=4, chunk=2, extra="", method="rk4")),
+              tmp / "warm4.parquet")
+    t_rk4, _ = timed(lambda: run_sweep(rk4, tmp / "rk4.parquet"))
+    print(f"   baseline: the first {nb} runs with RK4 at 5 ms: {nb / t_rk4:.1f} runs/s; "
+          f"dopri5 {(N / t_local) / (nb / t_rk4):.2f}x faster")
 
     results = {w: dask_round(w, spec, warm, args.tasks, tmp) for w in (1, 2)}
     t2, start2, tab2 = results[2][:3]

@@ -193,16 +193,18 @@ def test_builtin_uncertainty_sweeps_parse(name):
     assert spec.dob == (False, True)
 
 
-@pytest.mark.parametrize(("name", "step"), [("mass", 5e-3), ("stiffness", 5e-3),
-                                            ("payload", 5e-3), ("disturbance_constant", 5e-3),
-                                            ("disturbance_sine", 5e-3), ("delay", 1e-3),
-                                            ("noise", 5e-3), ("fidelity", 5e-5)])
-def test_builtin_sweeps_step_their_runs_as_before(name, step, monkeypatch):
-    """Every run of the built-in sweeps keeps the step it had when the scenario files set
-    none and the controllers' default was 5 ms: the files' 5 ms fitted to a 1 kHz
-    sensor (delay) and to the 10 Hz observer (5 ms: unchanged); the fidelity sweep's own
-    0.05 ms taken as right for its 2-arc plant (no stable-step computation, which would
-    compile the closed loop's right-hand side on a first hrcr reproduce)."""
+@pytest.mark.parametrize(("name", "step", "method"), [
+    ("mass", 5e-3, "dopri5"), ("stiffness", 5e-3, "dopri5"), ("payload", 5e-3, "dopri5"),
+    ("disturbance_constant", 5e-3, "dopri5"), ("disturbance_sine", 5e-3, "dopri5"),
+    ("delay", 1e-3, "rk4"), ("noise", 5e-3, "rk4"), ("fidelity", 5e-5, "rk4")])
+def test_builtin_sweeps_step_their_runs_as_before(name, step, method, monkeypatch):
+    """Every run of the built-in sweeps keeps the step (for dopri5: the rows' spacing) it
+    had when the scenario files set none and the controllers' default was 5 ms: the
+    files' 5 ms fitted to a 1 kHz sensor (delay) and to the 10 Hz observer (5 ms:
+    unchanged); the fidelity sweep's own 0.05 ms taken as right for its 2-arc plant (no
+    stable-step computation, which would compile the closed loop's right-hand side on a
+    first hrcr reproduce). The continuous-time sweeps integrate with dopri5, the sampled
+    ones (noise, delay) and the stiff 2-arc plant with RK4."""
     import hrcr.simulate
     from hrcr.sweep import _build
 
@@ -219,9 +221,41 @@ def test_builtin_sweeps_step_their_runs_as_before(name, step, monkeypatch):
     for dob in spec.dob:
         for scen in ("step", "circle"):
             for ctrl in spec.controllers:
-                dt = _build(spec, scen, ctrl, dob, vals, spec.seeds[0], coords,
-                            reference=False)[-1]
-                assert dt == pytest.approx(step, rel=1e-12)
+                built = _build(spec, scen, ctrl, dob, vals, spec.seeds[0], coords,
+                               reference=False)
+                assert built[-1] == pytest.approx(step, rel=1e-12)
+                assert built[6].method == method
+
+
+def test_a_dopri5_sweeps_rows_are_its_single_runs(tmp_path):
+    """A sweep with [scenario] method = "dopri5" runs each case as simulate does (the same
+    metrics to the last bit) and records the integrator's tolerance per group."""
+    from hrcr.controllers import make
+    from hrcr.metrics import result_step_metrics
+    from hrcr.robot import ContinuumRobot
+    from hrcr.scenario import load_scenario, scale_robot
+    from hrcr.simulate import simulate
+    from hrcr.studies import reference_for
+
+    text = SPEC.replace("t_final_s = 1.0", 't_final_s = 1.0\nmethod = "dopri5"')
+    spec = spec_from_text(text)
+    table = run_sweep(spec, tmp_path / "d.parquet").to_pylist()
+    sc = load_scenario("step").with_duration(1.0)
+    model = sc.robot_model()
+    ref, q0 = reference_for(sc, model)
+    for row in table[:2]:
+        assert row["status"] == "ok"
+        plant = ContinuumRobot(scale_robot(sc.robot, row["plant.mass_scale"]))
+        from hrcr.loads import TipPayload
+
+        loads = [TipPayload(mass=row["load.tip_payload_kg"])]
+        res = simulate(plant, make(row["controller"], model), ref, t_final=1.0, dt=5e-3,
+                       q0=q0, loads=loads, method="dopri5")
+        m = result_step_metrics(res)
+        for c in ("theta1", "phi2"):
+            for k in ("overshoot_pct", "steady_state_error_deg"):
+                assert row[f"{c}.{k}"] == m[c][k]
+        assert row["peak_torque_Nm"] == float(np.max(np.abs(res.tau)))
 
 
 def test_threads_backend_stops_at_the_first_error(monkeypatch):
