@@ -73,7 +73,7 @@ def main() -> None:
     """The calls whose kernels the later stages need (their results are discarded): the
     PCC comparison, the paths' references, then what the main process compiles after the
     loop (the FLC's law, the cable study's allocation and cable speeds, the data of
-    Figs. 7 and 14; ~11 s of a first reproduce)."""
+    Figs. 7 and 14, the robustness sweeps' adaptive loop)."""
     from .report import pcc_accuracy
     from .robot import ContinuumRobot
     from .scenario import load_scenario
@@ -105,6 +105,13 @@ def after_loop() -> None:
     sets = FuzzyLogic(robot).sets
     flc_output(*surface_grid(sets, 3), sets)
     robot.backbone(q, 30)
+    # the robustness section's adaptive loop (its mismatch and load sweeps, last)
+    from .controllers import PID
+    from .simulate import simulate
+    from .trajectories import StepReference
+
+    simulate(robot, PID(robot), StepReference(q[0]), t_final=0.02, dt=0.01, q0=q[1],
+             method="dopri5")
 
 
 if __name__ == "__main__":
