@@ -203,7 +203,7 @@ def test_sampled_controllers_and_bad_tolerances_are_refused(model):
     with pytest.raises(ValueError, match="'dopri5' is invalid with a sampled controller"):
         simulate_batch(model, [PID(model)], ref, t_final=0.1, q0=Q0, method="dopri5",
                        sensor=Sensor(rate_hz=500.0))
-    for kw, match in [(dict(rtol=0.0), r"rtol = 0.0 is invalid: allowed range is \(0, 1\)"),
+    for kw, match in [(dict(rtol=0.0), r"rtol = 0.0 is invalid: allowed range is \(0, 0.1\]"),
                       (dict(atol=np.nan), "atol = nan"), (dict(rtol="1e-6"), "rtol = '1e-6'")]:
         with pytest.raises(ValueError, match=match):
             simulate(model, PID(model), ref, t_final=0.1, q0=Q0, method="dopri5", **kw)
@@ -239,3 +239,73 @@ def test_scenario_method_and_tolerances():
     ]:
         with pytest.raises(ValueError, match=match):
             scenario_from_dict(_doc(**extra), "s.toml")
+
+
+def test_the_last_step_ends_at_t_final_exactly(model):
+    """t + (t_final − t) can round below t_final: the last step ends at t_final itself, so
+    a run whose rows are a hair off the duration (within simulate's 1e-9) writes them all
+    (this one once ended 'diverged: a step below its minimum size' one row short)."""
+    r = simulate(model, PID(model), StepReference(QT), t_final=1.3, dt=0.13 * (1 + 5e-10),
+                 q0=QT, method="dopri5")
+    assert r.ok and len(r.t) == 11
+
+
+def test_the_run_goes_on_to_t_final_past_the_last_row(model):
+    """With save_every not dividing the steps the last row comes before t_final; the run
+    still integrates (and checks) up to t_final, as RK4 does."""
+    from hrcr.controllers import Controller
+    from hrcr.controllers.law import compiled_law
+
+    @compiled_law
+    def late_nan(t, g, q, qd, q_d, qd_d, qdd_d, z, M, h, G, D, work, tau, zdot):
+        for j in range(tau.shape[0]):
+            tau[j] = np.nan if t > 0.95 else G[j]
+        return 0
+
+    class LateNaN(Controller):
+        name = "late_nan"
+        law = late_nan
+
+    kw = dict(t_final=1.0, dt=0.1, save_every=3, q0=QT, on_divergence="return")
+    for method in ("rk4", "dopri5"):
+        r = simulate(model, LateNaN(model), StepReference(QT), method=method, **kw)
+        # the last row is at 0.9 s, the torque fails from 0.95 s on
+        assert r.status == "diverged" and "non-finite" in r.message, (method, r.message)
+        assert r.t[-1] <= 0.9 + 1e-12
+
+
+def test_tolerance_and_budget_types(model):
+    ref = StepReference(QT)
+    r = simulate(model, PID(model), ref, t_final=0.1, q0=QT, method="dopri5",
+                 rtol=np.float32(1e-6), max_evaluations=np.int64(10_000))
+    assert r.ok and r.meta["integrator"]["rtol"] == pytest.approx(1e-6)
+    with pytest.raises(ValueError, match="max_evaluations = True is invalid"):
+        simulate(model, PID(model), ref, t_final=0.1, q0=QT, method="dopri5",
+                 max_evaluations=True)
+    # RK4 has no tolerance: one given is not used (nor checked)
+    assert simulate(model, PID(model), ref, t_final=0.1, q0=QT, rtol=5.0).ok
+
+
+def test_sweep_specs_refuse_what_a_sweep_cannot_integrate():
+    from hrcr.sweep import spec_from_text
+
+    base = """
+[sweep]
+name = "x"
+scenarios = ["step"]
+controllers = ["pid"]
+n_samples = 2
+
+[scenario]
+method = "{method}"
+
+[parameters]
+{param} = {{ low = 0.0, high = 0.1 }}
+"""
+    with pytest.raises(ValueError, match=r"x\.toml \[scenario\]: method = 'adaptive' is "
+                                         "invalid in a sweep"):
+        spec_from_text(base.format(method="adaptive", param='"plant.mass_scale"').replace(
+            "low = 0.0, high = 0.1", "low = 0.9, high = 1.1"), "x.toml")
+    with pytest.raises(ValueError, match=r"x\.toml \[parameters\]: 'sensor\.noise_q_deg' "
+                                         "sweeps a sensor, but method = 'dopri5'"):
+        spec_from_text(base.format(method="dopri5", param='"sensor.noise_q_deg"'), "x.toml")

@@ -160,7 +160,7 @@ def test_pairs_that_cannot_run_are_refused():
                  StepReference(np.deg2rad([40.0, 30.0, 60.0, -45.0])), t_final=0.1)
     with pytest.raises(ValueError, match="the robot has 4"):
         simulate(model, make("pid", _robot(2)), StepReference(np.zeros(8)), t_final=0.1)
-    with pytest.raises(ValueError, match="method = 'rk4' only"):
+    with pytest.raises(ValueError, match="method = 'rk4' or 'dopri5' only"):
         simulate(_robot(2), make("pid", model), ref, t_final=0.1, method="adaptive")
     with pytest.raises(ValueError, match=r"q0 = .* allowed is \(8,\)"):
         simulate(_robot(2), make("pid", model), ref, t_final=0.1, q0=np.zeros(6))

@@ -229,7 +229,7 @@ def test_builtin_sweeps_step_their_runs_as_before(name, step, method, monkeypatc
 
 def test_a_dopri5_sweeps_rows_are_its_single_runs(tmp_path):
     """A sweep with [scenario] method = "dopri5" runs each case as simulate does (the same
-    metrics to the last bit) and records the integrator's tolerance per group."""
+    metrics to the last bit)."""
     from hrcr.controllers import make
     from hrcr.metrics import result_step_metrics
     from hrcr.robot import ContinuumRobot

@@ -294,7 +294,7 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
                 if h < hmin:
                     code = (st & 15) if st else TOO_SMALL
                     return code, t, st >> 4, si, accepted, rejected, evals
-                t_new = min(t + h, t_final)
+                t_new = _step_end(t, h, t_final)
                 h = t_new - t
                 s = 1
                 continue
@@ -312,7 +312,7 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
             st, jc = _check(q, qd, z, tau, lim)  # τ at the new state: the FSAL stage's
             if st:
                 return st, t, jc, si, accepted, rejected, evals
-            if si >= nrows:
+            if t >= t_final:  # (rows end before t_final when save_every does not divide it)
                 return 0, t, 0, si, accepted, rejected, evals
             h *= factor
             begin = True
@@ -326,11 +326,20 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
                 return TOO_SMALL, t, 0, si, accepted, rejected, evals
             rej = False
             factor = 1.0
-            t_new = min(t + h, t_final)
+            t_new = _step_end(t, h, t_final)
             h = t_new - t
             s = 1
             phase = _STAGE
     return 0, t, 0, si, accepted, rejected, evals
+
+
+@njit(cache=True, inline="always")
+def _step_end(t, h, t_final):
+    """The end of a step of h from t: t_final itself when the step reaches it or would
+    leave less than 10 ulp of it (t + (t_final − t) can round below t_final)."""
+    if t + h >= t_final - 10.0 * (np.nextafter(t_final, np.inf) - t_final):
+        return t_final
+    return t + h
 
 
 @njit(cache=True, inline="always")

@@ -19,8 +19,10 @@ and every evaluation of the closed loop passes through named stages:
 
 The default integrator is a compiled fixed-step RK4 in which all of that runs in one
 compiled loop (no Python per stage); the controller's states (PID integral, SMC boundary
-layer) are integrated with the plant. ``method="adaptive"`` uses SciPy's DOP853
-(tolerances ``rtol``/``atol``, an evaluation and wall-time budget) as a reference solution.
+layer) are integrated with the plant. ``method="dopri5"`` integrates the same loop with a
+compiled adaptive Dormand–Prince 5(4) (:mod:`hrcr._dopri5`; continuous-time controllers;
+what the mismatch sweeps use), ``method="adaptive"`` with SciPy's DOP853 (tolerances
+``rtol``/``atol``, an evaluation and wall-time budget) as a reference solution.
 
 Default step: each controller's ``default_dt``, 10 ms, with the kink refinement of
 :func:`simulate` for the SMC's saturation and the FLC's min/max switching. On the paper's
@@ -40,6 +42,7 @@ definite; the message says when, which coordinate and why.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 import warnings
 from collections.abc import Callable, Sequence
@@ -959,8 +962,9 @@ def simulate(
     t_final : float
         Duration, s (> 0).
     dt : float, optional
-        RK4 step, s; default: the controller's ``default_dt`` (chosen so that the paper's
-        step study agrees with an adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad),
+        RK4 step (the rows' spacing for the adaptive methods), s; default: the
+        controller's ``default_dt`` (chosen so that the paper's step study agrees with an
+        adaptive DOP853 solution at rtol 1e-10 to 1e-6 rad),
         divided to fit a disturbance observer, a plant with more arcs, a sensor rate and
         ``t_final`` (:func:`default_step`); with ``method="adaptive"``, the output
         sampling.
@@ -1057,8 +1061,8 @@ def simulate(
         raise ValueError(
             f"a plant with {robot.n_sections} arcs under a controller of "
             f"{controller.model.n_sections} runs with a compiled controller and method = "
-            "'rk4' only (the adaptive solver and Python controllers take the plant's "
-            "coordinates)")
+            "'rk4' or 'dopri5' only (SciPy's adaptive solver and Python controllers take "
+            "the plant's coordinates)")
     if method != "rk4" and (python or not sensor.ideal):
         raise ValueError(f"method = {method!r} is invalid with a sampled controller (a "
                          "Python controller or a non-ideal sensor): use method = 'rk4'")
@@ -1087,8 +1091,8 @@ def simulate(
             stat = ("diverged", msg[0])
         t = np.arange(rows) * dt * save_every
         q_ref, qd_ref, qdd_ref = _reference_rows(ref, m, save_every, rows)
-        info = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol, "steps": steps,
-                "rejected_steps": rejected, "evaluations": evals}
+        info = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol, "refine": m,
+                "steps": steps, "rejected_steps": rejected, "evaluations": evals}
     elif method == "adaptive":
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, 1),
                       memory_limit, t_final, dt)
@@ -1153,16 +1157,27 @@ METHODS = ("rk4", "dopri5", "adaptive")
 DOPRI5_RTOL, DOPRI5_ATOL = 1e-6, 1e-8
 
 
-def _tolerances(method: str, rtol, atol) -> tuple[float, float]:
+def _tolerances(method: str, rtol, atol) -> tuple[float | None, float | None]:
     """The adaptive methods' (rtol, atol): the given ones, checked, or the method's
-    defaults."""
+    defaults; (None, None) for RK4, which has none."""
+    if method == "rk4":
+        return None, None
     d_rtol, d_atol = (DOPRI5_RTOL, DOPRI5_ATOL) if method == "dopri5" else (1e-10, 1e-12)
     rtol = d_rtol if rtol is None else rtol
     atol = d_atol if atol is None else atol
     for name, v in (("rtol", rtol), ("atol", atol)):
-        if isinstance(v, bool) or not isinstance(v, int | float) or not (0.0 < v < 1.0):
-            raise ValueError(f"{name} = {v!r} is invalid: allowed range is (0, 1)")
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (0.0 < v <= 0.1):
+            raise ValueError(f"{name} = {v!r} is invalid: allowed range is (0, 0.1]")
     return float(rtol), float(atol)
+
+
+def _check_budget(max_evaluations) -> int:
+    """``max_evaluations`` as an int ≥ 1, or a named error."""
+    if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, numbers.Integral) \
+            or max_evaluations < 1:
+        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
+                         "is integers >= 1")
+    return int(max_evaluations)
 
 
 def _dopri5_run(controller, robot, same, LA, AA, DA, q, qd, z, ref, dt, m, save_every, t_final,
@@ -1171,9 +1186,7 @@ def _dopri5_run(controller, robot, same, LA, AA, DA, q, qd, z, ref, dt, m, save_
     ``dt·save_every`` s, the reference grid every dt/(2m) s."""
     from . import _dopri5
 
-    if not (isinstance(max_evaluations, int) and max_evaluations > 0):
-        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
-                         "is integers >= 1")
+    max_evaluations = _check_budget(max_evaluations)
     W = _make_work(robot.n_q, controller.n_q, AA.cab.beta.shape[0])
     return _dopri5.run(controller.law, np.ascontiguousarray(controller.packed(),
                                                              dtype=np.float64),
@@ -1371,9 +1384,7 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
               dt_out, rtol, atol, names, max_evaluations, time_budget_s):
     from scipy.integrate import solve_ivp
 
-    if not (isinstance(max_evaluations, int) and max_evaluations > 0):
-        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
-                         "is integers >= 1")
+    max_evaluations = _check_budget(max_evaluations)
     if not (isinstance(time_budget_s, int | float) and time_budget_s > 0):
         raise ValueError(f"time_budget_s = {time_budget_s!r} is invalid: allowed range is "
                          "(0, inf) s")
@@ -1549,9 +1560,7 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
         raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'dopri5' (a "
                          "batch runs compiled)")
     rtol, atol = _tolerances(method, rtol, atol)
-    if not (isinstance(max_evaluations, int) and max_evaluations > 0):
-        raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
-                         "is integers >= 1")
+    max_evaluations = _check_budget(max_evaluations)
     plants = [robots] * B if isinstance(robots, ContinuumRobot) else list(robots)
     if len(plants) != B:
         raise ValueError(f"robots has {len(plants)} entries: expected 1 or {B} (one per "
@@ -1881,7 +1890,7 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
             if method == "dopri5":
                 info_b = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol,
-                          "steps": n_ref, "rejected_steps": int(extra[b, 1]),
+                          "refine": m, "steps": n_ref, "rejected_steps": int(extra[b, 1]),
                           "evaluations": int(extra[b, 2])}
             else:
                 info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}

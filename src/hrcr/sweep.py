@@ -88,6 +88,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import show
+
 __all__ = [
     "Parameter",
     "SweepSpec",
@@ -417,7 +419,19 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
         source=source, fixed_step="dt_s" in overlay or any(
             p.key == "scenario.dt_s" for p in params),
     )
-    # every key must apply: build the first run of each scenario with the low values
+    # a sweep runs compiled: RK4, or dopri5 with continuous-time controllers throughout
+    for name, doc, _ in spec.scenarios:
+        method = doc.get("method", "rk4")
+        if method not in ("rk4", "dopri5"):
+            raise ValueError(f"{where} [scenario]: method = {show(method)} is invalid in a "
+                             f"sweep (scenario {name}): allowed are rk4, dopri5")
+        swept = [p.key for p in params if p.key.split(".")[0] == "sensor"
+                 or p.key.startswith("scenario.sensor.")]
+        if method != "rk4" and swept:
+            raise ValueError(f"{where} [parameters]: {show(swept[0])} sweeps a sensor, but "
+                             f"method = {show(method)} (scenario {name}) runs continuous-time "
+                             "controllers only: allowed with method = rk4")
+    # every key must apply: build the first run of each scenario with the first sample
     vals = spec.samples()[0] if spec.samples().size else np.zeros(0)
     for sc, co in itertools.product([s for s, _, _ in spec.scenarios], spec.coordinates):
         try:
