@@ -1066,15 +1066,12 @@ def simulate(
     if method != "rk4" and (python or not sensor.ideal):
         raise ValueError(f"method = {method!r} is invalid with a sampled controller (a "
                          "Python controller or a non-ideal sensor): use method = 'rk4'")
+    C = AA.cab.beta.shape[0]
     if method == "dopri5":
         m = int(refine)
-        _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
-                      memory_limit, t_final, dt)
-        ref = _reference_grid(reference, nsteps, dt, m, t_final)
-        S = nsteps // save_every + 1
-        Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, nc))
-        Z = np.empty((S, z0.size))
-        FT = np.empty((S if actuation.tension else 0, AA.cab.beta.shape[0]))
+        ref, Q, QD, TAU, Z, _, FT = _run_arrays(reference, robot, nsteps, dt, m, t_final,
+                                                save_every, nc, z0.size, C, actuation.tension,
+                                                False, memory_limit)
         status, t_fail, jfail, rows, steps, rejected, evals = _dopri5_run(
             controller, robot, same, LA, AA, DA, q0.copy(), qd0.copy(), z0.copy(), ref, dt, m,
             save_every, t_final, rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT)
@@ -1109,15 +1106,9 @@ def simulate(
     else:
         m = int(refine)
         SA = sensor.pack(nc, dt)
-        _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, m),
-                      memory_limit, t_final, dt)
-        ref = _reference_grid(reference, nsteps, dt, m, t_final)
-        S = nsteps // save_every + 1
-        Q, QD, TAU = np.empty((S, n)), np.empty((S, n)), np.empty((S, nc))
-        Z = np.empty((S, z0.size))
-        QM = np.empty((S if SA.sampled else 0, 2 * nc))
-        C = AA.cab.beta.shape[0]
-        FT = np.empty((S if actuation.tension else 0, C))
+        ref, Q, QD, TAU, Z, QM, FT = _run_arrays(reference, robot, nsteps, dt, m, t_final,
+                                                 save_every, nc, z0.size, C, actuation.tension,
+                                                 bool(SA.sampled), memory_limit)
         q, qd, z, tau = q0.copy(), qd0.copy(), z0.copy(), np.zeros(nc)
         if python:
             status, kfail, jfail, n_refined, rows = _run_python(
@@ -1155,6 +1146,21 @@ METHODS = ("rk4", "dopri5", "adaptive")
 #: the compiled Dormand–Prince method's default tolerances (relative; absolute, in each
 #: state's unit: rad, rad/s, the controller's states)
 DOPRI5_RTOL, DOPRI5_ATOL = 1e-6, 1e-8
+
+
+def _run_arrays(reference, robot, nsteps, dt, m, t_final, save_every, nc, nz, C, tension,
+                sampled, memory_limit):
+    """A compiled run's reference grid and row arrays (Q, Q̇, τ, states, measurements,
+    tensions), after checking that they fit in ``memory_limit``."""
+    n = robot.n_q
+    _check_memory(run_memory(n, robot.n_sections, nz, nsteps, save_every, m), memory_limit,
+                  t_final, dt)
+    ref = _reference_grid(reference, nsteps, dt, m, t_final)
+    S = nsteps // save_every + 1
+    Q, QD, TAU, Z = np.empty((S, n)), np.empty((S, n)), np.empty((S, nc)), np.empty((S, nz))
+    QM = np.empty((S if sampled else 0, 2 * nc))
+    FT = np.empty((S if tension else 0, C))
+    return ref, Q, QD, TAU, Z, QM, FT
 
 
 def _tolerances(method: str, rtol, atol) -> tuple[float | None, float | None]:
