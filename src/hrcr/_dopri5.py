@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit
 
 from ._borrow import unowned
-from .simulate import _check, _keep, _stage_inlined
+from .simulate import _check, _copy3, _keep, _reference_at, _save_row, _stage_inlined
 
 #: the Dormand–Prince tableau (SciPy's RK45): nodes, coefficients, 5th-order weights,
 #: error weights (5th − 4th order, over 7 stages with the FSAL one) and dense output
@@ -72,10 +72,12 @@ TOO_MANY, TOO_SMALL = 7, 9
 def work(n: int, nc: int, nz: int) -> tuple:
     """The loop's work arrays for n plant and nc controller coordinates, nz controller
     states: (stage rates KQ, KV, KZ (7, ·); stage state tq, tv, tz; new state qn, qdn,
-    zn; row state; the stages' and the rows' τ; ż scratch; one-row reference buffers)."""
+    zn; row state; the stages' and the rows' τ; ż scratch; one-row reference buffers;
+    :func:`hrcr.simulate._save_row`'s measurement arrays, empty here)."""
     e = np.empty
     return ((e((7, n)), e((7, n)), e((7, nz))), (e(n), e(n), e(nz)), (e(n), e(n), e(nz)),
-            (e(n), e(n), e(nz)), e(nc), e(nc), e(nz), (e((1, nc)), e((1, nc)), e((1, nc))))
+            (e(n), e(n), e(nz)), e(nc), e(nc), e(nz), (e((1, nc)), e((1, nc)), e((1, nc))),
+            (e((0, 2 * nc)), np.zeros((1, 2, nc))))
 
 
 @unowned
@@ -134,7 +136,8 @@ _ROW0, _FIRST, _STAGE, _ROW = 0, 1, 2, 3
 
 @unowned
 def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final, rtol, atol,
-          max_evals, lim, Q, QD, Z, TAU, FT, W, KS, tst, new, rowst, tau, tau_row, zdot, buf):
+          max_evals, lim, Q, QD, Z, TAU, FT, W, KS, tst, new, rowst, tau, tau_row, zdot, buf,
+          meas):
     """Integrate (q, q̇, z) from 0 to ``t_final``; rows every ``dt_out`` into Q, QD, Z,
     TAU (and FT). Returns (status, t_fail, coordinate, rows, accepted, rejected,
     evaluations).
@@ -147,16 +150,12 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
     tq, tv, tz = tst
     qn, qdn, zn = new
     rq, rqd, rz = rowst
+    QM, ybuf = meas
     n = q.shape[0]
-    nz = z.shape[0]
     nrows = Q.shape[0]
-    ny = 2 * n + nz
     constant = ref[0].shape[0] == 1
     if constant:
-        for j in range(buf[0].shape[1]):
-            buf[0][0, j] = ref[0][0, j]
-            buf[1][0, j] = ref[1][0, j]
-            buf[2][0, j] = ref[2][0, j]
+        _reference_at(ref, 0, buf[0][0], buf[1][0], buf[2][0])
     t = 0.0
     t_new = 0.0
     h = dt_out
@@ -181,50 +180,20 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
         elif phase == _FIRST:
             kv, kz, tout = KV[0], KZ[0], tau
         elif phase == _STAGE:
+            _combine(q, KQ, s, h, tq)
+            _combine(qd, KV, s, h, tv)
+            _combine(z, KZ, s, h, tz)
             for j in range(n):
-                aq = 0.0
-                av = 0.0
-                for k in range(s):
-                    a = _A[s, k]
-                    aq += a * KQ[k, j]
-                    av += a * KV[k, j]
-                tq[j] = q[j] + h * aq
-                tv[j] = qd[j] + h * av
                 KQ[s, j] = tv[j]
-            for j in range(nz):
-                az = 0.0
-                for k in range(s):
-                    az += _A[s, k] * KZ[k, j]
-                tz[j] = z[j] + h * az
             xq, xv, xz = tq, tv, tz
             kv, kz, tout = KV[s], KZ[s], tau
             te = t + _C[s] * h
         else:  # a row between t and t_new, from the dense output
             te = si * dt_out
-            x = (te - t) / h
-            if x > 1.0:
-                x = 1.0
-            for j in range(ny):
-                if j < n:
-                    col, K = j, KQ
-                elif j < 2 * n:
-                    col, K = j - n, KV
-                else:
-                    col, K = j - 2 * n, KZ
-                d = 0.0
-                xp = 1.0
-                for p in range(4):
-                    xp *= x
-                    c = 0.0
-                    for k in range(7):
-                        c += K[k, col] * _P[k, p]
-                    d += c * xp
-                if j < n:
-                    rq[col] = q[col] + h * d
-                elif j < 2 * n:
-                    rqd[col] = qd[col] + h * d
-                else:
-                    rz[col] = z[col] + h * d
+            x = min((te - t) / h, 1.0)
+            _dense(q, KQ, x, h, rq)
+            _dense(qd, KV, x, h, rqd)
+            _dense(z, KZ, x, h, rz)
             xq, xv, xz = rq, rqd, rz
             full = False
         # --- the evaluation ------------------------------------------------------------
@@ -241,16 +210,8 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
             if st:
                 return st & 15, te, st >> 4, si, accepted, rejected, evals
             _keep(W, tout, AA, False)
-            for r in range(n):
-                Q[si, r] = xq[r]
-                QD[si, r] = xv[r]
-            for r in range(tout.shape[0]):
-                TAU[si, r] = W.tau_save[r]
-            for r in range(nz):
-                Z[si, r] = xz[r]
-            for r in range(FT.shape[1] if FT.shape[0] else 0):
-                FT[si, r] = W.f_save[r]
-            si += 1
+            si = _save_row(si, xq, xv, xz, W.tau_save, W.f_save, ybuf, 0, Q, QD, Z, TAU, QM,
+                           FT)
             if phase == _ROW0:
                 phase = _FIRST
                 continue
@@ -269,11 +230,7 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
                 continue
             err = np.inf
             if not st:
-                for j in range(n):
-                    qn[j] = tq[j]
-                    qdn[j] = tv[j]
-                for j in range(nz):
-                    zn[j] = tz[j]
+                _copy3(tq, tv, tz, qn, qdn, zn)
                 err = _error_norm(q, qd, z, qn, qdn, zn, KQ, KV, KZ, h, rtol, atol)
             if err < 1.0:
                 factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** -0.2)
@@ -300,14 +257,8 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
                 continue
         if end_step:
             # the new state; the FSAL stage's rates are the next step's first
-            for j in range(n):
-                q[j] = qn[j]
-                qd[j] = qdn[j]
-                KQ[0, j] = KQ[6, j]
-                KV[0, j] = KV[6, j]
-            for j in range(nz):
-                z[j] = zn[j]
-                KZ[0, j] = KZ[6, j]
+            _copy3(qn, qdn, zn, q, qd, z)
+            _copy3(KQ[6], KV[6], KZ[6], KQ[0], KV[0], KZ[0])
             t = t_new
             st, jc = _check(q, qd, z, tau, lim)  # τ at the new state: the FSAL stage's
             if st:
@@ -331,6 +282,31 @@ def _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final,
             s = 1
             phase = _STAGE
     return 0, t, 0, si, accepted, rejected, evals
+
+
+@njit(cache=True, inline="always")
+def _combine(y, K, s, h, out):
+    """out ← y + h·Σ_{k<s} a_sk K_k: the state of stage s."""
+    for j in range(y.shape[0]):
+        acc = 0.0
+        for k in range(s):
+            acc += _A[s, k] * K[k, j]
+        out[j] = y[j] + h * acc
+
+
+@njit(cache=True, inline="always")
+def _dense(y, K, x, h, out):
+    """out ← y + h·Σ_p (Σ_k K_k P_kp) x^(p+1): the dense output at the step's fraction x."""
+    for j in range(y.shape[0]):
+        d = 0.0
+        xp = 1.0
+        for p in range(4):
+            xp *= x
+            c = 0.0
+            for k in range(7):
+                c += K[k, j] * _P[k, p]
+            d += c * xp
+        out[j] = y[j] + h * d
 
 
 @njit(cache=True, inline="always")
@@ -379,7 +355,6 @@ def run(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, rdt, dt_out, t_final, r
     """:func:`_loop` with its work arrays (allocated here); called from Python, it
     releases the GIL. Returns (status, t_fail, coordinate, rows, accepted, rejected,
     evaluations)."""
-    KS, tst, new, rowst, tau, tau_row, zdot, buf = work(q.shape[0], TAU.shape[1], z.shape[0])
     return _loop(law, g, Ac, Ap, same, LA, AA, DA, q, qd, z, ref, float(rdt), float(dt_out),
                  float(t_final), float(rtol), float(atol), int(max_evals), lim, Q, QD, Z,
-                 TAU, FT, W, KS, tst, new, rowst, tau, tau_row, zdot, buf)
+                 TAU, FT, W, *work(q.shape[0], TAU.shape[1], z.shape[0]))

@@ -902,20 +902,19 @@ def _divergence_message(status: int, kfail: int, jfail: int, dt: float, names, s
     the state in the plant's (``plant_names``, default the same), then the controller's
     states."""
     t_fail = kfail * dt if t_fail is None else t_fail
+    why = _STATUS[status]
     if status == 3:
         coord, where = "mass matrix", ""
     elif status in (7, 9):
         coord, where = "all", ""
         if status == 7 and max_evaluations is not None:
-            return (f"simulation diverged at t = {t_fail:.6g} s: more than max_evaluations = "
-                    f"{max_evaluations} closed-loop evaluations (stiff or diverging) "
-                    f"(controller {controller_name})", t_fail, coord)
+            why = why.replace("max_evaluations", f"max_evaluations = {max_evaluations}")
     else:
         if status not in (5, 6) and plant_names is not None:
             names = plant_names
         coord = names[jfail] if jfail < len(names) else states[jfail - len(names)]
         where = f" in {coord}"
-    return (f"simulation diverged at t = {t_fail:.6g} s: {_STATUS[status]}{where}"
+    return (f"simulation diverged at t = {t_fail:.6g} s: {why}{where}"
             f" (controller {controller_name})", t_fail, coord)
 
 
@@ -1029,7 +1028,7 @@ def simulate(
     if method not in METHODS:
         raise ValueError(f"method = {method!r} is invalid: allowed are "
                          + ", ".join(repr(m) for m in METHODS))
-    rtol, atol = _tolerances(method, rtol, atol)
+    rtol, atol, max_evaluations = _adaptive_options(method, rtol, atol, max_evaluations)
     sensor = Sensor() if sensor is None else sensor
     if not isinstance(sensor, Sensor):
         raise TypeError(f"sensor must be a Sensor, got {type(sensor).__name__}")
@@ -1063,16 +1062,14 @@ def simulate(
             f"{controller.model.n_sections} runs with a compiled controller and method = "
             "'rk4' or 'dopri5' only (SciPy's adaptive solver and Python controllers take "
             "the plant's coordinates)")
-    if method != "rk4" and (python or not sensor.ideal):
-        raise ValueError(f"method = {method!r} is invalid with a sampled controller (a "
-                         "Python controller or a non-ideal sensor): use method = 'rk4'")
+    _refuse_sampled(method, [(controller, sensor)])
     C = AA.cab.beta.shape[0]
     if method == "dopri5":
         m = int(refine)
         ref, Q, QD, TAU, Z, _, FT = _run_arrays(reference, robot, nsteps, dt, m, t_final,
                                                 save_every, nc, z0.size, C, actuation.tension,
                                                 False, memory_limit)
-        status, t_fail, jfail, rows, steps, rejected, evals = _dopri5_run(
+        status, t_fail, jfail, rows, info = _dopri5_run(
             controller, robot, same, LA, AA, DA, q0.copy(), qd0.copy(), z0.copy(), ref, dt, m,
             save_every, t_final, rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT)
         Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
@@ -1088,8 +1085,6 @@ def simulate(
             stat = ("diverged", msg[0])
         t = np.arange(rows) * dt * save_every
         q_ref, qd_ref, qdd_ref = _reference_rows(ref, m, save_every, rows)
-        info = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol, "refine": m,
-                "steps": steps, "rejected_steps": rejected, "evaluations": evals}
     elif method == "adaptive":
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, 1),
                       memory_limit, t_final, dt)
@@ -1163,42 +1158,47 @@ def _run_arrays(reference, robot, nsteps, dt, m, t_final, save_every, nc, nz, C,
     return ref, Q, QD, TAU, Z, QM, FT
 
 
-def _tolerances(method: str, rtol, atol) -> tuple[float | None, float | None]:
-    """The adaptive methods' (rtol, atol): the given ones, checked, or the method's
-    defaults; (None, None) for RK4, which has none."""
+def _adaptive_options(method: str, rtol, atol, max_evaluations):
+    """The adaptive methods' (rtol, atol, max_evaluations): the given ones, checked, or
+    the method's default tolerances; (None, None, None) for RK4, which uses none."""
     if method == "rk4":
-        return None, None
+        return None, None, None
     d_rtol, d_atol = (DOPRI5_RTOL, DOPRI5_ATOL) if method == "dopri5" else (1e-10, 1e-12)
     rtol = d_rtol if rtol is None else rtol
     atol = d_atol if atol is None else atol
     for name, v in (("rtol", rtol), ("atol", atol)):
         if isinstance(v, bool) or not isinstance(v, numbers.Real) or not (0.0 < v <= 0.1):
             raise ValueError(f"{name} = {v!r} is invalid: allowed range is (0, 0.1]")
-    return float(rtol), float(atol)
-
-
-def _check_budget(max_evaluations) -> int:
-    """``max_evaluations`` as an int ≥ 1, or a named error."""
     if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, numbers.Integral) \
             or max_evaluations < 1:
         raise ValueError(f"max_evaluations = {max_evaluations!r} is invalid: allowed range "
                          "is integers >= 1")
-    return int(max_evaluations)
+    return float(rtol), float(atol), int(max_evaluations)
+
+
+def _refuse_sampled(method: str, pairs) -> None:
+    """The adaptive methods integrate continuous-time controllers only: refuse a Python
+    controller or a non-ideal sensor among the (controller, sensor) ``pairs``."""
+    if method != "rk4" and any(not c.compiled or not s.ideal for c, s in pairs):
+        raise ValueError(f"method = {method!r} is invalid with a sampled controller (a "
+                         "Python controller or a non-ideal sensor): use method = 'rk4'")
 
 
 def _dopri5_run(controller, robot, same, LA, AA, DA, q, qd, z, ref, dt, m, save_every, t_final,
                 rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT):
     """One run of the compiled Dormand–Prince loop (:mod:`hrcr._dopri5`); rows every
-    ``dt·save_every`` s, the reference grid every dt/(2m) s."""
+    ``dt·save_every`` s, the reference grid every dt/(2m) s. Returns (status, t_fail,
+    coordinate, rows, the integrator's record for the result's meta)."""
     from . import _dopri5
 
-    max_evaluations = _check_budget(max_evaluations)
     W = _make_work(robot.n_q, controller.n_q, AA.cab.beta.shape[0])
-    return _dopri5.run(controller.law, np.ascontiguousarray(controller.packed(),
-                                                             dtype=np.float64),
-                       controller.model.arrays, robot.arrays, same, LA, AA, DA, q, qd, z, ref,
-                       0.5 * dt / m, dt * save_every, t_final, rtol, atol, max_evaluations,
-                       lim, Q, QD, Z, TAU, FT, W)
+    st, t_fail, jfail, rows, steps, rejected, evals = _dopri5.run(
+        controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
+        controller.model.arrays, robot.arrays, same, LA, AA, DA, q, qd, z, ref, 0.5 * dt / m,
+        dt * save_every, t_final, rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT, W)
+    info = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol, "refine": m,
+            "steps": steps, "rejected_steps": rejected, "evaluations": evals}
+    return st, t_fail, jfail, rows, info
 
 
 def _fidelity(robot: ContinuumRobot, controller: Controller) -> np.ndarray | None:
@@ -1390,7 +1390,6 @@ def _adaptive(robot, controller, reference, q0, qd0, z0, lim, same, LA, AA, DA, 
               dt_out, rtol, atol, names, max_evaluations, time_budget_s):
     from scipy.integrate import solve_ivp
 
-    max_evaluations = _check_budget(max_evaluations)
     if not (isinstance(time_budget_s, int | float) and time_budget_s > 0):
         raise ValueError(f"time_budget_s = {time_budget_s!r} is invalid: allowed range is "
                          "(0, inf) s")
@@ -1565,8 +1564,7 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
     if method not in ("rk4", "dopri5"):
         raise ValueError(f"method = {method!r} is invalid: allowed are 'rk4', 'dopri5' (a "
                          "batch runs compiled)")
-    rtol, atol = _tolerances(method, rtol, atol)
-    max_evaluations = _check_budget(max_evaluations)
+    rtol, atol, max_evaluations = _adaptive_options(method, rtol, atol, max_evaluations)
     plants = [robots] * B if isinstance(robots, ContinuumRobot) else list(robots)
     if len(plants) != B:
         raise ValueError(f"robots has {len(plants)} entries: expected 1 or {B} (one per "
@@ -1584,10 +1582,7 @@ def _prepare_batch(robots, controllers, reference, *, t_final, dt=None, q0=None,
     sensors = _per_run(sensor, B, "sensor", is_list=False)
     sensors = [_python_rate(c, Sensor() if s is None else s)
                for c, s in zip(controllers, sensors, strict=True)]
-    if method != "rk4" and any(not c.compiled or not s.ideal
-                               for c, s in zip(controllers, sensors, strict=True)):
-        raise ValueError(f"method = {method!r} is invalid with a sampled controller (a Python "
-                         "controller or a non-ideal sensor): use method = 'rk4'")
+    _refuse_sampled(method, zip(controllers, sensors, strict=True))
     Q0 = _per_run_rows(q0, B, "q0")
     QD0 = _per_run_rows(qd0, B, "qd0")
     dts = {default_step(c, s, p, t_final=t_final) if dt is None else dt
@@ -1849,16 +1844,16 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
     info = np.zeros((B, 5), dtype=np.int64)
     nbuf = max(int(s.delay_samples) for s in sensors) + 1
     tips: list = [None] * B
-    extra = np.zeros((B, 3))  # dopri5: (t_fail, rejected steps, evaluations)
+    adaptive: list = [None] * B  # dopri5: (t_fail, the integrator's record) per run
 
     def one(b: int) -> None:
         if method == "dopri5":
-            st, tf, jf, rows, steps, rej, ev = _dopri5_run(
+            st, tf, jf, rows, record = _dopri5_run(
                 controllers[b], plants[b], same[b], LAs[b], AAs[b], dobs[b][0], Q0[b].copy(),
                 QD0[b].copy(), Z0[b].copy(), ref, dt, m, save_every, t_final, rtol, atol,
                 max_evals, lim, Q[b], QD[b], Z[b], TAU[b], FT[b])
-            info[b] = (st, 0, jf, steps, rows)
-            extra[b] = (tf, rej, ev)
+            info[b] = (st, 0, jf, 0, rows)
+            adaptive[b] = (tf, record)
         else:
             _one_rk4(b)
         # the tips here, on the job's thread (their compiled loop overlaps the other
@@ -1887,19 +1882,14 @@ def _batch_group(plants, controllers, reference, t_final, dt, nsteps, q0, qd0, l
             status, kfail, jfail, n_ref, rows = (int(x) for x in info[b])
             state_names = [f"{s}_{cn}" for s in c.state_names for cn in names] + dobs[b][2]
             stat = ("ok", "")
-            tf = float(extra[b, 0]) if method == "dopri5" else None
+            tf, info_b = adaptive[b] or (None, {"method": "rk4", "dt_s": dt, "refine": m,
+                                                 "refined_steps": n_ref})
             if status:
                 stat = ("diverged", _divergence_message(status, kfail, jfail, dt, names,
                                                         state_names, c.name, t_fail=tf,
                                                         max_evaluations=max_evals)[0])
             t = np.arange(rows) * dt * save_every
             qm = QM[b, :rows] if sensors[b].ideal is False and QM.shape[1] else None
-            if method == "dopri5":
-                info_b = {"method": "dopri5", "dt_s": dt, "rtol": rtol, "atol": atol,
-                          "refine": m, "steps": n_ref, "rejected_steps": int(extra[b, 1]),
-                          "evaluations": int(extra[b, 2])}
-            else:
-                info_b = {"method": "rk4", "dt_s": dt, "refine": m, "refined_steps": n_ref}
             ft = FT[b, :rows] if actuation.tension else None
             out.append(_result(p, c, reference, loads[b], sensors[b], actuation, same[b],
                                torque_limit, lim, t_final, info_b, meta, t, Q[b, :rows],

@@ -420,13 +420,13 @@ def spec_from_text(text: str, source: str = "<text>", base_dir: Path | None = No
             p.key == "scenario.dt_s" for p in params),
     )
     # a sweep runs compiled: RK4, or dopri5 with continuous-time controllers throughout
+    swept = [p.key for p in params if p.key.split(".")[0] == "sensor"
+             or p.key.startswith("scenario.sensor.")]
     for name, doc, _ in spec.scenarios:
         method = doc.get("method", "rk4")
         if method not in ("rk4", "dopri5"):
             raise ValueError(f"{where} [scenario]: method = {show(method)} is invalid in a "
                              f"sweep (scenario {name}): allowed are rk4, dopri5")
-        swept = [p.key for p in params if p.key.split(".")[0] == "sensor"
-                 or p.key.startswith("scenario.sensor.")]
         if method != "rk4" and swept:
             raise ValueError(f"{where} [parameters]: {show(swept[0])} sweeps a sensor, but "
                              f"method = {show(method)} (scenario {name}) runs continuous-time "
