@@ -534,7 +534,8 @@ def test_evaluators_agree_for_every_model():
     """eval_fast_ws (the simulator's entry point) against the point-wise model for every
     term: curvature coordinates (exact backbone moments against 16 Gauss nodes, the
     rotational sums at the same nodes: equal to rounding, 1e-13 relative, for |κ_i| ≤ 1)
-    and angles with the exact energy (delegated: identical); the paper model's exact
+    and angles with the exact energy (evaluated in κ(q), transformed by the chain rule:
+    the same, at θ = 0 too, where the angles' M is singular); the paper model's exact
     moments are checked in test_fast_and_quadrature_evaluators_agree_term_by_term.
     Batches large enough for the threaded path give the per-configuration q̈."""
     from hrcr.dynamics.model import (
@@ -554,11 +555,11 @@ def test_evaluators_agree_for_every_model():
             h1, h2, G1, G2 = (np.empty(n) for _ in range(4))
             pe1 = eval_fast_ws(q, qd, A, M1, h1, G1, make_fast_workspace(n))
             pe2 = eval_model_ws(q, qd, A, M2, h2, G2, np.empty((n, n)), True, make_workspace(n))
-            for a, b in ((M1, M2), (h1, h2), (G1, G2), (pe1, pe2)):
-                if robot.coordinates == "angles":
-                    np.testing.assert_array_equal(a, b)
-                else:
-                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * np.abs(b).max())
+            # scales: h ~ M q̇² (at θ = 0 the angles' h is rounding noise around 0)
+            hs = np.abs(h2).max() + np.abs(M2).max() * np.abs(qd).max() ** 2
+            for a, b, sc in ((M1, M2, np.abs(M2).max()), (h1, h2, hs),
+                             (G1, G2, np.abs(G2).max()), (pe1, pe2, abs(pe2))):
+                np.testing.assert_allclose(a, b, rtol=0, atol=1e-13 * sc)
         Q = rng.uniform(-1, 1, (300, n))
         QD = rng.normal(size=Q.shape)
         batch = robot.forward_dynamics(Q, QD, 0.0)

@@ -14,8 +14,9 @@ whose position depends on q:
 Coordinates: the paper's angles q = [θ1, φ1, …] or curvature coordinates
 q = [κ1, …] (``ModelArrays.coords``; :mod:`hrcr.kinematics`). :func:`eval_fast_ws`
 serves every robot, so the compiled closed loop runs any of them unchanged: angles with
-the paper's terms from exact moments, curvature coordinates from per-section sums at the
-quadrature nodes, angles with the exact rotational energy through :func:`eval_model_ws`.
+the paper's terms from exact moments, curvature coordinates from exact translational
+moments and rotational sums at the quadrature nodes, angles with the exact rotational
+energy through the curvature coordinates κ(q) and the chain rule.
 
 For a mass point with position x(q) the Lagrangian gives M = m JᵀJ and the Christoffel
 Coriolis matrix C = m JᵀJ̇ (so Ṁ − 2C = m(J̇ᵀJ − JᵀJ̇) is skew), with J = ∂x/∂q and J̇
@@ -603,9 +604,10 @@ def _fast_layout(n):
     o_kg = o_k + K_SIZE
     o_i = o_kg + K_FIRST + 6
     o_rs = o_i + BI_SIZE
-    size = o_rs + RS_SIZE
+    o_cv = o_rs + RS_SIZE
+    size = o_cv + 2 * n * n + 4 * n
     return (o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i,
-            o_rs, size)
+            o_rs, o_cv, size)
 
 
 @njit(cache=True)
@@ -626,12 +628,90 @@ def cholesky_work(ws, n):
 @njit(cache=True, inline='always')
 def _fast_views(ws, n):
     (o_jv, o_jw, o_al, o_wl, o_r, o_rn, o_pt, o_fr, o_mo, o_cb, o_chol, o_k, o_kg, o_i,
-     o_rs, size) = _fast_layout(n)
+     o_rs, o_cv, size) = _fast_layout(n)
     return (matrix_view(ws, o_jv, 3, n), matrix_view(ws, o_jw, 3, n),
             matrix_view(ws, o_al, 3, n), matrix_view(ws, o_wl, 3, n),
             matrix_view(ws, o_r, 3, 3), matrix_view(ws, o_rn, 3, 3), ws[o_pt:o_fr],
             ws[o_fr:o_mo], ws[o_mo:o_cb], ws[o_cb:o_chol], matrix_view(ws, o_chol, n, n),
-            ws[o_k:o_kg], ws[o_kg:o_i], ws[o_i:o_rs], ws[o_rs:size])
+            ws[o_k:o_kg], ws[o_kg:o_i], ws[o_i:o_rs], ws[o_rs:o_cv], ws[o_cv:size])
+
+
+@njit(cache=True, inline='always')
+def _conversion_views(cv, n):
+    """The conversion arrays of :func:`eval_fast_ws` for angles with the exact energy:
+    J = ∂κ/∂q (n, n), a (n, n) product, κ, κ̇, J̇q̇ and a vector (n,) each."""
+    nn = n * n
+    return (matrix_view(cv, 0, n, n), matrix_view(cv, nn, n, n), cv[2 * nn:2 * nn + n],
+            cv[2 * nn + n:2 * nn + 2 * n], cv[2 * nn + 2 * n:2 * nn + 3 * n],
+            cv[2 * nn + 3 * n:2 * nn + 4 * n])
+
+
+@unowned
+def _to_curvature_ws(q, qd, J, k, kd, b):
+    """Angles q, q̇ → curvature κ = θ(cos Φ, sin Φ), κ̇ = J q̇ and J = ∂κ/∂q, J̇q̇ (Φ_i =
+    Σ_{k≤i} φ_k; the compiled form of :func:`hrcr.kinematics.to_curvature` and
+    :func:`~hrcr.kinematics.curvature_jacobian`)."""
+    n = q.shape[0]
+    for r in range(n):
+        for c in range(n):
+            J[r, c] = 0.0
+    Phi = 0.0
+    Phid = 0.0
+    for i in range(n // 2):
+        th = q[2 * i]
+        thd = qd[2 * i]
+        Phi += reduce_angle(q[2 * i + 1])
+        Phid += qd[2 * i + 1]
+        c = np.cos(Phi)
+        s = np.sin(Phi)
+        k[2 * i] = th * c
+        k[2 * i + 1] = th * s
+        kd[2 * i] = thd * c - th * s * Phid
+        kd[2 * i + 1] = thd * s + th * c * Phid
+        b[2 * i] = -2.0 * thd * Phid * s - th * Phid * Phid * c
+        b[2 * i + 1] = 2.0 * thd * Phid * c - th * Phid * Phid * s
+        J[2 * i, 2 * i] = c
+        J[2 * i + 1, 2 * i] = s
+        for m in range(i + 1):
+            J[2 * i, 2 * m + 1] = -th * s
+            J[2 * i + 1, 2 * m + 1] = th * c
+
+
+@unowned
+def _to_angles_ws(M, h, G, J, b, T, v):
+    """The same Lagrangian's terms in angles from those in curvature coordinates, in
+    place: M ← JᵀMJ, h ← Jᵀ(h + M J̇q̇), G ← JᵀG (κ = κ(q), J = ∂κ/∂q)."""
+    n = h.shape[0]
+    for r in range(n):
+        acc = h[r]
+        for c in range(n):
+            acc += M[r, c] * b[c]
+        v[r] = acc
+    for c in range(n):
+        acc = 0.0
+        for r in range(n):
+            acc += J[r, c] * v[r]
+        h[c] = acc
+    for r in range(n):
+        v[r] = G[r]
+    for c in range(n):
+        acc = 0.0
+        for r in range(n):
+            acc += J[r, c] * v[r]
+        G[c] = acc
+    for r in range(n):
+        for c in range(n):
+            acc = 0.0
+            for m in range(n):
+                acc += M[r, m] * J[m, c]
+            T[r, c] = acc
+    for r in range(n):
+        for c in range(r, n):
+            acc = 0.0
+            for m in range(n):
+                acc += J[m, r] * T[m, c]
+            M[r, c] = acc
+            M[c, r] = acc
 
 
 @njit(cache=True, inline='always')
@@ -817,12 +897,6 @@ def _add_rotation(rs, Wl, nu, M, h):
     h[o1] += rs[RS_UT + 1]
 
 
-@njit(cache=True, _nrt=True)  # it allocates, and is called from unowned code
-def _eval_pointwise(q, qd, A, M, h, G, C):
-    """:func:`eval_model_ws` in a work space allocated here (C: a dummy (n, n) array)."""
-    return eval_model_ws(q, qd, A, M, h, G, C, np.bool_(False), make_workspace(q.shape[0]))
-
-
 @unowned
 def eval_fast_ws(q, qd, A, M, h, G, ws):
     """M, h = V(q, q̇)q̇ and G from section moments; returns the potential energy (J).
@@ -841,16 +915,27 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     backbone integrals and disk sums, as in angles) through the derived
     ``section_moments_k``, and the exact rotational energy added per section from sums
     over its cross-sections at the quadrature nodes and its disks (:func:`_rotation_sums`).
-    Angles with the exact rotational energy are evaluated point by point by
-    :func:`eval_model_ws`, so that callers need not know.
+    Angles with the exact rotational energy are the same Lagrangian in the curvature
+    coordinates κ(q): evaluated there and transformed back (M = JᵀM_κJ,
+    h = Jᵀ(h_κ + M_κJ̇q̇), G = JᵀG_κ, J = ∂κ/∂q), so that callers need not know.
     """
-    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, out, Cdummy, K, Kg, I, rs = _fast_views(ws, q.shape[0])
-    curv = A.coords == 1
-    if A.rot_exact != 0 and not curv:
-        # angles with the exact rotational energy: point by point, in a work space of its
-        # own (allocated there, so that the common paths carry a small one)
-        return _eval_pointwise(q, qd, A, M, h, G, Cdummy)
+    Jv, Jw, Al, Wl, R, Rn, pt, fr, mo, out, Cdummy, K, Kg, I, rs, cv = _fast_views(
+        ws, q.shape[0])
     n = q.shape[0]
+    # angles with the exact rotational energy: the same Lagrangian in curvature
+    # coordinates κ(q), transformed back at the end
+    via = A.rot_exact != 0 and A.coords != 1
+    Jc, Tc, kq, kqd, kb, kv = _conversion_views(cv, n)
+    if via:
+        _to_curvature_ws(q, qd, Jc, kq, kqd, kb)
+    else:
+        for r in range(n):
+            kq[r] = q[r]
+            kqd[r] = qd[r]
+    qe = kq  # the coordinates evaluated (one array type, whatever the caller passes)
+    qde = kqd
+    curv = A.coords == 1 or via
+    code = 1 if curv else 0
     N = n // 2
     L = A.length
     for r in range(n):
@@ -879,10 +964,10 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     g = A.gravity
     pe = 0.0
     for i in range(N):
-        th = q[2 * i]
-        ph = q[2 * i + 1] if curv else reduce_angle(q[2 * i + 1])
-        thd = qd[2 * i]
-        phd = qd[2 * i + 1]
+        th = qe[2 * i]
+        ph = qe[2 * i + 1] if curv else reduce_angle(qe[2 * i + 1])
+        thd = qde[2 * i]
+        phd = qde[2 * i + 1]
         nu = 2 * i
         li = L[i]
         if curv:
@@ -990,11 +1075,11 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
                             - (b0 * sw0 + b1 * sw1 + b2 * sw2)
                             - (a0 * sd0 + a1 * sd1 + a2 * sd2)
                             + (y0 * iw0 + y1 * iw1 + y2 * iw2))
-        if curv and A.rot_exact != 0:
+        if curv:
             _add_rotation(rs, Wl, nu, M, h)
         # --- propagate the frame to the section tip ---------------------------------
-        point_kernel(A.coords, th, ph, L[i], L[i], pt)
-        frame_kernel(A.coords, th, ph, fr)
+        point_kernel(code, th, ph, L[i], L[i], pt)
+        frame_kernel(code, th, ph, fr)
         px = pt[PT_P]
         py = pt[PT_P + 1]
         pz = pt[PT_P + 2]
@@ -1065,7 +1150,13 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
         for a in range(3):
             for b in range(3):
                 R[a, b] = Rn[a, b]
-    return pe + _cables_rotation_elastic(q, qd, A, M, h, G, Cdummy, np.bool_(False), out)
+    if not curv:
+        return pe + _cables_rotation_elastic(qe, qde, A, M, h, G, Cdummy, np.bool_(False),
+                                             out)
+    pe += _cables_elastic_curvature(qe, A, M, G)
+    if via:
+        _to_angles_ws(M, h, G, Jc, kb, Tc, kv)
+    return pe
 
 
 @njit(cache=True, inline='always')
