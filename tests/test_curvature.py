@@ -181,6 +181,29 @@ def test_curvature_backbone_integrals_vs_mpmath(theta):
         assert err <= 1e-14, (k, it, out[k], ref, err)
 
 
+@pytest.mark.parametrize("lo, hi, tol", [(1e-12, 3.9999, 1e-15), (4.0, 9.0, 5e-15)])
+def test_w_helpers_vs_mpmath(lo, hi, tol):
+    """fgh_w, the helpers of every curvature kernel (F̃ = (1 − cos x)/x², G = sin x/x,
+    H̃ = (x − sin x)/x³ and their w-derivatives, w = x²): its 16-term Taylor series (by
+    Estrin's scheme, below W_SERIES_RADIUS = 4) and its closed forms above, against
+    40-digit values and derivatives. Measured: ≤ 3.2e-16 relative on the series,
+    ≤ 3e-15 on the closed forms (F̃″ cancels at x = 2)."""
+    from hrcr._kernels import W_SERIES_RADIUS, fgh_w
+
+    assert W_SERIES_RADIUS == 4.0
+    with mpmath.workdps(40):
+        base = (lambda w: (1 - mpmath.cos(mpmath.sqrt(w))) / w,
+                lambda w: mpmath.sin(mpmath.sqrt(w)) / mpmath.sqrt(w),
+                lambda w: (mpmath.sqrt(w) - mpmath.sin(mpmath.sqrt(w))) / mpmath.sqrt(w) ** 3)
+        for w in np.geomspace(lo, hi, 40):
+            wm = mpmath.mpf(float(w))
+            ref = [mpmath.diff(base[f], wm, d) for f, d in
+                   ((0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2), (2, 0), (2, 1))]
+            got = fgh_w(float(w))
+            for g, r in zip(got, ref, strict=True):
+                assert abs(g - float(r)) <= tol * abs(float(r)), (w, g, float(r))
+
+
 def test_conversions_round_trip(n_sections, rng, make_q):
     q = make_q(rng, n_sections, theta=(0.01, 3.0), batch=(20,))
     k = kin.to_curvature(q)

@@ -476,14 +476,31 @@ def _layout_lines(prefix: str, layout) -> list[str]:
     return lines
 
 
+def _estrin(coeffs: list, powers: list[str]) -> str:
+    """Python text of Σ c_k w**k by Estrin's scheme: halves (low + w^m·high, m the largest
+    power of two below the length) down to pairs c_k + c_{k+1}·w. ``powers[j]`` names
+    w**(2**j). Its dependency chain is log₂(length) multiply-adds long, where Horner's is
+    the length: the helpers' eight series then overlap (fgh_w 60 → 25 ns)."""
+    if len(coeffs) == 1:
+        return repr(float(coeffs[0]))
+    j = (len(coeffs) - 1).bit_length() - 1
+    m = 1 << j
+    low = _estrin(coeffs[:m], powers)
+    high = _estrin(coeffs[m:], powers)
+    return f"({low} + {powers[j]} * {high})"
+
+
 def _w_helper_function(printer) -> list[str]:
     forms = w_helper_forms()
     series, closed = [], []
     sx, cx, xs = sp.symbols("sx cx x")
+    powers = ["w", "w2", "w4", "w8", "w16", "w32"]
+    n_pow = (W_SERIES_ORDER - 1).bit_length()
+    for j in range(1, n_pow):
+        series.append(f"        {powers[j]} = {powers[j - 1]} * {powers[j - 1]}")
     for name in W_HELPERS:
         expr, coeffs = forms[name]
-        padded = [c for k in range(len(coeffs)) for c in (coeffs[k], 0)]
-        series.append(f"        {name} = {_horner(padded, 'w', 'w')}")
+        series.append(f"        {name} = {_estrin(list(coeffs), powers)}")
         cf = expr.subs({sp.sin(xs): sx, sp.cos(xs): cx})
         closed.append(f"        {name} = {printer.doprint(cf)}")
     return [

@@ -59,7 +59,6 @@ from .._kernels import (
     cable_length,
     fg_all,
     fgh_w,
-    section_frame_kh,
 )
 from .._linalg import cho_solve_ws
 from ..kinematics import (
@@ -792,7 +791,7 @@ def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
 
 
 @unowned
-def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs):
+def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     """Curvature coordinates with the exact rotational energy: the rotational sums
     (layout RS_*) of section i's cross-sections (at the quadrature nodes of
     :func:`eval_model_ws`) and disks, in the section's untwisted base frame.
@@ -800,38 +799,73 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs
     For a slice or disk with inertia I = ib·𝟙 + (ia − ib) t tᵀ, own angular-velocity
     Jacobian u_j, ω = ω_base + u κ̇ and bias angular acceleration
     β = α + ω_base × uκ̇ + Σ ∂u κ̇κ̇: Σ I, Σ I u_j, Σ u_j·I u_k, τ = Iβ + ω×Iω and
-    Σ u_j·τ (all base-frame components).
+    Σ u_j·τ (all base-frame components). The frame quantities of a point at σ = s/l
+    are those of ``section_frame_kh`` at σκ (its tangent t = R e_z, ω_j and ∂ω_j/∂κ_k),
+    written out as scalars here, and the sums are kept in scalars until the end.
     """
-    for k in range(RS_SIZE):
-        rs[k] = 0.0
     w = kx * kx + ky * ky
+    sI0 = 0.0
+    sI1 = 0.0
+    sI2 = 0.0
+    sI3 = 0.0
+    sI4 = 0.0
+    sI5 = 0.0
+    sU0 = 0.0
+    sU1 = 0.0
+    sU2 = 0.0
+    sU3 = 0.0
+    sU4 = 0.0
+    sU5 = 0.0
+    sQ0 = 0.0
+    sQ1 = 0.0
+    sQ2 = 0.0
+    sT0 = 0.0
+    sT1 = 0.0
+    sT2 = 0.0
+    sV0 = 0.0
+    sV1 = 0.0
     for m in range(A.pts_s.shape[1]):
         ib = A.pts_ib[i, m]
         dI = A.pts_ia[i, m] - ib
         if ib == 0.0 and dI == 0.0:
             continue
         sg = A.pts_s[i, m] / li
-        H0, H1, H2, H3, H4, H5, H6, H7 = fgh_w(sg * sg * w)
-        section_frame_kh(kx * sg, ky * sg, H0, H1, H2, H3, H4, H5, H6, H7, fr)
-        t0 = fr[FR_R + 2]
-        t1 = fr[FR_R + 5]
-        t2 = fr[FR_R + 8]
-        u00 = sg * fr[FR_W]
-        u01 = sg * fr[FR_W + 1]
-        u10 = sg * fr[FR_W + 2]
-        u11 = sg * fr[FR_W + 3]
-        u20 = sg * fr[FR_W + 4]
-        u21 = sg * fr[FR_W + 5]
         s2 = sg * sg
+        F0, F1, _, G0, _, _, H0, H1 = fgh_w(s2 * w)
+        a = kx * sg
+        b = ky * sg
+        aa = a * a
+        bb = b * b
+        ab = a * b
+        # tangent t = R e_z
+        t0 = G0 * a
+        t1 = G0 * b
+        t2 = 1.0 - F0 * (aa + bb)
+        # u_j = σ ω_j(σκ): ω_j = (−H0 ab, H0 a² − 1 | 1 − H0 b², H0 ab | −F0 b, F0 a)
+        u00 = -sg * H0 * ab
+        u01 = sg * (H0 * aa - 1.0)
+        u10 = sg * (1.0 - H0 * bb)
+        u11 = sg * H0 * ab
+        u20 = -sg * F0 * b
+        u21 = sg * F0 * a
+        # Σ_jk ∂ω_j/∂κ_k κ̇_j κ̇_k per axis (σ² × that of section_frame_kh)
+        c12 = b * (H0 + 2.0 * H1 * aa)
+        c15 = a * (H0 + 2.0 * H1 * bb)
+        xx = kxd * kxd
+        xy = kxd * kyd
+        yy = kyd * kyd
+        q0 = -c12 * xx + (2.0 * a * (H0 + H1 * aa) - c15) * xy + 2.0 * H1 * aa * b * yy
+        q1 = -2.0 * H1 * bb * a * xx + (c12 - 2.0 * b * (H0 + H1 * bb)) * xy + c15 * yy
+        q2 = -2.0 * F1 * ab * xx + 2.0 * F1 * (aa - bb) * xy + 2.0 * F1 * ab * yy
         o0 = u00 * kxd + u01 * kyd
         o1 = u10 * kxd + u11 * kyd
         o2 = u20 * kxd + u21 * kyd
         W0 = w0 + o0
         W1 = w1 + o1
         W2 = w2 + o2
-        be0 = al0 + w1 * o2 - w2 * o1 + s2 * _quad(fr, FR_DW, kxd, kyd)
-        be1 = al1 + w2 * o0 - w0 * o2 + s2 * _quad(fr, FR_DW + 4, kxd, kyd)
-        be2 = al2 + w0 * o1 - w1 * o0 + s2 * _quad(fr, FR_DW + 8, kxd, kyd)
+        be0 = al0 + w1 * o2 - w2 * o1 + s2 * q0
+        be1 = al1 + w2 * o0 - w0 * o2 + s2 * q1
+        be2 = al2 + w0 * o1 - w1 * o0 + s2 * q2
         # I v = ib v + dI t (t·v)
         tb = dI * (t0 * be0 + t1 * be1 + t2 * be2)
         tw = dI * (t0 * W0 + t1 * W1 + t2 * W2)
@@ -841,12 +875,14 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs
         ta0 = ib * be0 + tb * t0 + W1 * iw2 - W2 * iw1
         ta1 = ib * be1 + tb * t1 + W2 * iw0 - W0 * iw2
         ta2 = ib * be2 + tb * t2 + W0 * iw1 - W1 * iw0
-        rs[RS_I] += ib + dI * t0 * t0
-        rs[RS_I + 1] += dI * t0 * t1
-        rs[RS_I + 2] += dI * t0 * t2
-        rs[RS_I + 3] += ib + dI * t1 * t1
-        rs[RS_I + 4] += dI * t1 * t2
-        rs[RS_I + 5] += ib + dI * t2 * t2
+        d0 = dI * t0
+        d1 = dI * t1
+        sI0 += ib + d0 * t0
+        sI1 += d0 * t1
+        sI2 += d0 * t2
+        sI3 += ib + d1 * t1
+        sI4 += d1 * t2
+        sI5 += ib + dI * t2 * t2
         tu0 = dI * (t0 * u00 + t1 * u10 + t2 * u20)
         tu1 = dI * (t0 * u01 + t1 * u11 + t2 * u21)
         i00 = ib * u00 + tu0 * t0
@@ -855,20 +891,40 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs
         i01 = ib * u01 + tu1 * t0
         i11 = ib * u11 + tu1 * t1
         i21 = ib * u21 + tu1 * t2
-        rs[RS_IU] += i00
-        rs[RS_IU + 1] += i10
-        rs[RS_IU + 2] += i20
-        rs[RS_IU + 3] += i01
-        rs[RS_IU + 4] += i11
-        rs[RS_IU + 5] += i21
-        rs[RS_UIU] += u00 * i00 + u10 * i10 + u20 * i20
-        rs[RS_UIU + 1] += u00 * i01 + u10 * i11 + u20 * i21
-        rs[RS_UIU + 2] += u01 * i01 + u11 * i11 + u21 * i21
-        rs[RS_T] += ta0
-        rs[RS_T + 1] += ta1
-        rs[RS_T + 2] += ta2
-        rs[RS_UT] += u00 * ta0 + u10 * ta1 + u20 * ta2
-        rs[RS_UT + 1] += u01 * ta0 + u11 * ta1 + u21 * ta2
+        sU0 += i00
+        sU1 += i10
+        sU2 += i20
+        sU3 += i01
+        sU4 += i11
+        sU5 += i21
+        sQ0 += u00 * i00 + u10 * i10 + u20 * i20
+        sQ1 += u00 * i01 + u10 * i11 + u20 * i21
+        sQ2 += u01 * i01 + u11 * i11 + u21 * i21
+        sT0 += ta0
+        sT1 += ta1
+        sT2 += ta2
+        sV0 += u00 * ta0 + u10 * ta1 + u20 * ta2
+        sV1 += u01 * ta0 + u11 * ta1 + u21 * ta2
+    rs[RS_I] = sI0
+    rs[RS_I + 1] = sI1
+    rs[RS_I + 2] = sI2
+    rs[RS_I + 3] = sI3
+    rs[RS_I + 4] = sI4
+    rs[RS_I + 5] = sI5
+    rs[RS_IU] = sU0
+    rs[RS_IU + 1] = sU1
+    rs[RS_IU + 2] = sU2
+    rs[RS_IU + 3] = sU3
+    rs[RS_IU + 4] = sU4
+    rs[RS_IU + 5] = sU5
+    rs[RS_UIU] = sQ0
+    rs[RS_UIU + 1] = sQ1
+    rs[RS_UIU + 2] = sQ2
+    rs[RS_T] = sT0
+    rs[RS_T + 1] = sT1
+    rs[RS_T + 2] = sT2
+    rs[RS_UT] = sV0
+    rs[RS_UT + 1] = sV1
 
 
 @njit(cache=True, inline='always')
@@ -1001,7 +1057,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
             section_moments_k(K, Kg, th, ph, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1,
                               w2, gl0, gl1, gl2, mo)
             if A.rot_exact != 0:
-                _rotation_sums(th, ph, thd, phd, li, i, A, al0, al1, al2, w0, w1, w2, fr, rs)
+                _rotation_sums(th, ph, thd, phd, li, i, A, al0, al1, al2, w0, w1, w2, rs)
         else:
             section_moments(K, Kg, thd, phd, la0, la1, la2, al0, al1, al2, w0, w1, w2,
                             gl0, gl1, gl2, mo)
