@@ -70,20 +70,48 @@ def stop(proc: subprocess.Popen | None) -> None:
 
 
 def main() -> None:
-    """The calls whose kernels the later stages need (their results are discarded): the
-    PCC comparison, the paths' references, then what the main process compiles after the
-    loop (the FLC's law, the cable study's allocation and cable speeds, the data of
-    Figs. 7 and 14, the robustness sweeps' adaptive loop)."""
+    """The calls whose kernels the later stages need (their results are discarded), in
+    the order that keeps the main process from waiting: the FLC's and SMC's laws (the
+    main process compiles the loop with the PID's, then reaches these), the PCC
+    comparison and the paths' references (nothing the loop shares), then the robustness
+    sweeps' adaptive loop (its model kernels are in the cache by then, from the main
+    process's loop), then the rest of :func:`after_loop`."""
     from .report import pcc_accuracy
     from .robot import ContinuumRobot
     from .scenario import load_scenario
     from .studies import reference_for
 
+    laws()
     pcc_accuracy(None)
     robot = ContinuumRobot.paper()
     for name in ("circle", "sine", "helix"):
         reference_for(load_scenario(name), robot)
+    adaptive_loop()
     after_loop()
+
+
+def laws() -> None:
+    """The built-in laws the main process compiles after the PID's (reading a lazy law
+    compiles it)."""
+    from .controllers import FuzzyLogic, SlidingMode
+
+    FuzzyLogic.law  # noqa: B018
+    SlidingMode.law  # noqa: B018
+
+
+def adaptive_loop() -> None:
+    """The robustness section's adaptive loop (its mismatch and load sweeps, last)."""
+    import numpy as np
+
+    from .controllers import PID
+    from .robot import ContinuumRobot
+    from .simulate import simulate
+    from .trajectories import StepReference
+
+    robot = ContinuumRobot.paper()
+    q = np.full((2, robot.n_q), 0.3)
+    simulate(robot, PID(robot), StepReference(q[0]), t_final=0.02, dt=0.01, q0=q[1],
+             method="dopri5")
 
 
 def after_loop() -> None:
@@ -97,7 +125,7 @@ def after_loop() -> None:
     from .viz.figures import surface_grid
 
     robot = ContinuumRobot.paper()
-    FuzzyLogic.law  # noqa: B018 (reading a lazy law compiles it)
+    laws()
     q = np.full((2, robot.n_q), 0.3)
     allocate(robot, q, np.zeros_like(q), f_min=1.0)
     lengths_speeds_batch(q, np.zeros_like(q), robot.cable_arrays())
@@ -105,13 +133,7 @@ def after_loop() -> None:
     sets = FuzzyLogic(robot).sets
     flc_output(*surface_grid(sets, 3), sets)
     robot.backbone(q, 30)
-    # the robustness section's adaptive loop (its mismatch and load sweeps, last)
-    from .controllers import PID
-    from .simulate import simulate
-    from .trajectories import StepReference
-
-    simulate(robot, PID(robot), StepReference(q[0]), t_final=0.02, dt=0.01, q0=q[1],
-             method="dopri5")
+    adaptive_loop()
 
 
 if __name__ == "__main__":
