@@ -1233,23 +1233,42 @@ def forward_dynamics_ws(q, qd, tau, A, M, h, G, qdd, ws):
     return cho_solve_ws(M, qdd, cholesky_work(ws, q.shape[0]))
 
 
+def batch_terms(Q, QD, A, want_C: bool) -> tuple:
+    """M (B, n, n), h (B, n), G (B, n), C (B, n, n) (empty (0, n, n) unless ``want_C``),
+    PE (B,) of the (B, n) configurations Q, rates QD. Two compiled kernels, so that a
+    caller who needs no C never compiles the point-wise evaluator (about 10 s on a cold
+    cache)."""
+    return (_batch_terms_c if want_C else _batch_terms_fast)(Q, QD, A)
+
+
 @njit(cache=True)
-def batch_terms(Q, QD, A, want_C):
-    """M (B, n, n), h (B, n), G (B, n), C (B, n, n) or empty, PE (B,)."""
+def _batch_terms_fast(Q, QD, A):
+    """:func:`batch_terms` without C: :func:`eval_fast_ws` per configuration."""
     A = borrowed(A)  # held by the caller; no reference counting per configuration
     B, n = Q.shape
     Ms = np.empty((B, n, n))
     hs = np.empty((B, n))
     Gs = np.empty((B, n))
-    Cs = np.empty((B if want_C else 0, n, n))
     pe = np.empty(B)
-    ws = make_workspace(n)
     wf = make_fast_workspace(n)
     for b in range(B):
-        if want_C:
-            pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], want_C, ws)
-        else:
-            pe[b] = eval_fast_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], wf)
+        pe[b] = eval_fast_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], wf)
+    return Ms, hs, Gs, np.empty((0, n, n)), pe
+
+
+@njit(cache=True)
+def _batch_terms_c(Q, QD, A):
+    """:func:`batch_terms` with C: :func:`eval_model_ws` per configuration."""
+    A = borrowed(A)
+    B, n = Q.shape
+    Ms = np.empty((B, n, n))
+    hs = np.empty((B, n))
+    Gs = np.empty((B, n))
+    Cs = np.empty((B, n, n))
+    pe = np.empty(B)
+    ws = make_workspace(n)
+    for b in range(B):
+        pe[b] = eval_model_ws(Q[b], QD[b], A, Ms[b], hs[b], Gs[b], Cs[b], np.bool_(True), ws)
     return Ms, hs, Gs, Cs, pe
 
 
