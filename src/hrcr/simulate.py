@@ -649,9 +649,8 @@ def _run(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nstep
     """
     if work is None:
         work = _loop_work(q.shape[0], tau.shape[0], z.shape[0], AA.cab.beta.shape[0])
-    return _loop(law, g, Ac, Ap, same, LA, SA if SA.sampled else None, AA, DA, q, qd, z, tau,
-                 ref, dt, k0, nsteps, k_end, save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0,
-                 ybuf, js0, f0, *work)
+    return _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nsteps,
+                 k_end, save_every, m, lim, Q, QD, Z, TAU, QM, FT, si0, ybuf, js0, f0, *work)
 
 
 @unowned
@@ -661,12 +660,10 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
     """:func:`_run`'s loop, with its work arrays (W, K, out, sub, tau_sub, zdot)."""
     for j in range(f0.shape[0]):
         W.f[j] = f0[j]  # held tensions carried over from a previous segment
-    # SA is None for an ideal sensor: numba then prunes the sampled branches before
-    # typing them, and the ideal loop neither compiles nor links the sampler
-    sampled = SA is not None
-    if SA is not None:
-        if k0 == 0 and (SA.sigma_q.sum() > 0.0 or SA.sigma_qd.sum() > 0.0):
-            np.random.seed(SA.seed)  # noqa: NPY002 (numba's per-thread generator)
+    sampled = SA.sampled != 0
+    period = SA.period
+    if sampled and k0 == 0 and (SA.sigma_q.sum() > 0.0 or SA.sigma_qd.sum() > 0.0):
+        np.random.seed(SA.seed)  # noqa: NPY002 (numba's per-thread generator)
     si = si0
     js = js0
     use = 0
@@ -677,11 +674,10 @@ def _loop(law, g, Ac, Ap, same, LA, SA, AA, DA, q, qd, z, tau, ref, dt, k0, nste
         k = k0 + kk
         t = k * dt
         i0 = 2 * m * k
-        if SA is not None:
-            if k % SA.period == 0 and kk < nsteps:
-                use = _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
-                              SA.period * dt, zdot, tau)
-                js += 1
+        if sampled and k % period == 0 and kk < nsteps:
+            use = _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, i0, lim, W, ybuf, js,
+                          period * dt, zdot, tau)
+            js += 1
         # the step; if its stages straddle a kink of the law or of the loads, it is redone
         # as m substeps (j = 0 … m − 1) from the copy (qs, q̇s, zs). One call site, so the
         # inlined step is compiled once: the run's last row (τ at the final state) is a step
