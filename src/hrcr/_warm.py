@@ -17,8 +17,13 @@ compiles.
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
 
 
 def _free_cpus() -> int:
@@ -44,22 +49,46 @@ def cache_is_cold() -> bool:
         return False
 
 
-def start() -> subprocess.Popen | None:
+@dataclass
+class Helper:
+    """The compiling process and the folder where it marks each step it has finished (an
+    empty file per step: ``laws``, ``refs``, ``kernels``, ``adaptive``, ``pcc``)."""
+
+    proc: subprocess.Popen
+    marks: Path
+
+    def wait(self, step: str, timeout: float = 300.0) -> None:
+        """Block until the helper has finished ``step`` (its kernels are in the cache), has
+        ended, or ``timeout`` s have passed. Waiting is cheaper than compiling the same
+        kernels here at the same time: the helper has usually begun them."""
+        t_end = time.monotonic() + timeout
+        while (not (self.marks / step).exists() and self.proc.poll() is None
+               and time.monotonic() < t_end):
+            time.sleep(0.05)
+
+
+def start() -> Helper | None:
     """Start the compiling process if the cache is cold and a second CPU is free;
-    returns it (for :func:`stop`) or None."""
+    returns it (for :meth:`Helper.wait` and :func:`stop`) or None."""
     if _free_cpus() < 2 or not cache_is_cold():
         return None
+    marks = Path(tempfile.mkdtemp(prefix="hrcr-warm-"))
     try:
-        return subprocess.Popen([sys.executable, "-m", "hrcr._warm"], stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        proc = subprocess.Popen([sys.executable, "-m", "hrcr._warm", str(marks)],
+                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
     except OSError:
+        shutil.rmtree(marks, ignore_errors=True)
         return None
+    return Helper(proc, marks)
 
 
-def stop(proc: subprocess.Popen | None) -> None:
-    """End the compiling process if it is still running (it only fills the cache)."""
-    if proc is None:
+def stop(helper: Helper | None) -> None:
+    """End the compiling process if it is still running (it only fills the cache) and
+    remove its marks."""
+    if helper is None:
         return
+    proc = helper.proc
     if proc.poll() is None:
         proc.terminate()
         try:
@@ -67,27 +96,61 @@ def stop(proc: subprocess.Popen | None) -> None:
         except subprocess.TimeoutExpired:
             proc.kill()
             proc.wait()
+    shutil.rmtree(helper.marks, ignore_errors=True)
 
 
-def main() -> None:
+def _wait_cached(dispatcher, timeout: float) -> None:
+    """Wait (at most ``timeout`` s) until ``dispatcher`` has an entry in numba's cache:
+    the main process is compiling it with the loop, and compiling it here too would
+    only slow this process down. Returns at once if that cannot be told."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
+        try:
+            if dispatcher._cache._cache_file._load_index():
+                return
+        except Exception:  # an internal of numba's: do not wait
+            return
+        time.sleep(0.25)
+
+
+def main(marks: Path | None = None) -> None:
     """The calls whose kernels the later stages need (their results are discarded), in
-    the order that keeps the main process from waiting: the FLC's and SMC's laws (the
-    main process compiles the loop with the PID's, then reaches these), the PCC
-    comparison and the paths' references (nothing the loop shares), then the robustness
-    sweeps' adaptive loop (its model kernels are in the cache by then, from the main
-    process's loop), then the rest of :func:`after_loop`."""
+    an order that keeps the two processes busy with different kernels: first what
+    shares nothing with the loop the main process compiles (the FLC's and SMC's laws,
+    the paths' references, the cable allocation and figure data, the Cosserat rod of
+    the PCC comparison); then, once the main
+    process has cached the model's kernels (compiled with its loop), the robustness
+    sweeps' adaptive loop and the PCC comparison, which call them. After each step an
+    empty file of its name in ``marks`` tells the main process, which waits for
+    ``pcc`` and ``adaptive`` before those stages (:meth:`Helper.wait`) rather than
+    compile the same kernels at the same time."""
+    from .cosserat import static_shape
+    from .dynamics.model import eval_fast_ws
+    from .params import paper_consistent
     from .report import pcc_accuracy
     from .robot import ContinuumRobot
     from .scenario import load_scenario
     from .studies import reference_for
 
+    def done(step: str) -> None:
+        if marks is not None:
+            (marks / step).touch()
+
     laws()
-    pcc_accuracy(None)
+    done("laws")
     robot = ContinuumRobot.paper()
     for name in ("circle", "sine", "helix"):
         reference_for(load_scenario(name), robot)
+    done("refs")
+    _cables_and_figures()
+    # the PCC comparison's rod (its shooting kernels call no model kernel)
+    static_shape(ContinuumRobot(paper_consistent(2)), 0.0)
+    done("kernels")
+    _wait_cached(eval_fast_ws, timeout=120.0)
     adaptive_loop()
-    after_loop()
+    done("adaptive")
+    pcc_accuracy(None)
+    done("pcc")
 
 
 def laws() -> None:
@@ -114,8 +177,8 @@ def adaptive_loop() -> None:
              method="dopri5")
 
 
-def after_loop() -> None:
-    """The kernels the main process compiles after the loop, called as it calls them."""
+def _cables_and_figures() -> None:
+    """The cable study's allocation and cable speeds, the data of Figs. 7 and 14."""
     import numpy as np
 
     from .actuation import allocate, lengths_speeds_batch
@@ -125,16 +188,21 @@ def after_loop() -> None:
     from .viz.figures import surface_grid
 
     robot = ContinuumRobot.paper()
-    laws()
     q = np.full((2, robot.n_q), 0.3)
     allocate(robot, q, np.zeros_like(q), f_min=1.0)
     lengths_speeds_batch(q, np.zeros_like(q), robot.cable_arrays())
-    # the figures' data computed in the main process: Fig. 7's surface, Fig. 14's backbones
     sets = FuzzyLogic(robot).sets
     flc_output(*surface_grid(sets, 3), sets)
     robot.backbone(q, 30)
+
+
+def after_loop() -> None:
+    """The kernels the main process compiles after the loop, called as it calls them
+    (the laws, the cable and figure kernels, the robustness section's adaptive loop)."""
+    laws()
+    _cables_and_figures()
     adaptive_loop()
 
 
 if __name__ == "__main__":
-    main()
+    main(Path(sys.argv[1]) if len(sys.argv) > 1 else None)

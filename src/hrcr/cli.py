@@ -253,7 +253,8 @@ def _cmd_reproduce(args) -> int:
         with _progress(N_STAGES, "reproduce", False, unit="stage") as bar:
             summary = reproduce(out, t_scale=args.t_scale, figures=not args.no_figures,
                                 progress=lambda label: (bar.set_postfix_str(label),
-                                                        bar.update(1)), pool=pool)
+                                                        bar.update(1)), pool=pool,
+                                before=None if helper is None else helper.wait)
     finally:
         if helper is not None:
             _warm.stop(helper)

@@ -186,6 +186,7 @@ def reproduce(
     workers: int | None = None,
     robustness_samples: int | None = None,
     pool: FigurePool | None = None,
+    before: Callable[[str], None] | None = None,
 ) -> dict:
     """Run the whole study and write the report into ``out``.
 
@@ -202,6 +203,9 @@ def reproduce(
         leaves the section out)
     pool : FigurePool, optional — drawing processes the caller started earlier (their
         start-up then overlaps the caller's; ``workers`` is ignored); closed on return
+    before : callable, optional — called with ``"pcc"`` and ``"adaptive"`` before the
+        PCC comparison and the robustness section (the CLI waits there for the process
+        that compiles their kernels on a cold cache, :mod:`hrcr._warm`)
 
     Returns
     -------
@@ -223,7 +227,9 @@ def reproduce(
          cables) = _run_all(out, t_scale, figures, tick, timings, pool)
         # the drawing processes go on with the queued figures while this one computes the
         # PCC accuracy and the robustness section; they are waited for at the end
+        wait = before or (lambda step: None)
         t0 = time.perf_counter()
+        wait("pcc")
         pcc = pcc_accuracy(out if figures else None, draw=pool)
         timings["pcc_s"] = time.perf_counter() - t0
         tick("how good is PCC")
@@ -236,6 +242,7 @@ def reproduce(
         if n_rob > 0:
             pool.warm_here()  # the runs release the GIL: matplotlib loads meanwhile
             t0 = time.perf_counter()
+            wait("adaptive")
             study = robustness_study(out / "robustness", n_samples=n_rob,
                                      scenarios=("step",), coordinates=("angles",), seeds=(0,),
                                      t_scale=t_scale, replace_stale=True)
