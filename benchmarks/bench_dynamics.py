@@ -336,9 +336,10 @@ def coordinates_ratio(rng, B: int = 2000) -> dict[int, tuple[float, float]]:
     """Compiled forward dynamics per configuration, the same configurations in each model:
     angles with the paper's rotational terms (the reproduction model, exact-moment
     evaluator), angles with the exact rotational energy (the same physics as curvature,
-    point-wise) and curvature coordinates with the exact energy (exact translational
-    moments, rotational sums over the quadrature nodes and disks). Prints and
-    returns (curvature / angles-paper, curvature / angles-exact) per N."""
+    evaluated in κ(q) and transformed by the chain rule) and curvature coordinates with
+    the exact energy (exact translational moments, rotational sums over the quadrature
+    nodes and disks). Prints and returns (curvature / angles-paper, curvature /
+    angles-exact) per N."""
     from dataclasses import replace
 
     print("\n== curvature coordinates + exact rotational energy vs angles")

@@ -8,11 +8,14 @@ cache is cold and a second CPU is free, :func:`start` runs this module
 (``python -m hrcr._warm``) beside the main process: it compiles those kernels into the
 same numba cache while the main process compiles the loop, and the main process loads
 them when it gets there. numba writes each cache file atomically, so either process may
-write one first; nothing is shared but the cache. Measured on the 2-CPU development
-machine: the PCC stage of a first reproduce 26–40 s → ~1 s, the references' 8 s → <1 s;
-with the kernels needed after the loop (:func:`after_loop`), a first
-``reproduce --no-figures`` 89 → 76 s, the loop then the only kernel the main process
-compiles.
+write one first; nothing is shared but the cache, and the empty files by which this
+process marks the steps it has finished (:class:`Helper`): the main process waits for
+a step whose kernels this one is compiling rather than compile them at the same time.
+Measured on the 2-CPU development machine: the PCC stage of a first reproduce
+26–40 s → ~1 s, the references' 8 s → <1 s; with the kernels needed after the loop
+(:func:`after_loop`), a first ``reproduce --no-figures`` 89 → 76 s; with the steps
+ordered and marked (:func:`main`), 99 → 85 s another day, the main process's loop
+(~65 s) the floor.
 """
 
 from __future__ import annotations
