@@ -676,6 +676,17 @@ def _to_curvature_ws(q, qd, J, k, kd, b):
             J[2 * i + 1, 2 * m + 1] = th * c
 
 
+@njit(cache=True, inline='always')
+def _transposed_product(J, v, out):
+    """out = Jᵀ v (out must not be v)."""
+    n = v.shape[0]
+    for c in range(n):
+        acc = 0.0
+        for r in range(n):
+            acc += J[r, c] * v[r]
+        out[c] = acc
+
+
 @unowned
 def _to_angles_ws(M, h, G, J, b, T, v):
     """The same Lagrangian's terms in angles from those in curvature coordinates, in
@@ -686,18 +697,10 @@ def _to_angles_ws(M, h, G, J, b, T, v):
         for c in range(n):
             acc += M[r, c] * b[c]
         v[r] = acc
-    for c in range(n):
-        acc = 0.0
-        for r in range(n):
-            acc += J[r, c] * v[r]
-        h[c] = acc
+    _transposed_product(J, v, h)
     for r in range(n):
         v[r] = G[r]
-    for c in range(n):
-        acc = 0.0
-        for r in range(n):
-            acc += J[r, c] * v[r]
-        G[c] = acc
+    _transposed_product(J, v, G)
     for r in range(n):
         for c in range(n):
             acc = 0.0
@@ -801,29 +804,11 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     β = α + ω_base × uκ̇ + Σ ∂u κ̇κ̇: Σ I, Σ I u_j, Σ u_j·I u_k, τ = Iβ + ω×Iω and
     Σ u_j·τ (all base-frame components). The frame quantities of a point at σ = s/l
     are those of ``section_frame_kh`` at σκ (its tangent t = R e_z, ω_j and ∂ω_j/∂κ_k),
-    written out as scalars here, and the sums are kept in scalars until the end.
+    written out as scalars here.
     """
     w = kx * kx + ky * ky
-    sI0 = 0.0
-    sI1 = 0.0
-    sI2 = 0.0
-    sI3 = 0.0
-    sI4 = 0.0
-    sI5 = 0.0
-    sU0 = 0.0
-    sU1 = 0.0
-    sU2 = 0.0
-    sU3 = 0.0
-    sU4 = 0.0
-    sU5 = 0.0
-    sQ0 = 0.0
-    sQ1 = 0.0
-    sQ2 = 0.0
-    sT0 = 0.0
-    sT1 = 0.0
-    sT2 = 0.0
-    sV0 = 0.0
-    sV1 = 0.0
+    for k in range(RS_SIZE):
+        rs[k] = 0.0
     for m in range(A.pts_s.shape[1]):
         ib = A.pts_ib[i, m]
         dI = A.pts_ia[i, m] - ib
@@ -877,12 +862,12 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
         ta2 = ib * be2 + tb * t2 + W0 * iw1 - W1 * iw0
         d0 = dI * t0
         d1 = dI * t1
-        sI0 += ib + d0 * t0
-        sI1 += d0 * t1
-        sI2 += d0 * t2
-        sI3 += ib + d1 * t1
-        sI4 += d1 * t2
-        sI5 += ib + dI * t2 * t2
+        rs[RS_I + 0] += ib + d0 * t0
+        rs[RS_I + 1] += d0 * t1
+        rs[RS_I + 2] += d0 * t2
+        rs[RS_I + 3] += ib + d1 * t1
+        rs[RS_I + 4] += d1 * t2
+        rs[RS_I + 5] += ib + dI * t2 * t2
         tu0 = dI * (t0 * u00 + t1 * u10 + t2 * u20)
         tu1 = dI * (t0 * u01 + t1 * u11 + t2 * u21)
         i00 = ib * u00 + tu0 * t0
@@ -891,40 +876,20 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
         i01 = ib * u01 + tu1 * t0
         i11 = ib * u11 + tu1 * t1
         i21 = ib * u21 + tu1 * t2
-        sU0 += i00
-        sU1 += i10
-        sU2 += i20
-        sU3 += i01
-        sU4 += i11
-        sU5 += i21
-        sQ0 += u00 * i00 + u10 * i10 + u20 * i20
-        sQ1 += u00 * i01 + u10 * i11 + u20 * i21
-        sQ2 += u01 * i01 + u11 * i11 + u21 * i21
-        sT0 += ta0
-        sT1 += ta1
-        sT2 += ta2
-        sV0 += u00 * ta0 + u10 * ta1 + u20 * ta2
-        sV1 += u01 * ta0 + u11 * ta1 + u21 * ta2
-    rs[RS_I] = sI0
-    rs[RS_I + 1] = sI1
-    rs[RS_I + 2] = sI2
-    rs[RS_I + 3] = sI3
-    rs[RS_I + 4] = sI4
-    rs[RS_I + 5] = sI5
-    rs[RS_IU] = sU0
-    rs[RS_IU + 1] = sU1
-    rs[RS_IU + 2] = sU2
-    rs[RS_IU + 3] = sU3
-    rs[RS_IU + 4] = sU4
-    rs[RS_IU + 5] = sU5
-    rs[RS_UIU] = sQ0
-    rs[RS_UIU + 1] = sQ1
-    rs[RS_UIU + 2] = sQ2
-    rs[RS_T] = sT0
-    rs[RS_T + 1] = sT1
-    rs[RS_T + 2] = sT2
-    rs[RS_UT] = sV0
-    rs[RS_UT + 1] = sV1
+        rs[RS_IU + 0] += i00
+        rs[RS_IU + 1] += i10
+        rs[RS_IU + 2] += i20
+        rs[RS_IU + 3] += i01
+        rs[RS_IU + 4] += i11
+        rs[RS_IU + 5] += i21
+        rs[RS_UIU + 0] += u00 * i00 + u10 * i10 + u20 * i20
+        rs[RS_UIU + 1] += u00 * i01 + u10 * i11 + u20 * i21
+        rs[RS_UIU + 2] += u01 * i01 + u11 * i11 + u21 * i21
+        rs[RS_T + 0] += ta0
+        rs[RS_T + 1] += ta1
+        rs[RS_T + 2] += ta2
+        rs[RS_UT + 0] += u00 * ta0 + u10 * ta1 + u20 * ta2
+        rs[RS_UT + 1] += u01 * ta0 + u11 * ta1 + u21 * ta2
 
 
 @njit(cache=True, inline='always')
