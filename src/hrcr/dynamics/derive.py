@@ -490,7 +490,14 @@ def _estrin(coeffs: list, powers: list[str]) -> str:
     return f"({low} + {powers[j]} * {high})"
 
 
-def _w_helper_function(printer) -> list[str]:
+#: the helpers the rotational sums need (the frame of a cross-section: section_frame_kh)
+W_FRAME_HELPERS = ("FW0", "FW1", "GW0", "HW0", "HW1")
+
+
+def _w_helper_function(printer, name: str = "fgh_w", helpers: tuple = W_HELPERS,
+                       doc: str | None = None) -> list[str]:
+    """``name(w)`` returning ``helpers`` (a subset of :data:`W_HELPERS`, in that order):
+    Taylor series below W_SERIES_RADIUS, closed forms above."""
     forms = w_helper_forms()
     series, closed = [], []
     sx, cx, xs = sp.symbols("sx cx x")
@@ -498,16 +505,19 @@ def _w_helper_function(printer) -> list[str]:
     n_pow = (W_SERIES_ORDER - 1).bit_length()
     for j in range(1, n_pow):
         series.append(f"        {powers[j]} = {powers[j - 1]} * {powers[j - 1]}")
-    for name in W_HELPERS:
-        expr, coeffs = forms[name]
-        series.append(f"        {name} = {_estrin(list(coeffs), powers)}")
+    for h in helpers:
+        expr, coeffs = forms[h]
+        series.append(f"        {h} = {_estrin(list(coeffs), powers)}")
         cf = expr.subs({sp.sin(xs): sx, sp.cos(xs): cx})
-        closed.append(f"        {name} = {printer.doprint(cf)}")
+        closed.append(f"        {h} = {printer.doprint(cf)}")
+    doc = doc or ('    """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): '
+                  'F̃ = (1 − cos x)/x²,\n'
+                  '    G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < '
+                  'W_SERIES_RADIUS."""')
     return [
         "@njit(cache=True)",
-        "def fgh_w(w):",
-        '    """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): F̃ = (1 − cos x)/x²,',
-        "    G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < W_SERIES_RADIUS.\"\"\"",
+        f"def {name}(w):",
+        doc,
         "    if w < W_SERIES_RADIUS:",
         *series,
         "    else:",
@@ -515,7 +525,7 @@ def _w_helper_function(printer) -> list[str]:
         "        sx = sin(x)",
         "        cx = cos(x)",
         *closed,
-        f"    return {', '.join(W_HELPERS)}",
+        f"    return {', '.join(helpers)}",
         "",
         "",
     ]
@@ -593,6 +603,10 @@ def generate_kernels() -> str:
         "",
     ]
     body += _w_helper_function(printer)
+    body += _w_helper_function(
+        printer, "fgh_frame", W_FRAME_HELPERS,
+        '    """(F̃, F̃′, G, H̃, H̃′)(w): the helpers of fgh_w that a cross-section\'s frame '
+        'needs\n    (section_frame_kh), the same series and closed forms."""')
     pre_point = ["x = s * theta / l", "F0, F1, F2, G0, G1, G2 = fg_all(x)"]
     ren = {sp.Symbol(f"{n}{o}"): sp.Symbol(f"{n.upper()}{o}") for n in "fg" for o in range(3)}
     body.append(

@@ -58,6 +58,7 @@ from .._kernels import (
     PT_SIZE,
     cable_length,
     fg_all,
+    fgh_frame,
     fgh_w,
 )
 from .._linalg import cho_solve_ws
@@ -816,7 +817,7 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
             continue
         sg = A.pts_s[i, m] / li
         s2 = sg * sg
-        F0, F1, _, G0, _, _, H0, H1 = fgh_w(s2 * w)
+        F0, F1, G0, H0, H1 = fgh_frame(s2 * w)
         a = kx * sg
         b = ky * sg
         aa = a * a
