@@ -5,7 +5,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 from hrcr import _warm
@@ -53,12 +52,12 @@ def test_wait_returns_at_the_mark_at_the_end_or_at_the_timeout(tmp_path):
     assert time.monotonic() - t0 < 5
 
 
-def test_it_fills_the_cache_that_the_main_process_reads():
+def test_it_fills_the_cache_that_the_main_process_reads(tmp_path):
     """Run as the CLI runs it (same cache as this process): afterwards its kernels are
     in the cache, so a reproduce started now would start no helper."""
     src = str(Path(_warm.__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": src + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    marks = Path(tempfile.mkdtemp())
+    marks = tmp_path
     out = subprocess.run([sys.executable, "-m", "hrcr._warm", str(marks)], env=env,
                          capture_output=True, text=True, timeout=900)
     assert out.returncode == 0, out.stderr[-2000:]

@@ -80,7 +80,7 @@ def start() -> Helper | None:
         proc = subprocess.Popen([sys.executable, "-m", "hrcr._warm", str(marks)],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
-    except OSError:
+    except Exception:  # OSError, or anything else: no helper, and no folder left
         shutil.rmtree(marks, ignore_errors=True)
         return None
     return Helper(proc, marks)
@@ -122,8 +122,8 @@ def main(marks: Path | None = None) -> None:
     shares nothing with the loop the main process compiles (the FLC's and SMC's laws,
     the paths' references, the cable allocation and figure data, the Cosserat rod of
     the PCC comparison); then, once the main
-    process has cached the model's kernels (compiled with its loop), the robustness
-    sweeps' adaptive loop and the PCC comparison, which call them. After each step an
+    process has cached the model's kernels (compiled with its loop), the PCC comparison
+    and the robustness sweeps' adaptive loop, which call them. After each step an
     empty file of its name in ``marks`` tells the main process, which waits for
     ``pcc`` and ``adaptive`` before those stages (:meth:`Helper.wait`) rather than
     compile the same kernels at the same time."""
@@ -150,10 +150,10 @@ def main(marks: Path | None = None) -> None:
     static_shape(ContinuumRobot(paper_consistent(2)), 0.0)
     done("kernels")
     _wait_cached(eval_fast_ws, timeout=120.0)
-    adaptive_loop()
-    done("adaptive")
     pcc_accuracy(None)
     done("pcc")
+    adaptive_loop()
+    done("adaptive")
 
 
 def laws() -> None:

@@ -266,6 +266,8 @@ def _cmd_reproduce(args) -> int:
           f"{t['plot_s']:.2f} s"
           + (f", PCC accuracy {t['pcc_s']:.2f} s" if "pcc_s" in t else "")
           + (f", robustness {t['robustness_s']:.2f} s" if "robustness_s" in t else "")
+          + (f", waiting for the compiling helper {t['wait_s']:.2f} s"
+             if t.get("wait_s", 0.0) >= 0.01 else "")
           + f"; total {time.perf_counter() - t0:.2f} s")
     return 0
 

@@ -227,9 +227,10 @@ def reproduce(
          cables) = _run_all(out, t_scale, figures, tick, timings, pool)
         # the drawing processes go on with the queued figures while this one computes the
         # PCC accuracy and the robustness section; they are waited for at the end
-        wait = before or (lambda step: None)
         t0 = time.perf_counter()
-        wait("pcc")
+        (before or (lambda step: None))("pcc")
+        timings["wait_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
         pcc = pcc_accuracy(out if figures else None, draw=pool)
         timings["pcc_s"] = time.perf_counter() - t0
         tick("how good is PCC")
@@ -242,7 +243,9 @@ def reproduce(
         if n_rob > 0:
             pool.warm_here()  # the runs release the GIL: matplotlib loads meanwhile
             t0 = time.perf_counter()
-            wait("adaptive")
+            (before or (lambda step: None))("adaptive")
+            timings["wait_s"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
             study = robustness_study(out / "robustness", n_samples=n_rob,
                                      scenarios=("step",), coordinates=("angles",), seeds=(0,),
                                      t_scale=t_scale, replace_stale=True)

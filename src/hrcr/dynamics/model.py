@@ -1097,7 +1097,7 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
                             - (b0 * sw0 + b1 * sw1 + b2 * sw2)
                             - (a0 * sd0 + a1 * sd1 + a2 * sd2)
                             + (y0 * iw0 + y1 * iw1 + y2 * iw2))
-        if curv:
+        if curv and A.rot_exact != 0:
             _add_rotation(rs, Wl, nu, M, h)
         # --- propagate the frame to the section tip ---------------------------------
         point_kernel(code, th, ph, L[i], L[i], pt)
