@@ -187,9 +187,8 @@ def test_w_helpers_vs_mpmath(lo, hi, tol):
     H̃ = (x − sin x)/x³ and their w-derivatives, w = x²): its 16-term Taylor series (by
     Estrin's scheme, below W_SERIES_RADIUS = 4) and its closed forms above, against
     40-digit values and derivatives. Measured: ≤ 3.2e-16 relative on the series,
-    ≤ 3e-15 on the closed forms (F̃″ cancels at x = 2). fgh_frame, the subset the
-    rotational sums take, gives the same values."""
-    from hrcr._kernels import W_SERIES_RADIUS, fgh_frame, fgh_w
+    ≤ 3e-15 on the closed forms (F̃″ cancels at x = 2)."""
+    from hrcr._kernels import W_SERIES_RADIUS, fgh_w
 
     assert W_SERIES_RADIUS == 4.0
     with mpmath.workdps(40):
@@ -203,8 +202,6 @@ def test_w_helpers_vs_mpmath(lo, hi, tol):
             got = fgh_w(float(w))
             for g, r in zip(got, ref, strict=True):
                 assert abs(g - float(r)) <= tol * abs(float(r)), (w, g, float(r))
-            # the frame's subset: the same expressions, the same values
-            assert fgh_frame(float(w)) == tuple(got[k] for k in (0, 1, 3, 6, 7))
 
 
 def test_conversions_round_trip(n_sections, rng, make_q):

@@ -412,7 +412,11 @@ def _emit_function(
     outputs: list[tuple[str, list[sp.Expr]]],
     preamble: list[str],
     doc: str,
+    returns: bool = False,
 ) -> str:
+    """A compiled function computing ``outputs`` (common subexpressions first): written
+    into its output arrays, or, with ``returns``, returned as one tuple of scalars (no
+    array round trip on a hot path)."""
     exprs = [e for _, group in outputs for e in group]
     subs, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), optimizations="basic")
     printer = PythonCodePrinter({"standard": "python3"})
@@ -425,6 +429,10 @@ def _emit_function(
     lines += ["    " + p for p in preamble]
     for sym, e in subs:
         lines.append(f"    {sym} = {pr(e)}")
+    if returns:
+        lines.append("    return (" + ", ".join(pr(e) for e in reduced) + ")")
+        lines.append("")
+        return "\n".join(lines)
     k = 0
     for out_name, group in outputs:
         for _ in range(len(group)):
@@ -480,7 +488,7 @@ def _estrin(coeffs: list, powers: list[str]) -> str:
     """Python text of Σ c_k w**k by Estrin's scheme: halves (low + w^m·high, m the largest
     power of two below the length) down to pairs c_k + c_{k+1}·w. ``powers[j]`` names
     w**(2**j). Its dependency chain is log₂(length) multiply-adds long, where Horner's is
-    the length: the helpers' eight series then overlap (fgh_w 60 → 25 ns)."""
+    the length: the helpers' eight series then overlap (fgh_w 61 → 30 ns)."""
     if len(coeffs) == 1:
         return repr(float(coeffs[0]))
     j = (len(coeffs) - 1).bit_length() - 1
@@ -490,14 +498,11 @@ def _estrin(coeffs: list, powers: list[str]) -> str:
     return f"({low} + {powers[j]} * {high})"
 
 
-#: the helpers the rotational sums need (the frame of a cross-section: section_frame_kh)
+#: the helpers a cross-section's frame takes (section_frame_kh, cross_section_frame)
 W_FRAME_HELPERS = ("FW0", "FW1", "GW0", "HW0", "HW1")
 
 
-def _w_helper_function(printer, name: str = "fgh_w", helpers: tuple = W_HELPERS,
-                       doc: str | None = None) -> list[str]:
-    """``name(w)`` returning ``helpers`` (a subset of :data:`W_HELPERS`, in that order):
-    Taylor series below W_SERIES_RADIUS, closed forms above."""
+def _w_helper_function(printer) -> list[str]:
     forms = w_helper_forms()
     series, closed = [], []
     sx, cx, xs = sp.symbols("sx cx x")
@@ -505,19 +510,16 @@ def _w_helper_function(printer, name: str = "fgh_w", helpers: tuple = W_HELPERS,
     n_pow = (W_SERIES_ORDER - 1).bit_length()
     for j in range(1, n_pow):
         series.append(f"        {powers[j]} = {powers[j - 1]} * {powers[j - 1]}")
-    for h in helpers:
-        expr, coeffs = forms[h]
-        series.append(f"        {h} = {_estrin(list(coeffs), powers)}")
+    for name in W_HELPERS:
+        expr, coeffs = forms[name]
+        series.append(f"        {name} = {_estrin(list(coeffs), powers)}")
         cf = expr.subs({sp.sin(xs): sx, sp.cos(xs): cx})
-        closed.append(f"        {h} = {printer.doprint(cf)}")
-    doc = doc or ('    """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): '
-                  'F̃ = (1 − cos x)/x²,\n'
-                  '    G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < '
-                  'W_SERIES_RADIUS."""')
+        closed.append(f"        {name} = {printer.doprint(cf)}")
     return [
         "@njit(cache=True)",
-        f"def {name}(w):",
-        doc,
+        "def fgh_w(w):",
+        '    """(F̃, F̃′, F̃″, G, G′, G″, H̃, H̃′)(w) of w = x² ≥ 0 (′ = d/dw): F̃ = (1 − cos x)/x²,',
+        "    G = sin x/x, H̃ = (x − sin x)/x³; Taylor series in w for w < W_SERIES_RADIUS.\"\"\"",
         "    if w < W_SERIES_RADIUS:",
         *series,
         "    else:",
@@ -525,7 +527,7 @@ def _w_helper_function(printer, name: str = "fgh_w", helpers: tuple = W_HELPERS,
         "        sx = sin(x)",
         "        cx = cos(x)",
         *closed,
-        f"    return {', '.join(helpers)}",
+        f"    return {', '.join(W_HELPERS)}",
         "",
         "",
     ]
@@ -603,10 +605,6 @@ def generate_kernels() -> str:
         "",
     ]
     body += _w_helper_function(printer)
-    body += _w_helper_function(
-        printer, "fgh_frame", W_FRAME_HELPERS,
-        '    """(F̃, F̃′, G, H̃, H̃′)(w): the helpers of fgh_w that a cross-section\'s frame '
-        'needs\n    (section_frame_kh), the same series and closed forms."""')
     pre_point = ["x = s * theta / l", "F0, F1, F2, G0, G1, G2 = fg_all(x)"]
     ren = {sp.Symbol(f"{n}{o}"): sp.Symbol(f"{n.upper()}{o}") for n in "fg" for o in range(3)}
     body.append(
@@ -658,6 +656,25 @@ def generate_kernels() -> str:
             [("out", [*Rk, *omk, *domk])],
             [],
             "section_frame_k with the helpers fgh_w(w), w = |κ|², given.",
+        )
+    )
+    body.append("")
+    # a cross-section's frame as the exact rotational energy needs it, returned as
+    # scalars: its tangent t = R e_z, the ω Jacobian and Σ_jk ∂ω_j/∂κ_k κ̇_j κ̇_k per axis
+    kxd, kyd = sp.symbols("kxd kyd", real=True)
+    kd = (kxd, kyd)
+    quads = [sp.expand(sum(domk[4 * a + 2 * j + m] * kd[j] * kd[m] for j in range(2)
+                           for m in range(2))) for a in range(3)]
+    body.append(
+        _emit_function(
+            "cross_section_frame",
+            ["kx", "ky", "kxd", "kyd", *W_FRAME_HELPERS],
+            [("", [Rk[2], Rk[5], Rk[8], *omk, *quads])],
+            [],
+            "(t, ω, β): the tangent t = R e_z of section_frame_kh's frame (3), its ω "
+            "Jacobian\n    (3×2, (axis, j)) and Σ_jk ∂ω_j/∂κ_k κ̇_j κ̇_k per axis (3), "
+            "as scalars; the\n    helpers of fgh_w(w), w = |κ|², given.",
+            returns=True,
         )
     )
     body += [

@@ -57,8 +57,8 @@ from .._kernels import (
     PT_P,
     PT_SIZE,
     cable_length,
+    cross_section_frame,
     fg_all,
-    fgh_frame,
     fgh_w,
 )
 from .._linalg import cho_solve_ws
@@ -804,8 +804,8 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     Jacobian u_j, ω = ω_base + u κ̇ and bias angular acceleration
     β = α + ω_base × uκ̇ + Σ ∂u κ̇κ̇: Σ I, Σ I u_j, Σ u_j·I u_k, τ = Iβ + ω×Iω and
     Σ u_j·τ (all base-frame components). The frame quantities of a point at σ = s/l
-    are those of ``section_frame_kh`` at σκ (its tangent t = R e_z, ω_j and ∂ω_j/∂κ_k),
-    written out as scalars here.
+    are those of ``section_frame_kh`` at σκ (its tangent, ω_j and ∂ω_j/∂κ_k κ̇κ̇), as
+    the generated ``cross_section_frame`` returns them (scalars, no work array).
     """
     w = kx * kx + ky * ky
     for k in range(RS_SIZE):
@@ -817,32 +817,15 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
             continue
         sg = A.pts_s[i, m] / li
         s2 = sg * sg
-        F0, F1, G0, H0, H1 = fgh_frame(s2 * w)
-        a = kx * sg
-        b = ky * sg
-        aa = a * a
-        bb = b * b
-        ab = a * b
-        # tangent t = R e_z
-        t0 = G0 * a
-        t1 = G0 * b
-        t2 = 1.0 - F0 * (aa + bb)
-        # u_j = σ ω_j(σκ): ω_j = (−H0 ab, H0 a² − 1 | 1 − H0 b², H0 ab | −F0 b, F0 a)
-        u00 = -sg * H0 * ab
-        u01 = sg * (H0 * aa - 1.0)
-        u10 = sg * (1.0 - H0 * bb)
-        u11 = sg * H0 * ab
-        u20 = -sg * F0 * b
-        u21 = sg * F0 * a
-        # Σ_jk ∂ω_j/∂κ_k κ̇_j κ̇_k per axis (σ² × that of section_frame_kh)
-        c12 = b * (H0 + 2.0 * H1 * aa)
-        c15 = a * (H0 + 2.0 * H1 * bb)
-        xx = kxd * kxd
-        xy = kxd * kyd
-        yy = kyd * kyd
-        q0 = -c12 * xx + (2.0 * a * (H0 + H1 * aa) - c15) * xy + 2.0 * H1 * aa * b * yy
-        q1 = -2.0 * H1 * bb * a * xx + (c12 - 2.0 * b * (H0 + H1 * bb)) * xy + c15 * yy
-        q2 = -2.0 * F1 * ab * xx + 2.0 * F1 * (aa - bb) * xy + 2.0 * F1 * ab * yy
+        F0, F1, _, G0, _, _, H0, H1 = fgh_w(s2 * w)
+        (t0, t1, t2, j00, j01, j10, j11, j20, j21, q0, q1, q2) = cross_section_frame(
+            kx * sg, ky * sg, kxd, kyd, F0, F1, G0, H0, H1)
+        u00 = sg * j00
+        u01 = sg * j01
+        u10 = sg * j10
+        u11 = sg * j11
+        u20 = sg * j20
+        u21 = sg * j21
         o0 = u00 * kxd + u01 * kyd
         o1 = u10 * kxd + u11 * kyd
         o2 = u20 * kxd + u21 * kyd
