@@ -1064,28 +1064,7 @@ def simulate(
             "the plant's coordinates)")
     _refuse_sampled(method, [(controller, sensor)])
     C = AA.cab.beta.shape[0]
-    if method == "dopri5":
-        m = int(refine)
-        ref, Q, QD, TAU, Z, _, FT = _run_arrays(reference, robot, nsteps, dt, m, t_final,
-                                                save_every, nc, z0.size, C, actuation.tension,
-                                                False, memory_limit)
-        status, t_fail, jfail, rows, info = _dopri5_run(
-            controller, robot, same, LA, AA, DA, q0.copy(), qd0.copy(), z0.copy(), ref, dt, m,
-            save_every, t_final, rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT)
-        Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
-        FT = FT[:rows] if FT.shape[0] else None
-        QM = None
-        stat = ("ok", "")
-        if status:
-            msg = _divergence_message(status, 0, jfail, dt, names, state_names, controller.name,
-                                      coordinate_names(robot.n_sections, robot.coordinates),
-                                      t_fail=t_fail, max_evaluations=max_evaluations)
-            if on_divergence == "raise":
-                raise DivergenceError(*msg)
-            stat = ("diverged", msg[0])
-        t = np.arange(rows) * dt * save_every
-        q_ref, qd_ref, qdd_ref = _reference_rows(ref, m, save_every, rows)
-    elif method == "adaptive":
+    if method == "adaptive":
         _check_memory(run_memory(n, robot.n_sections, z0.size, nsteps, save_every, 1),
                       memory_limit, t_final, dt)
         g = np.ascontiguousarray(controller.packed(), dtype=np.float64)
@@ -1099,23 +1078,32 @@ def simulate(
         info = {"method": method, "dt_s": dt, "rtol": rtol, "atol": atol}
         stat = ("diverged", message[0]) if status else ("ok", "")
     else:
+        # the compiled loops: RK4 (or a Python controller's) or Dormand–Prince
         m = int(refine)
         SA = sensor.pack(nc, dt)
         ref, Q, QD, TAU, Z, QM, FT = _run_arrays(reference, robot, nsteps, dt, m, t_final,
                                                  save_every, nc, z0.size, C, actuation.tension,
                                                  bool(SA.sampled), memory_limit)
         q, qd, z, tau = q0.copy(), qd0.copy(), z0.copy(), np.zeros(nc)
-        if python:
-            status, kfail, jfail, n_refined, rows = _run_python(
-                controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nsteps,
-                save_every, m, lim, Q, QD, Z, TAU, QM, FT)
+        kfail, t_fail = 0, None
+        if method == "dopri5":
+            status, t_fail, jfail, rows, info = _dopri5_run(
+                controller, robot, same, LA, AA, DA, q, qd, z, ref, dt, m, save_every, t_final,
+                rtol, atol, max_evaluations, lim, Q, QD, Z, TAU, FT)
         else:
-            ybuf = np.zeros((int(SA.delay) + 1, 2, nc))
-            status, kfail, jfail, n_refined, rows, _ = _run(
-                controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
-                controller.model.arrays, robot.arrays, same, LA, SA, AA, DA, q, qd, z, tau, ref,
-                float(dt), 0, nsteps, nsteps, save_every, m, lim, Q, QD, Z, TAU, QM, FT, 0,
-                ybuf, 0, np.zeros(C))
+            if python:
+                status, kfail, jfail, n_refined, rows = _run_python(
+                    controller, robot, same, LA, SA, AA, q, qd, z, tau, ref, dt, nsteps,
+                    save_every, m, lim, Q, QD, Z, TAU, QM, FT)
+            else:
+                ybuf = np.zeros((int(SA.delay) + 1, 2, nc))
+                status, kfail, jfail, n_refined, rows, _ = _run(
+                    controller.law, np.ascontiguousarray(controller.packed(), dtype=np.float64),
+                    controller.model.arrays, robot.arrays, same, LA, SA, AA, DA, q, qd, z, tau,
+                    ref, float(dt), 0, nsteps, nsteps, save_every, m, lim, Q, QD, Z, TAU, QM,
+                    FT, 0, ybuf, 0, np.zeros(C))
+            info = {"method": "rk4", "dt_s": dt, "refine": refine,
+                    "refined_steps": int(n_refined)}
         Q, QD, Z, TAU = Q[:rows], QD[:rows], Z[:rows], TAU[:rows]
         QM = QM[:rows] if QM.shape[0] else None
         FT = FT[:rows] if FT.shape[0] else None
@@ -1123,14 +1111,13 @@ def simulate(
         if status:
             msg = _divergence_message(status, kfail, jfail, dt, names, state_names,
                                       controller.name,
-                                      coordinate_names(robot.n_sections, robot.coordinates))
+                                      coordinate_names(robot.n_sections, robot.coordinates),
+                                      t_fail=t_fail, max_evaluations=max_evaluations)
             if on_divergence == "raise":
                 raise DivergenceError(*msg)
             stat = ("diverged", msg[0])
         t = np.arange(rows) * dt * save_every
         q_ref, qd_ref, qdd_ref = _reference_rows(ref, m, save_every, rows)
-        info = {"method": "rk4", "dt_s": dt, "refine": refine,
-                "refined_steps": int(n_refined)}
     return _result(robot, controller, reference, loads, sensor, actuation, same, torque_limit,
                    lim, t_final, info, meta, t, Q, QD, Z, TAU, QM, FT, q_ref, qd_ref, qdd_ref,
                    state_names, names, stat, P)
