@@ -29,9 +29,11 @@ counting, and a counted caller would later release a reference it never got).
 
 from __future__ import annotations
 
-from numba import njit, types
+from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+from ._jit import njit
 
 __all__ = ["borrowed", "keep_alive", "matrix_view", "unowned"]
 

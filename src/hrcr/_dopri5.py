@@ -33,9 +33,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ._borrow import unowned
+from ._jit import njit
 from .simulate import _check, _copy3, _keep, _reference_at, _save_row, _stage_inlined
 
 #: the Dormand–Prince tableau (SciPy's RK45): nodes, coefficients, 5th-order weights,

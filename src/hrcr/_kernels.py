@@ -9,7 +9,7 @@ Outputs are flattened row-major; their layouts are the named offsets below.
 # ruff: noqa
 from math import cos, sin, sqrt
 
-from numba import njit
+from ._jit import njit
 
 SERIES_RADIUS = 0.5
 W_SERIES_RADIUS = 4.0

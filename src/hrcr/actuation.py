@@ -67,8 +67,8 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ._jit import njit
 from .kinematics import reduce_angle
 
 __all__ = [

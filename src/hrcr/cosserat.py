@@ -74,7 +74,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 __all__ = ["CosseratError", "CosseratShape", "PCCComparison", "compare_pcc", "static_shape"]
 

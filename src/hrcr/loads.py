@@ -33,7 +33,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+
+from ._jit import njit
 
 __all__ = [
     "Constant",

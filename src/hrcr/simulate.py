@@ -51,9 +51,9 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit
 
 from ._borrow import unowned
+from ._jit import njit
 from .actuation import (
     Actuation,
     allocate_ws,

@@ -9,9 +9,9 @@ the default sets come from the documented tuning in :mod:`.fuzzy_tuning`.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from .._borrow import borrowed, keep_alive, matrix_view
+from .._jit import njit
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController
 from .fuzzy_engine import RULES, FuzzySets, flc_eval_ws

@@ -32,7 +32,8 @@ from functools import cached_property
 from typing import Literal
 
 import numpy as np
-from numba import njit
+
+from .._jit import njit
 
 __all__ = [
     "EDOT_TERMS",

@@ -50,11 +50,12 @@ from dataclasses import dataclass, field
 
 import control
 import numpy as np
-from numba import njit
 from scipy.integrate import solve_ivp
 from scipy.optimize import differential_evolution, minimize
 
 from hrcr.controllers.fuzzy_engine import FuzzySets, flc_eval
+
+from .._jit import njit
 
 __all__ = [
     "STUDY_STEPS_DEG",

@@ -29,7 +29,9 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from numba import cfunc, njit, types
+from numba import cfunc, types
+
+from .._jit import njit
 
 __all__ = ["LAW_SIG", "LAW_TYPE", "call_law", "compiled_law", "inverse_dynamics_torque", "lazy_law"]
 

@@ -7,8 +7,8 @@ the error obeys ë + K_d ė + K_p e + K_i ∫e = 0 exactly (see ERRATA).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from .._jit import njit
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController, per_coordinate
 from .law import inverse_dynamics_body, lazy_law

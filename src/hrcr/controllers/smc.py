@@ -13,8 +13,8 @@ where sat(x) = clip(x, −1, 1) and the boundary-layer width δ is integrated on
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from .._jit import njit
 from ..robot import ContinuumRobot
 from .base import InverseDynamicsController, per_coordinate
 from .law import inverse_dynamics_body, lazy_law

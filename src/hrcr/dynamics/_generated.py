@@ -6,7 +6,7 @@
 # ruff: noqa
 from math import cos, sin, sqrt
 
-from numba import njit
+from .._jit import njit
 
 MOMENT_RADIUS = 1.5
 MOMENT_RADIUS_K = 3.0

@@ -41,9 +41,10 @@ import functools
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange, types
+from numba import prange, types
 
 from .._borrow import borrowed, matrix_view, unowned
+from .._jit import njit
 from .._kernels import (
     CB_GRAD,
     CB_HESS,

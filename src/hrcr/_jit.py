@@ -1,0 +1,85 @@
+"""numba's ``njit``, with one fix to numba's compile speed applied first.
+
+Every compiled function of hrcr is made by the ``njit`` imported from here (a test holds
+the package to that), so the fix is in place before anything compiles.
+
+**The fix.** While numba types a call of an overloaded function (every ``getitem``,
+``setitem``, ``len`` and arithmetic on arrays), it looks the implementation up in a
+cache whose key holds the compiler's flags, a ``TargetConfig``. Comparing and hashing
+flags builds ``TargetConfig.values()``, a dict of every option read through its property
+(about fifty per call). Typing hrcr's closed loop does this about 400,000 times:
+measured on the 2-CPU development machine, 20 of the 91 s that a first PID ``simulate``
+spent compiling (numba 0.68; 71 s with the fix, the same machine code). :func:`_values`
+builds the same dict directly: the options' defaults, overlaid with the options that are
+set. It is installed only where numba's ``TargetConfig`` has the expected shape and only
+if it returns what the original does for a sample of flags (:func:`install`); otherwise
+numba is left as it is. It changes nothing but compile time, for every user of numba in
+the process (the result is the same dict, in the same order).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+from numba.core import targetconfig
+
+__all__ = ["install", "installed", "njit"]
+
+#: each TargetConfig class's option defaults (its options are fixed when it is created)
+_DEFAULTS: dict[type, dict] = {}
+_ORIGINAL = targetconfig.TargetConfig.values
+
+
+def _values(self) -> dict:
+    """``TargetConfig.values()``: every option's value (its default where not set), in
+    the options' order."""
+    cls = type(self)
+    defaults = _DEFAULTS.get(cls)
+    if defaults is None:
+        defaults = _DEFAULTS[cls] = {k: opt.default for k, opt in cls.options.items()}
+    out = dict(defaults)
+    out.update(self._values)
+    return out
+
+
+def _agrees() -> bool:
+    """Whether :func:`_values` returns what numba's own ``values`` does (values and
+    order), for default flags and for flags with options set, of the classes the CPU
+    target compiles with."""
+    from numba.core.compiler import Flags
+
+    samples = [Flags()]
+    f = Flags()
+    f.nrt = True
+    f.boundscheck = True
+    f.inline = "always"
+    samples += [f, Flags(f)]
+    for s in samples:
+        a, b = _ORIGINAL(s), _values(s)
+        if a != b or list(a) != list(b):
+            return False
+    return True
+
+
+def install() -> bool:
+    """Install :func:`_values` as ``TargetConfig.values`` if numba's internals have the
+    shape it relies on and it agrees with the original; returns whether it is installed."""
+    tc = targetconfig.TargetConfig
+    try:
+        if tc.values is not _ORIGINAL:
+            return tc.values is _values
+        if not all(hasattr(c, "options") for c in (tc, *tc.__subclasses__())):
+            return False
+        if not _agrees():
+            return False
+    except Exception:  # numba's internals differ: leave them alone
+        return False
+    tc.values = _values
+    return True
+
+
+def installed() -> bool:
+    """Whether the fix is in place."""
+    return targetconfig.TargetConfig.values is _values
+
+
+install()

@@ -1,0 +1,93 @@
+"""hrcr._jit: numba's njit with the faster TargetConfig.values (compile time only)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from numba.core import targetconfig
+from numba.core.compiler import Flags
+
+from hrcr import _jit
+
+SRC = Path(_jit.__file__).resolve().parent
+
+
+def _flag_samples() -> list[Flags]:
+    """Default flags, flags with options set (one of them to its default), a copy."""
+    a = Flags()
+    b = Flags()
+    b.nrt = True
+    b.boundscheck = False  # set, to its default
+    b.inline = "always"
+    b.error_model = "numpy"
+    c = Flags(b)
+    c.fastmath = True
+    return [a, b, c]
+
+
+def test_installed_for_this_numba():
+    # numba 0.68's TargetConfig has the shape the fix relies on: it is in place
+    assert _jit.installed()
+    assert targetconfig.TargetConfig.values is _jit._values
+
+
+@pytest.mark.parametrize("k", range(3))
+def test_values_as_numba_computes_them(k):
+    flags = _flag_samples()[k]
+    fast = flags.values()
+    slow = _jit._ORIGINAL(flags)
+    assert fast == slow
+    assert list(fast) == list(slow)  # the same order
+    assert list(fast) == list(Flags.options)
+    # equality and hashing, which numba's implementation cache uses, are unchanged
+    other = Flags(flags)
+    assert other == flags and hash(other) == hash(flags)
+    assert (Flags() == flags) == (_jit._ORIGINAL(Flags()) == slow)
+
+
+def test_a_change_of_a_flag_is_seen():
+    f = Flags()
+    before = f.values()
+    f.nrt = not f.nrt
+    assert f.values()["nrt"] != before["nrt"]
+    assert f.values() == _jit._ORIGINAL(f)
+
+
+def test_install_is_idempotent():
+    assert _jit.install()
+    assert _jit.installed()
+
+
+def test_every_compiled_function_gets_njit_from_jit():
+    """No module of the package takes numba's njit (or jit) directly: whichever compiles
+    first, the fix is in place (an import of numba's njit elsewhere would bypass it)."""
+    offenders = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path.name == "_jit.py":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module == "numba":
+                bad = {a.name for a in node.names} & {"njit", "jit", "generated_jit"}
+                if bad:
+                    offenders.append(f"{path.relative_to(SRC)}:{node.lineno} {sorted(bad)}")
+            if (isinstance(node, ast.Attribute) and node.attr in {"njit", "jit"}
+                    and isinstance(node.value, ast.Name) and node.value.id == "numba"):
+                offenders.append(f"{path.relative_to(SRC)}:{node.lineno} numba.{node.attr}")
+    assert not offenders, offenders
+
+
+def test_a_fresh_process_compiles_with_the_fix():
+    code = ("import numpy as np\n"
+            "from hrcr.kinematics import to_curvature\n"
+            "from numba.core import targetconfig\n"
+            "import hrcr._jit as j\n"
+            "to_curvature(np.array([0.3, 0.2]))\n"
+            "print(targetconfig.TargetConfig.values is j._values)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, check=True)
+    assert out.stdout.strip() == "True"
