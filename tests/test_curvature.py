@@ -590,6 +590,55 @@ def test_evaluators_agree_for_every_model():
         np.testing.assert_allclose(batch[[0, 150, 299]], one, rtol=1e-14, atol=0)
 
 
+def test_rotational_levels_integrate_to_rounding():
+    """The fast evaluator sums a section's cross-sections at 7, 8, … 14 Gauss–Legendre
+    nodes, chosen by |κ_i| (ROTATION_LEVELS); the point-wise model at all 16. With the
+    backbone's rotational inertia scaled up 1e9 (so that it dominates), the two
+    rotational parts of M and h (each evaluator's terms less its terms without the
+    rotational energy) agree to 2e-13 relative just below and just above each level's
+    limit (where the next level takes over) and at 5.5 rad (16 nodes)."""
+    from hrcr.dynamics.model import ROTATION_LEVELS, batch_terms
+
+    robot = exact_robot(2, "curvature")
+    big = 1e9
+    A = robot.arrays
+    ib = A.pts_ib.copy()
+    ib[:, :16] *= big  # the backbone's nodes
+    ib[:, 16:] = 0.0  # the disks: none (point sums, the same in both evaluators)
+    A = A._replace(pts_ib=ib, pts_ia=2.0 * ib, rot_line=A.rot_line * big,
+                   disk_ib=A.disk_ib * 0.0)
+    # the levels as packed: numpy's nodes and weights mapped to [0, 1], then all 16
+    levels = [*ROTATION_LEVELS, (16, np.inf)]
+    np.testing.assert_array_equal(A.rot_lv, np.array(levels, dtype=float))
+    for v, (n, _) in enumerate(levels):
+        x, w = np.polynomial.legendre.leggauss(n)
+        np.testing.assert_allclose(A.rot_s[v, :n], 0.5 * (x + 1.0), rtol=0, atol=1e-16)
+        np.testing.assert_allclose(A.rot_w[v, :n], 0.5 * w, rtol=0, atol=1e-16)
+    # the same inertia as the point-wise model's nodes
+    np.testing.assert_allclose(A.rot_line, A.pts_ib[:, :16].sum(axis=1), rtol=1e-14)
+    A0 = A._replace(rot_exact=0)
+    rng = np.random.default_rng(12)
+    mags = [f * lim for _, lim in ROTATION_LEVELS for f in (0.97, 1.03)] + [5.5]
+    for mag in mags:
+        B = 64
+        ang = rng.uniform(0.0, 2.0 * np.pi, (B, 2))
+        Q = np.empty((B, 4))
+        Q[:, 0::2] = mag * np.cos(ang)
+        Q[:, 1::2] = mag * np.sin(ang)
+        QD = rng.normal(size=Q.shape) * 3.0
+        parts = []
+        for want_c in (False, True):
+            M, h, _, _, _ = batch_terms(Q, QD, A, want_c)
+            M0, h0, _, _, _ = batch_terms(Q, QD, A0, want_c)
+            parts.append((M - M0, h - h0))
+        (Mf, hf), (Mp, hp) = parts
+        for b in range(B):
+            sc = np.abs(Mp[b]).max()
+            np.testing.assert_allclose(Mf[b], Mp[b], rtol=0, atol=2e-13 * sc, err_msg=mag)
+            np.testing.assert_allclose(hf[b], hp[b], rtol=0,
+                                       atol=2e-13 * np.abs(hp[b]).max(), err_msg=mag)
+
+
 def test_fast_and_quadrature_evaluators_agree_term_by_term(n_sections, rng, make_q):
     """The paper model's two evaluators — exact arc-length moments (eval_fast_ws: M, h, G,
     PE for the simulator) and Gauss–Legendre points (eval_model_ws, which also gives C) —

@@ -113,6 +113,16 @@ RS_SIZE = 20
 #: axial / diametral moment of inertia of a disk and of a cross-section (thin disk,
 #: solid round section: polar moment 2I)
 AXIAL_RATIO = 2.0
+#: the exact rotational sums' Gauss–Legendre levels (:func:`_rotation_sums`): (nodes n,
+#: largest |κ_i| (rad) at which n nodes integrate a section's cross-sections to rounding).
+#: Measured against 64 nodes on a backbone whose rotational inertia dominates (random
+#: bending directions, |κ_i| within 10 % below each figure): the relative error of the
+#: rotational M and h stays ≤ 2.3e-14 up to 0.75, 1.25, 2.0, 2.5, 3.5 and 5.0 rad with 7,
+#: 8, 9, 10, 12 and 14 nodes, and grows by an order of magnitude or more per step beyond
+#: (6 nodes: 7e-13 at 0.5 rad); the limits are a little below those figures. Beyond the
+#: last, ``quadrature_nodes`` (≥ 16, exact to 2π and beyond) are used, as in
+#: :func:`eval_model_ws`.
+ROTATION_LEVELS = ((7, 0.7), (8, 1.2), (9, 1.9), (10, 2.4), (12, 3.4), (14, 4.8))
 
 
 class ModelArrays(NamedTuple):
@@ -139,6 +149,15 @@ class ModelArrays(NamedTuple):
         0: the paper's constant terms (``rot_diag``).
     pts_ib, pts_ia : (N, P) kg·m² — diametral and axial moments of inertia of each mass
         point's cross-section slice or disk (0 unless ``rot_exact``).
+    rot_s, rot_w : (V, n_max) — the Gauss–Legendre levels of the fast evaluator's exact
+        rotational sums (:data:`ROTATION_LEVELS`, then ``quadrature_nodes``): nodes σ = s/l
+        in (0, 1) and weights (sum 1) of level v in its first ``rot_lv[v, 0]`` columns.
+    rot_lv : (V, 2) — each level's node count and the largest |κ_i| (rad) it is used for
+        (the last: ∞).
+    rot_line : (N,) kg·m² — diametral moment of inertia of each section's backbone with
+        its cables, ∫ρI ds (0 unless ``rot_exact``).
+    disk_ib : (N, D) kg·m² — diametral moment of inertia of each disk (0 unless
+        ``rot_exact``; axial: ``AXIAL_RATIO`` times it).
     """
 
     length: np.ndarray
@@ -162,6 +181,11 @@ class ModelArrays(NamedTuple):
     rot_exact: int = 0
     pts_ib: np.ndarray = np.zeros((1, 1))
     pts_ia: np.ndarray = np.zeros((1, 1))
+    rot_s: np.ndarray = np.zeros((1, 1))
+    rot_w: np.ndarray = np.zeros((1, 1))
+    rot_lv: np.ndarray = np.zeros((1, 2))
+    rot_line: np.ndarray = np.zeros(1)
+    disk_ib: np.ndarray = np.zeros((1, 1))
 
 
 def flatten(A: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
@@ -204,7 +228,9 @@ def model_view(buf, lay):
                        _v1(buf, lay, 4), _v1(buf, lay, 5), _v2(buf, lay, 6), _v2(buf, lay, 7),
                        _v1(buf, lay, 8), _v1(buf, lay, 9), _v1(buf, lay, 10), _v1(buf, lay, 11),
                        _v1(buf, lay, 12), _v2(buf, lay, 13), _v2(buf, lay, 14), lay[15, 0],
-                       lay[16, 0], _v2(buf, lay, 17), _v2(buf, lay, 18))
+                       lay[16, 0], _v2(buf, lay, 17), _v2(buf, lay, 18), _v2(buf, lay, 19),
+                       _v2(buf, lay, 20), _v2(buf, lay, 21), _v1(buf, lay, 22),
+                       _v2(buf, lay, 23))
 
 
 @njit(cache=True)
@@ -296,6 +322,16 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
     disk_m = np.zeros((N, max(nd, 1)))
     pts_ib = np.zeros((N, P))
     pts_ia = np.zeros((N, P))
+    rot_line = np.zeros(N)
+    disk_ib = np.zeros((N, max(nd, 1)))
+    levels = [(n, lim) for n, lim in ROTATION_LEVELS if n < nq] + [(nq, np.inf)]
+    rot_s = np.zeros((len(levels), nq))
+    rot_w = np.zeros((len(levels), nq))
+    rot_lv = np.array(levels, dtype=np.float64)
+    for v, (n, _) in enumerate(levels):
+        x, wv = _gauss_legendre(n)
+        rot_s[v, :n] = 0.5 * (x + 1.0)
+        rot_w[v, :n] = 0.5 * wv
     for i, sec in enumerate(params.sections):
         L = sec.length
         line = sec.backbone.line_density + sec.n_cables * sec.cable.line_density
@@ -321,6 +357,8 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
             pts_ib[i, :nq] = 0.5 * L * wi * rho_i
             pts_ib[i, nq : nq + sec.n_disks] = sec.disk_inertia
             pts_ia[i] = AXIAL_RATIO * pts_ib[i]
+            rot_line[i] = L * rho_i
+            disk_ib[i, : sec.n_disks] = sec.disk_inertia
         else:
             rot[2 * i] = rho_i * L / 3.0 + sec.disk_inertia * float(np.sum((disks / L) ** 2))
             rot[2 * i + 1] = rho_i * L + sec.disk_inertia * sec.n_disks
@@ -346,6 +384,11 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
         rot_exact=int(exact),
         pts_ib=pts_ib,
         pts_ia=pts_ia,
+        rot_s=rot_s,
+        rot_w=rot_w,
+        rot_lv=rot_lv,
+        rot_line=rot_line,
+        disk_ib=disk_ib,
     )
 
 
@@ -798,8 +841,10 @@ def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
 @unowned
 def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     """Curvature coordinates with the exact rotational energy: the rotational sums
-    (layout RS_*) of section i's cross-sections (at the quadrature nodes of
-    :func:`eval_model_ws`) and disks, in the section's untwisted base frame.
+    (layout RS_*) of section i's cross-sections and disks, in the section's untwisted
+    base frame. The cross-sections are summed at the Gauss–Legendre nodes of the first
+    level of ``A.rot_lv`` (:data:`ROTATION_LEVELS`) whose |κ| limit is not below |κ_i|:
+    7 nodes near straight, ``quadrature_nodes`` (as :func:`eval_model_ws`) beyond 4.8 rad.
 
     For a slice or disk with inertia I = ib·𝟙 + (ia − ib) t tᵀ, own angular-velocity
     Jacobian u_j, ω = ω_base + u κ̇ and bias angular acceleration
@@ -811,12 +856,23 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     w = kx * kx + ky * ky
     for k in range(RS_SIZE):
         rs[k] = 0.0
-    for m in range(A.pts_s.shape[1]):
-        ib = A.pts_ib[i, m]
-        dI = A.pts_ia[i, m] - ib
-        if ib == 0.0 and dI == 0.0:
+    lv = A.rot_lv
+    th = np.sqrt(w)
+    v = 0
+    while v < lv.shape[0] - 1 and th > lv[v, 1]:
+        v += 1
+    nn = int(lv[v, 0])
+    line = A.rot_line[i]
+    for m in range(nn + A.disk_s.shape[1]):
+        if m < nn:
+            ib = line * A.rot_w[v, m]
+            sg = A.rot_s[v, m]
+        else:
+            ib = A.disk_ib[i, m - nn]
+            sg = A.disk_s[i, m - nn] / li
+        if ib == 0.0:
             continue
-        sg = A.pts_s[i, m] / li
+        dI = (AXIAL_RATIO - 1.0) * ib
         s2 = sg * sg
         F0, F1, _, G0, _, _, H0, H1 = fgh_w(s2 * w)
         (t0, t1, t2, j00, j01, j10, j11, j20, j21, q0, q1, q2) = cross_section_frame(
