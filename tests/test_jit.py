@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import ast
+import gc
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
-from numba.core import targetconfig
+from numba.core import event, targetconfig
 from numba.core.compiler import Flags
+from numba.core.errors import TypingError
 
 from hrcr import _jit
 
@@ -91,3 +93,59 @@ def test_a_fresh_process_compiles_with_the_fix():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
     assert out.stdout.strip() == "True"
+
+
+class _Seen(event.Listener):
+    """Records the garbage collector's thresholds at each compile's start and end (it is
+    registered after hrcr's listener, so it sees them as that one left them)."""
+
+    def __init__(self):
+        self.starts, self.ends = [], []
+
+    def on_start(self, ev):
+        self.starts.append(gc.get_threshold())
+
+    def on_end(self, ev):
+        self.ends.append(gc.get_threshold())
+
+
+def _compile_seen(fn, *args):
+    seen = _Seen()
+    event.register("numba:compile", seen)
+    try:
+        return seen, fn(*args)
+    finally:
+        event.unregister("numba:compile", seen)
+
+
+def test_fewer_collections_while_compiling_and_the_thresholds_restored():
+    before = gc.get_threshold()
+    assert before != _jit.COMPILE_GC_THRESHOLDS
+
+    def inner(x):
+        return x * 2.0
+
+    inner_j = _jit.njit(inner)
+
+    def outer(x):
+        return inner_j(x) + 1.0  # compiles inner inside outer's compilation
+
+    seen, value = _compile_seen(_jit.njit(outer), 1.5)
+    assert value == 4.0
+    assert len(seen.starts) == 2  # outer, and inner nested in it
+    assert all(t == _jit.COMPILE_GC_THRESHOLDS for t in seen.starts)
+    # inner's end is inside outer's compilation; outer's end restores them
+    assert seen.ends[0] == _jit.COMPILE_GC_THRESHOLDS
+    assert seen.ends[-1] == before
+    assert gc.get_threshold() == before and _jit.COMPILE_GC.depth == 0
+
+
+def test_thresholds_restored_after_a_failed_compilation():
+    before = gc.get_threshold()
+
+    def bad(x):
+        return x + "a"  # not typable
+
+    with pytest.raises(TypingError):
+        _compile_seen(_jit.njit(bad), 1.0)
+    assert gc.get_threshold() == before and _jit.COMPILE_GC.depth == 0

@@ -15,14 +15,30 @@ set. It is installed only where numba's ``TargetConfig`` has the expected shape 
 if it returns what the original does for a sample of flags (:func:`install`); otherwise
 numba is left as it is. It changes nothing but compile time, for every user of numba in
 the process (the result is the same dict, in the same order).
+
+**Fewer garbage collections while compiling.** numba's compiler allocates millions of
+small objects (its IR, types, LLVM wrappers), and CPython's cyclic garbage collector,
+at its default thresholds (700, 10, 10), walks the growing heap thousands of times
+meanwhile: 7–9 s of a first PID ``simulate``'s 74–83 s, 6–7.5 s of it in full
+collections (three runs).
+:class:`_CompileGC` raises the thresholds to :data:`COMPILE_GC_THRESHOLDS` from the
+start of the outermost compilation to its end (numba's ``numba:compile`` events) and
+then restores them: 83–370 collections and 2–2.9 s instead. Garbage is still collected,
+in larger batches: the first PID compile's peak memory is 0.68 GB against 0.57 GB.
 """
 
 from __future__ import annotations
 
-from numba import njit
-from numba.core import targetconfig
+import gc
+import threading
 
-__all__ = ["install", "installed", "njit"]
+from numba import njit
+from numba.core import event, targetconfig
+
+__all__ = ["COMPILE_GC_THRESHOLDS", "install", "installed", "njit"]
+
+#: the garbage collector's thresholds while numba compiles (CPython's: 700, 10, 10)
+COMPILE_GC_THRESHOLDS = (50_000, 20, 1_000)
 
 #: each TargetConfig class's option defaults (its options are fixed when it is created)
 _DEFAULTS: dict[type, dict] = {}
@@ -82,4 +98,31 @@ def installed() -> bool:
     return targetconfig.TargetConfig.values is _values
 
 
+class _CompileGC(event.Listener):
+    """Holds the garbage collector's thresholds at :data:`COMPILE_GC_THRESHOLDS` from the
+    start of the outermost ``numba:compile`` event to its end (also on an error), then
+    restores the thresholds found at that start."""
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.saved: tuple[int, ...] | None = None
+        self.lock = threading.Lock()
+
+    def on_start(self, ev) -> None:
+        with self.lock:
+            if self.depth == 0:
+                self.saved = gc.get_threshold()
+                gc.set_threshold(*COMPILE_GC_THRESHOLDS)
+            self.depth += 1
+
+    def on_end(self, ev) -> None:
+        with self.lock:
+            self.depth -= 1
+            if self.depth == 0 and self.saved is not None:
+                gc.set_threshold(*self.saved)
+                self.saved = None
+
+
+COMPILE_GC = _CompileGC()
+event.register("numba:compile", COMPILE_GC)
 install()
