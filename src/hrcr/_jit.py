@@ -1,30 +1,31 @@
-"""numba's ``njit``, with one fix to numba's compile speed applied first.
+"""numba's ``njit``, with two fixes to numba's compile speed applied first.
 
 Every compiled function of hrcr is made by the ``njit`` imported from here (a test holds
-the package to that), so the fix is in place before anything compiles.
+the package to that), so the fixes are in place before anything compiles.
 
-**The fix.** While numba types a call of an overloaded function (every ``getitem``,
-``setitem``, ``len`` and arithmetic on arrays), it looks the implementation up in a
-cache whose key holds the compiler's flags, a ``TargetConfig``. Comparing and hashing
-flags builds ``TargetConfig.values()``, a dict of every option read through its property
-(about fifty per call). Typing hrcr's closed loop does this about 400,000 times:
-measured on the 2-CPU development machine, 20 of the 91 s that a first PID ``simulate``
-spent compiling (numba 0.68; 71 s with the fix, the same machine code). :func:`_values`
-builds the same dict directly: the options' defaults, overlaid with the options that are
-set. It is installed only where numba's ``TargetConfig`` has the expected shape and only
-if it returns what the original does for a sample of flags (:func:`install`); otherwise
-numba is left as it is. It changes nothing but compile time, for every user of numba in
-the process (the result is the same dict, in the same order).
+**Faster flag comparisons.** While numba types a call of an overloaded function (every
+``getitem``, ``setitem``, ``len`` and arithmetic on arrays), it looks the implementation
+up in a cache whose key holds the compiler's flags, a ``TargetConfig``. Comparing and
+hashing flags builds ``TargetConfig.values()``, a dict of every option read through its
+property (about fifty per call). Typing hrcr's closed loop does this 300,000–390,000
+times. Timed inside the process on the 2-CPU development machine (numba 0.68): 16.4 s of
+the 89 s a first PID ``simulate`` took, 4.6 s of a cold ``hrcr reproduce``'s main
+process; 0.34 s there with the fix, the same machine code. :func:`_values` builds the
+same dict directly: the options' defaults, overlaid with the options that are set. It is
+installed only where numba's ``TargetConfig`` has the expected shape and only if it
+returns what the original does for a sample of flags (:func:`install`); otherwise numba
+is left as it is. It changes nothing but compile time, for every user of numba in the
+process (the result is the same dict, in the same order).
 
 **Fewer garbage collections while compiling.** numba's compiler allocates millions of
-small objects (its IR, types, LLVM wrappers), and CPython's cyclic garbage collector,
-at its default thresholds (700, 10, 10), walks the growing heap thousands of times
+small objects (its IR, types, LLVM wrappers), and CPython's cyclic garbage collector, at
+its default thresholds (700, 10, 10), walks the growing heap thousands of times
 meanwhile: 7–9 s of a first PID ``simulate``'s 74–83 s, 6–7.5 s of it in full
-collections (three runs).
-:class:`_CompileGC` raises the thresholds to :data:`COMPILE_GC_THRESHOLDS` from the
-start of the outermost compilation to its end (numba's ``numba:compile`` events) and
-then restores them: 83–370 collections and 2–2.9 s instead. Garbage is still collected,
-in larger batches: the first PID compile's peak memory is 0.68 GB against 0.57 GB.
+collections (three runs). :class:`_CompileGC` raises the thresholds to
+:data:`COMPILE_GC_THRESHOLDS` from the start of the outermost compilation to its end
+(numba's ``numba:compile`` events) and then restores them: 83–370 collections and 2–2.9
+s instead. Garbage is still collected, in larger batches: the first PID compile's peak
+memory is 0.68 GB against 0.57 GB.
 """
 
 from __future__ import annotations
