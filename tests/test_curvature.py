@@ -595,18 +595,18 @@ def test_rotational_levels_integrate_to_rounding():
     nodes, chosen by |κ_i| (ROTATION_LEVELS); the point-wise model at all 16. With the
     backbone's rotational inertia scaled up 1e9 (so that it dominates), the two
     rotational parts of M and h (each evaluator's terms less its terms without the
-    rotational energy) agree to 2e-13 relative just below and just above each level's
-    limit (where the next level takes over) and at 5.5 rad (16 nodes)."""
+    rotational energy; the disks' inertia scaled alike) agree to 2e-13 relative just
+    below and just above each level's limit (where the next level takes over) and at
+    5.5 rad (16 nodes)."""
     from hrcr.dynamics.model import ROTATION_LEVELS, batch_terms
 
     robot = exact_robot(2, "curvature")
     big = 1e9
     A = robot.arrays
-    ib = A.pts_ib.copy()
-    ib[:, :16] *= big  # the backbone's nodes
-    ib[:, 16:] = 0.0  # the disks: none (point sums, the same in both evaluators)
-    A = A._replace(pts_ib=ib, pts_ia=2.0 * ib, rot_line=A.rot_line * big,
-                   disk_ib=A.disk_ib * 0.0)
+    # the backbone's nodes and the disks (point sums at the same places in both)
+    A = A._replace(pts_ib=A.pts_ib * big, pts_ia=A.pts_ia * big, rot_line=A.rot_line * big,
+                   disk_ib=A.disk_ib * big)
+    np.testing.assert_array_equal(A.disk_ib[:, :5], A.pts_ib[:, 16:21])
     # the levels as packed: numpy's nodes and weights mapped to [0, 1], then all 16
     levels = [*ROTATION_LEVELS, (16, np.inf)]
     np.testing.assert_array_equal(A.rot_lv, np.array(levels, dtype=float))

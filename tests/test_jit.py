@@ -51,6 +51,23 @@ def test_values_as_numba_computes_them(k):
     assert (Flags() == flags) == (_jit._ORIGINAL(Flags()) == slow)
 
 
+def test_a_cross_class_copy_keeps_only_its_own_options():
+    """A Flags made from an instance of a subclass with an option of its own holds that
+    key; values() (numba's and this one) lists the class's options only."""
+    from numba.core.targetconfig import Option
+
+    class Wider(Flags):
+        hrcr_extra = Option(type=bool, default=False, doc="an option Flags lacks")
+
+    w = Wider()
+    w.hrcr_extra = True
+    w.nrt = True
+    f = Flags(w)
+    assert "hrcr_extra" in f._values
+    assert f.values() == _jit._ORIGINAL(f) and list(f.values()) == list(_jit._ORIGINAL(f))
+    assert w.values() == _jit._ORIGINAL(w) and w.values()["hrcr_extra"] is True
+
+
 def test_a_change_of_a_flag_is_seen():
     f = Flags()
     before = f.values()

@@ -31,7 +31,6 @@ memory is 0.68 GB against 0.57 GB.
 from __future__ import annotations
 
 import gc
-import threading
 
 from numba import njit
 from numba.core import event, targetconfig
@@ -55,6 +54,8 @@ def _values(self) -> dict:
         defaults = _DEFAULTS[cls] = {k: opt.default for k, opt in cls.options.items()}
     out = dict(defaults)
     out.update(self._values)
+    if len(out) != len(defaults):  # keys of another class's options (a cross-class copy)
+        out = {k: v for k, v in out.items() if k in defaults}
     return out
 
 
@@ -107,19 +108,20 @@ class _CompileGC(event.Listener):
     def __init__(self) -> None:
         self.depth = 0
         self.saved: tuple[int, ...] | None = None
-        self.lock = threading.Lock()
 
+    # numba sends these events under its global compiler lock: one thread at a time
     def on_start(self, ev) -> None:
-        with self.lock:
-            if self.depth == 0:
-                self.saved = gc.get_threshold()
-                gc.set_threshold(*COMPILE_GC_THRESHOLDS)
-            self.depth += 1
+        if self.depth <= 0:
+            self.depth = 0
+            self.saved = gc.get_threshold()
+            gc.set_threshold(*COMPILE_GC_THRESHOLDS)
+        self.depth += 1
 
     def on_end(self, ev) -> None:
-        with self.lock:
-            self.depth -= 1
-            if self.depth == 0 and self.saved is not None:
+        self.depth -= 1
+        if self.depth <= 0:
+            self.depth = 0
+            if self.saved is not None:
                 gc.set_threshold(*self.saved)
                 self.saved = None
 

@@ -145,7 +145,8 @@ class ModelArrays(NamedTuple):
         with its cables (integrated exactly by the fast evaluator)
     disk_s, disk_m : (N, D) m, kg — disk positions and masses (0 for padding)
     coords : int — 0: q = [θ1, φ1, …] (angles), 1: q = [κ1, …] (curvature), rad.
-    rot_exact : int — 1: exact rotational kinetic energy (``pts_ib``, ``pts_ia``),
+    rot_exact : int — 1: exact rotational kinetic energy (``pts_ib``, ``pts_ia`` for the
+        point-wise evaluator; ``rot_s`` … ``disk_ib`` for the fast one),
         0: the paper's constant terms (``rot_diag``).
     pts_ib, pts_ia : (N, P) kg·m² — diametral and axial moments of inertia of each mass
         point's cross-section slice or disk (0 unless ``rot_exact``).
@@ -176,7 +177,9 @@ class ModelArrays(NamedTuple):
     disk_s: np.ndarray
     disk_m: np.ndarray
     # defaults: the paper model (angles, printed rotational terms), so that arrays built
-    # without these fields keep their meaning; pts_ib/pts_ia are read only if rot_exact
+    # without these fields keep their meaning; pts_ib/pts_ia (point-wise evaluator) and
+    # rot_s … disk_ib (fast evaluator) are read only if rot_exact, and must then describe
+    # the same inertia, as pack() makes them
     coords: int = 0
     rot_exact: int = 0
     pts_ib: np.ndarray = np.zeros((1, 1))
@@ -193,7 +196,7 @@ def flatten(A: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
     ndim (−1 for an integer field, whose value is the offset), rows, columns — which
     :func:`model_view` turns back into ``A`` inside compiled code without copying.
 
-    Two arrays instead of nineteen: what a call from Python has to type and unbox
+    Two arrays instead of twenty-four: what a call from Python has to type and unbox
     (``robot.forward_dynamics`` on one configuration is dominated by that otherwise).
     """
     parts = []
@@ -976,7 +979,8 @@ def eval_fast_ws(q, qd, A, M, h, G, ws):
     frame: moments of the basis f_i = l·σ^a·H(σ²|κ|²) (:func:`_curvature_moments`: exact
     backbone integrals and disk sums, as in angles) through the derived
     ``section_moments_k``, and the exact rotational energy added per section from sums
-    over its cross-sections at the quadrature nodes and its disks (:func:`_rotation_sums`).
+    over its cross-sections (at 7 to 16 Gauss–Legendre nodes by |κ_i|) and its disks
+    (:func:`_rotation_sums`).
     Angles with the exact rotational energy are the same Lagrangian in the curvature
     coordinates κ(q): evaluated there and transformed back (M = JᵀM_κJ,
     h = Jᵀ(h_κ + M_κJ̇q̇), G = JᵀG_κ, J = ∂κ/∂q), so that callers need not know.
