@@ -100,13 +100,14 @@ def test_every_compiled_function_gets_njit_from_jit():
     assert not offenders, offenders
 
 
-def test_a_fresh_process_compiles_with_the_fix():
+def test_a_fresh_process_has_the_fix_once_a_kernel_module_is_imported():
+    """Importing one module of kernels (kinematics) installs it, before any call."""
     code = ("import numpy as np\n"
             "from hrcr.kinematics import to_curvature\n"
             "from numba.core import targetconfig\n"
             "import hrcr._jit as j\n"
-            "to_curvature(np.array([0.3, 0.2]))\n"
-            "print(targetconfig.TargetConfig.values is j._values)\n")
+            "print(targetconfig.TargetConfig.values is j._values)\n"
+            "to_curvature(np.array([0.3, 0.2]))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
     assert out.stdout.strip() == "True"
