@@ -604,9 +604,7 @@ def test_rotational_levels_integrate_to_rounding():
     big = 1e9
     A = robot.arrays
     # the backbone's nodes and the disks (point sums at the same places in both)
-    A = A._replace(pts_ib=A.pts_ib * big, pts_ia=A.pts_ia * big, rot_line=A.rot_line * big,
-                   disk_ib=A.disk_ib * big)
-    np.testing.assert_array_equal(A.disk_ib[:, :5], A.pts_ib[:, 16:21])
+    A = A._replace(pts_ib=A.pts_ib * big, pts_ia=A.pts_ia * big)
     # the levels as packed: numpy's nodes and weights mapped to [0, 1], then all 16
     levels = [*ROTATION_LEVELS, (16, np.inf)]
     np.testing.assert_array_equal(A.rot_lv, np.array(levels, dtype=float))
@@ -614,8 +612,6 @@ def test_rotational_levels_integrate_to_rounding():
         x, w = np.polynomial.legendre.leggauss(n)
         np.testing.assert_allclose(A.rot_s[v, :n], 0.5 * (x + 1.0), rtol=0, atol=1e-16)
         np.testing.assert_allclose(A.rot_w[v, :n], 0.5 * w, rtol=0, atol=1e-16)
-    # the same inertia as the point-wise model's nodes
-    np.testing.assert_allclose(A.rot_line, A.pts_ib[:, :16].sum(axis=1), rtol=1e-14)
     A0 = A._replace(rot_exact=0)
     rng = np.random.default_rng(12)
     mags = [f * lim for _, lim in ROTATION_LEVELS for f in (0.97, 1.03)] + [5.5]

@@ -46,10 +46,17 @@ def cache_is_cold() -> bool:
     figure could be queued.)"""
     from .actuation import _allocate_batch
 
+    cached = _is_cached(_allocate_batch)
+    return cached is not None and not cached
+
+
+def _is_cached(dispatcher) -> bool | None:
+    """Whether ``dispatcher`` has an entry in numba's cache; None if that cannot be told
+    (numba's cache internals differ)."""
     try:
-        return not _allocate_batch._cache._cache_file._load_index()
-    except Exception:  # an internal of numba's: be conservative
-        return False
+        return bool(dispatcher._cache._cache_file._load_index())
+    except Exception:  # an internal of numba's
+        return None
 
 
 @dataclass
@@ -108,10 +115,7 @@ def _wait_cached(dispatcher, timeout: float) -> None:
     only slow this process down. Returns at once if that cannot be told."""
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
-        try:
-            if dispatcher._cache._cache_file._load_index():
-                return
-        except Exception:  # an internal of numba's: do not wait
+        if _is_cached(dispatcher) is not False:  # cached, or it cannot be told: go on
             return
         time.sleep(0.25)
 

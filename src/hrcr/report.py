@@ -217,6 +217,7 @@ def reproduce(
     t_start = time.perf_counter()
     timings = {"build_s": 0.0, "simulate_s": 0.0, "plot_s": 0.0}
     tick = progress or (lambda label: None)
+    wait = before or (lambda step: None)
     if pool is not None and not figures:
         pool.close()
         pool = None
@@ -228,7 +229,7 @@ def reproduce(
         # the drawing processes go on with the queued figures while this one computes the
         # PCC accuracy and the robustness section; they are waited for at the end
         t0 = time.perf_counter()
-        (before or (lambda step: None))("pcc")
+        wait("pcc")
         timings["wait_s"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         pcc = pcc_accuracy(out if figures else None, draw=pool)
@@ -243,7 +244,7 @@ def reproduce(
         if n_rob > 0:
             pool.warm_here()  # the runs release the GIL: matplotlib loads meanwhile
             t0 = time.perf_counter()
-            (before or (lambda step: None))("adaptive")
+            wait("adaptive")
             timings["wait_s"] += time.perf_counter() - t0
             t0 = time.perf_counter()
             study = robustness_study(out / "robustness", n_samples=n_rob,

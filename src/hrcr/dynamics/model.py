@@ -145,8 +145,8 @@ class ModelArrays(NamedTuple):
         with its cables (integrated exactly by the fast evaluator)
     disk_s, disk_m : (N, D) m, kg — disk positions and masses (0 for padding)
     coords : int — 0: q = [θ1, φ1, …] (angles), 1: q = [κ1, …] (curvature), rad.
-    rot_exact : int — 1: exact rotational kinetic energy (``pts_ib``, ``pts_ia`` for the
-        point-wise evaluator; ``rot_s`` … ``disk_ib`` for the fast one),
+    rot_exact : int — 1: exact rotational kinetic energy (``pts_ib``, ``pts_ia``; the fast
+        evaluator sums the backbone's at the levels ``rot_s``, ``rot_w``, ``rot_lv``),
         0: the paper's constant terms (``rot_diag``).
     pts_ib, pts_ia : (N, P) kg·m² — diametral and axial moments of inertia of each mass
         point's cross-section slice or disk (0 unless ``rot_exact``).
@@ -154,11 +154,7 @@ class ModelArrays(NamedTuple):
         rotational sums (:data:`ROTATION_LEVELS`, then ``quadrature_nodes``): nodes σ = s/l
         in (0, 1) and weights (sum 1) of level v in its first ``rot_lv[v, 0]`` columns.
     rot_lv : (V, 2) — each level's node count and the largest |κ_i| (rad) it is used for
-        (the last: ∞).
-    rot_line : (N,) kg·m² — diametral moment of inertia of each section's backbone with
-        its cables, ∫ρI ds (0 unless ``rot_exact``).
-    disk_ib : (N, D) kg·m² — diametral moment of inertia of each disk (0 unless
-        ``rot_exact``; axial: ``AXIAL_RATIO`` times it).
+        (the last: ∞, ``quadrature_nodes``, the point-wise nodes of ``pts_*``).
     """
 
     length: np.ndarray
@@ -177,9 +173,8 @@ class ModelArrays(NamedTuple):
     disk_s: np.ndarray
     disk_m: np.ndarray
     # defaults: the paper model (angles, printed rotational terms), so that arrays built
-    # without these fields keep their meaning; pts_ib/pts_ia (point-wise evaluator) and
-    # rot_s … disk_ib (fast evaluator) are read only if rot_exact, and must then describe
-    # the same inertia, as pack() makes them
+    # without these fields keep their meaning; pts_ib/pts_ia and rot_* are read only if
+    # rot_exact
     coords: int = 0
     rot_exact: int = 0
     pts_ib: np.ndarray = np.zeros((1, 1))
@@ -187,8 +182,6 @@ class ModelArrays(NamedTuple):
     rot_s: np.ndarray = np.zeros((1, 1))
     rot_w: np.ndarray = np.zeros((1, 1))
     rot_lv: np.ndarray = np.zeros((1, 2))
-    rot_line: np.ndarray = np.zeros(1)
-    disk_ib: np.ndarray = np.zeros((1, 1))
 
 
 def flatten(A: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +189,7 @@ def flatten(A: ModelArrays) -> tuple[np.ndarray, np.ndarray]:
     ndim (−1 for an integer field, whose value is the offset), rows, columns — which
     :func:`model_view` turns back into ``A`` inside compiled code without copying.
 
-    Two arrays instead of twenty-four: what a call from Python has to type and unbox
+    Two arrays instead of twenty-two: what a call from Python has to type and unbox
     (``robot.forward_dynamics`` on one configuration is dominated by that otherwise).
     """
     parts = []
@@ -232,8 +225,7 @@ def model_view(buf, lay):
                        _v1(buf, lay, 8), _v1(buf, lay, 9), _v1(buf, lay, 10), _v1(buf, lay, 11),
                        _v1(buf, lay, 12), _v2(buf, lay, 13), _v2(buf, lay, 14), lay[15, 0],
                        lay[16, 0], _v2(buf, lay, 17), _v2(buf, lay, 18), _v2(buf, lay, 19),
-                       _v2(buf, lay, 20), _v2(buf, lay, 21), _v1(buf, lay, 22),
-                       _v2(buf, lay, 23))
+                       _v2(buf, lay, 20), _v2(buf, lay, 21))
 
 
 @njit(cache=True)
@@ -325,8 +317,6 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
     disk_m = np.zeros((N, max(nd, 1)))
     pts_ib = np.zeros((N, P))
     pts_ia = np.zeros((N, P))
-    rot_line = np.zeros(N)
-    disk_ib = np.zeros((N, max(nd, 1)))
     levels = [(n, lim) for n, lim in ROTATION_LEVELS if n < nq] + [(nq, np.inf)]
     rot_s = np.zeros((len(levels), nq))
     rot_w = np.zeros((len(levels), nq))
@@ -360,8 +350,6 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
             pts_ib[i, :nq] = 0.5 * L * wi * rho_i
             pts_ib[i, nq : nq + sec.n_disks] = sec.disk_inertia
             pts_ia[i] = AXIAL_RATIO * pts_ib[i]
-            rot_line[i] = L * rho_i
-            disk_ib[i, : sec.n_disks] = sec.disk_inertia
         else:
             rot[2 * i] = rho_i * L / 3.0 + sec.disk_inertia * float(np.sum((disks / L) ** 2))
             rot[2 * i + 1] = rho_i * L + sec.disk_inertia * sec.n_disks
@@ -390,8 +378,6 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
         rot_s=rot_s,
         rot_w=rot_w,
         rot_lv=rot_lv,
-        rot_line=rot_line,
-        disk_ib=disk_ib,
     )
 
 
@@ -865,17 +851,27 @@ def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     while v < lv.shape[0] - 1 and th > lv[v, 1]:
         v += 1
     nn = int(lv[v, 0])
-    line = A.rot_line[i]
-    for m in range(nn + A.disk_s.shape[1]):
+    # the point-wise evaluator's points: its nq nodes (weights summing to 1: their sum is
+    # the backbone's ∫ρI ds), then the disks
+    nq = int(lv[lv.shape[0] - 1, 0])
+    ib_line = 0.0
+    ia_line = 0.0
+    for m in range(nq):
+        ib_line += A.pts_ib[i, m]
+        ia_line += A.pts_ia[i, m]
+    for m in range(nn + A.pts_s.shape[1] - nq):
         if m < nn:
-            ib = line * A.rot_w[v, m]
+            wm = A.rot_w[v, m]
+            ib = ib_line * wm
+            dI = (ia_line - ib_line) * wm
             sg = A.rot_s[v, m]
         else:
-            ib = A.disk_ib[i, m - nn]
-            sg = A.disk_s[i, m - nn] / li
-        if ib == 0.0:
+            c = nq + m - nn
+            ib = A.pts_ib[i, c]
+            dI = A.pts_ia[i, c] - ib
+            sg = A.pts_s[i, c] / li
+        if ib == 0.0 and dI == 0.0:
             continue
-        dI = (AXIAL_RATIO - 1.0) * ib
         s2 = sg * sg
         F0, F1, _, G0, _, _, H0, H1 = fgh_w(s2 * w)
         (t0, t1, t2, j00, j01, j10, j11, j20, j21, q0, q1, q2) = cross_section_frame(
