@@ -1,4 +1,5 @@
-"""hrcr._jit: numba's njit with the faster TargetConfig.values (compile time only)."""
+"""hrcr._jit: numba's njit with its compile-speed fixes (faster TargetConfig.values, fewer
+garbage collections, no defensive IR copies when inlining): compile time only."""
 
 from __future__ import annotations
 
@@ -106,11 +107,13 @@ def test_a_fresh_process_has_the_fix_once_a_kernel_module_is_imported():
             "from hrcr.kinematics import to_curvature\n"
             "from numba.core import targetconfig\n"
             "import hrcr._jit as j\n"
-            "print(targetconfig.TargetConfig.values is j._values)\n"
+            "from numba.core import inline_closurecall as icc\n"
+            "print(targetconfig.TargetConfig.values is j._values,\n"
+            "      icc.InlineWorker.inline_function is j._inline_function)\n"
             "to_curvature(np.array([0.3, 0.2]))\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
-    assert out.stdout.strip() == "True"
+    assert out.stdout.strip() == "True True"
 
 
 class _Seen(event.Listener):
@@ -167,3 +170,105 @@ def test_thresholds_restored_after_a_failed_compilation():
     with pytest.raises(TypingError):
         _compile_seen(_jit.njit(bad), 1.0)
     assert gc.get_threshold() == before and _jit.COMPILE_GC.depth == 0
+
+
+def _nested_inline():
+    """Three levels of ``inline="always"`` helpers with the same local names (x, acc, k)
+    at every level, loops and branches, the innermost called from two sites."""
+    import numpy as np
+
+    @_jit.njit(inline="always")
+    def inner(x, k):
+        acc = 0.0
+        for j in range(k):
+            acc += x * j if j % 2 else -x
+        return acc
+
+    @_jit.njit(inline="always")
+    def middle(x, k):
+        acc = inner(x, k)
+        if acc > 0.0:
+            acc += inner(2.0 * x, k + 1)
+        return acc
+
+    def outer(a):
+        acc = np.zeros(a.shape[0])
+        for k in range(a.shape[0]):
+            x = a[k]
+            acc[k] = middle(x, k) - inner(x, 3)
+        return acc
+
+    return outer
+
+
+def _block_copies(monkeypatch) -> list:
+    """Counts numba IR blocks passed to copy.deepcopy (every caller's)."""
+    from numba.core import ir
+
+    seen = []
+    real = _jit.copy.deepcopy
+
+    def counting(x, memo=None):
+        if isinstance(x, ir.Block):
+            seen.append(x)
+        return real(x, memo)
+
+    monkeypatch.setattr(_jit.copy, "deepcopy", counting)
+    return seen
+
+
+def test_the_inline_fix_is_installed_for_this_numba():
+    from numba.core import inline_closurecall as icc
+
+    assert _jit.install_inline()  # idempotent
+    assert icc.InlineWorker.inline_function is _jit._inline_function
+    assert icc.copy is _jit._INLINE_COPY
+    # outside an inlining of fresh IR the module's deepcopy copies
+    data = [[1.0], {"a": [2]}]
+    copied = icc.copy.deepcopy(data)
+    assert copied == data and copied[0] is not data[0]
+    assert icc.copy.copy is _jit.copy.copy  # the rest is the copy module
+
+
+def test_inlined_helpers_compile_without_block_copies_and_agree(monkeypatch):
+    """With the fix, inlining copies no IR block and the compiled function equals the
+    Python one; with numba's own inline_function (restored here) the same compile copies
+    blocks (so the count can fail) and gives the same numbers."""
+    import numpy as np
+    from numba.core import inline_closurecall as icc
+
+    a = np.linspace(-1.5, 2.0, 9)
+    outer = _nested_inline()
+    expected = outer(a)  # the helpers' py_func: njit functions are callable from Python
+    seen = _block_copies(monkeypatch)
+    fixed = _jit.njit(outer)(a)
+    assert not seen
+    np.testing.assert_array_equal(fixed, expected)
+
+    monkeypatch.setattr(icc.InlineWorker, "inline_function", _jit._INLINE_ORIGINAL)
+    again = _jit.njit(_nested_inline())(a)
+    assert seen  # numba's own path deep-copies the callee's blocks
+    np.testing.assert_array_equal(again, fixed)
+
+
+def test_inlining_flag_is_cleared_after_a_failed_inline(monkeypatch):
+    """An error inside inlining leaves deepcopy copying again."""
+    from numba.core import inline_closurecall as icc
+
+    def boom(*args, **kwargs):
+        raise RuntimeError("inline_ir failed")
+
+    monkeypatch.setattr(icc.InlineWorker, "inline_ir", boom)
+
+    @_jit.njit(inline="always")
+    def helper(x):
+        return x + 1.0
+
+    def caller(x):
+        return helper(x)
+
+    with pytest.raises(Exception, match="inline_ir failed"):
+        _jit.njit(caller)(1.0)
+    assert not getattr(_jit._INLINE_COPY.fresh, "on", False)
+    data = [[1.0]]
+    assert icc.copy.deepcopy(data)[0] is not data[0]

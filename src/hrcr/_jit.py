@@ -1,4 +1,4 @@
-"""numba's ``njit``, with two fixes to numba's compile speed applied first.
+"""numba's ``njit``, with three fixes to numba's compile speed applied first.
 
 Every compiled function of hrcr is made by the ``njit`` imported from here (a test holds
 the package to that), so the fixes are in place before anything compiles.
@@ -26,16 +26,35 @@ collections (three runs). :class:`_CompileGC` raises the thresholds to
 (numba's ``numba:compile`` events) and then restores them: 83–370 collections and 2–2.9
 s instead. Garbage is still collected, in larger batches: the first PID compile's peak
 memory is 0.68 GB against 0.57 GB.
+
+**No defensive copies of a callee inlined from fresh IR.** To inline a function marked
+``inline="always"``, numba's ``InlineWorker.inline_function`` builds the callee's IR anew
+(its untyped pipeline, run for this call site only) and hands it to ``inline_ir``, which
+deep-copies every block twice before it mutates them: once to mutate, once to return an
+unmutated original (which ``InlineInlinables``, its only caller, discards). Each block is
+copied with its own memo, so the scope holding all of the callee's variables is copied
+once per block: quadratic in the size of the callee. For hrcr's closed loop (the stage
+inlined into the RK4 step, inlined into the loop) these copies were about half of the
+loop's own compile time under a profiler. :func:`_inline_function` runs numba's own
+``inline_ir`` on the fresh IR with the two copies skipped (``copy.deepcopy`` inside
+``numba.core.inline_closurecall`` returns its argument while it runs, :class:`_InlineCopy`);
+the IR inlined is the same, so is the machine code. numba's maintainers merged the
+same idea for one of the two copies (numba PR #8990) and numba-cuda proposes it for both
+(numba-cuda PR #689). The "original" ``inline_function`` returns is then the mutated IR;
+numba 0.68 has no caller that reads it.
 """
 
 from __future__ import annotations
 
+import copy
 import gc
+import threading
 
 from numba import njit
 from numba.core import event, targetconfig
+from numba.core import inline_closurecall as _icc
 
-__all__ = ["COMPILE_GC_THRESHOLDS", "install", "installed", "njit"]
+__all__ = ["COMPILE_GC_THRESHOLDS", "install", "install_inline", "installed", "njit"]
 
 #: the garbage collector's thresholds while numba compiles (CPython's: 700, 10, 10)
 COMPILE_GC_THRESHOLDS = (50_000, 20, 1_000)
@@ -129,3 +148,67 @@ class _CompileGC(event.Listener):
 COMPILE_GC = _CompileGC()
 event.register("numba:compile", COMPILE_GC)
 install()
+
+
+class _InlineCopy:
+    """``numba.core.inline_closurecall``'s ``copy`` module: the real one, except that
+    ``deepcopy`` returns its argument while :func:`_inline_function` inlines a fresh IR
+    (a flag per thread)."""
+
+    def __init__(self) -> None:
+        self.fresh = threading.local()
+
+    def __getattr__(self, name: str):
+        return getattr(copy, name)
+
+    def deepcopy(self, x, memo=None):
+        if getattr(self.fresh, "on", False):
+            return x
+        return copy.deepcopy(x, memo)
+
+
+_INLINE_COPY = _InlineCopy()
+_INLINE_ORIGINAL = _icc.InlineWorker.inline_function
+
+
+def _inline_function(self, caller_ir, block, i, function, arg_typs=None):
+    """``InlineWorker.inline_function`` without the defensive copies of the callee's IR,
+    which is built here for this call site alone (see the module docstring)."""
+    callee_ir = self.run_untyped_passes(function)
+    freevars = function.__code__.co_freevars
+    fresh = _INLINE_COPY.fresh
+    before = getattr(fresh, "on", False)
+    fresh.on = True
+    try:
+        return self.inline_ir(caller_ir, block, i, callee_ir, freevars, arg_typs=arg_typs)
+    finally:
+        fresh.on = before
+
+
+def install_inline() -> bool:
+    """Install :func:`_inline_function` if numba's inliner has the shape it relies on (the
+    module's ``copy`` is the copy module, ``inline_function`` numba's own, with the
+    expected parameters); returns whether it is installed."""
+    import inspect
+
+    worker = _icc.InlineWorker
+    if worker.inline_function is _inline_function:
+        return _icc.copy is _INLINE_COPY
+    try:
+        ok = (_icc.copy is copy and worker.inline_function is _INLINE_ORIGINAL
+              and list(inspect.signature(_INLINE_ORIGINAL).parameters)
+              == ["self", "caller_ir", "block", "i", "function", "arg_typs"]
+              and list(inspect.signature(worker.inline_ir).parameters)
+              == ["self", "caller_ir", "block", "i", "callee_ir", "callee_freevars",
+                  "arg_typs"]
+              and hasattr(worker, "run_untyped_passes"))
+    except Exception:  # numba's internals differ: leave them alone
+        return False
+    if not ok:
+        return False
+    _icc.copy = _INLINE_COPY
+    worker.inline_function = _inline_function
+    return True
+
+
+install_inline()
