@@ -35,12 +35,14 @@ unmutated original (which ``InlineInlinables``, its only caller, discards). Each
 copied with its own memo, so the scope holding all of the callee's variables is copied
 once per block: quadratic in the size of the callee. For hrcr's closed loop (the stage
 inlined into the RK4 step, inlined into the loop) these copies were about half of the
-loop's own compile time under a profiler. :func:`_inline_function` runs numba's own
+loop's own compile time under a profiler; without a profiler, a lone first PID
+``simulate`` took 74.5 and 70.6 s before, 62.6 and 59.9 s after (alternating runs).
+:func:`_inline_function` runs numba's own
 ``inline_ir`` on the fresh IR with the two copies skipped (``copy.deepcopy`` inside
 ``numba.core.inline_closurecall`` returns its argument while it runs, :class:`_InlineCopy`);
-the IR inlined is the same, so is the machine code. numba's maintainers merged the
-same idea for one of the two copies (numba PR #8990) and numba-cuda proposes it for both
-(numba-cuda PR #689). The "original" ``inline_function`` returns is then the mutated IR;
+the IR inlined is the same, so is the machine code. numba removed a third, redundant
+copy here in 0.59 (numba PR #8990); numba-cuda PR #689 proposes skipping these two for
+fresh IR, as done here. The "original" ``inline_function`` returns is then the mutated IR;
 numba 0.68 has no caller that reads it.
 """
 
