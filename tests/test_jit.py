@@ -272,3 +272,72 @@ def test_inlining_flag_is_cleared_after_a_failed_inline(monkeypatch):
     assert not getattr(_jit._INLINE_COPY.fresh, "on", False)
     data = [[1.0]]
     assert icc.copy.deepcopy(data)[0] is not data[0]
+
+
+def test_njit_leaves_out_the_c_callable_wrapper_unless_asked():
+    def f(x):
+        return x + 1.0
+
+    assert _jit.njit(f).targetoptions["no_cfunc_wrapper"] is True
+    assert _jit.njit(no_cfunc_wrapper=False)(f).targetoptions["no_cfunc_wrapper"] is False
+    assert _jit.njit(f)(1.0) == 2.0
+
+
+def test_a_compiled_only_function_is_called_from_compiled_code_and_refuses_python():
+    @_jit.compiled_only()
+    def twice(x):
+        return 2.0 * x
+
+    @_jit.njit
+    def caller(x):
+        return twice(x) + 1.0
+
+    assert isinstance(twice, _jit.CompiledOnly)
+    assert twice.targetoptions["no_cpython_wrapper"] is True
+    assert caller(3.0) == 7.0
+    # numba would jump to the missing Python entry point; this raises instead
+    with pytest.raises(TypeError, match="twice is compiled for calls from compiled code"):
+        twice(3.0)
+
+
+def _compiled_only_names(tree: ast.AST) -> set[str]:
+    """Names of the module's functions decorated compiled-only."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.FunctionDef):
+            for d in node.decorator_list:
+                text = ast.unparse(d)
+                if "compiled_only" in text or "from_python=False" in text:
+                    out.add(node.name)
+    return out
+
+
+def _jitted(fn: ast.FunctionDef | None) -> bool:
+    return fn is not None and any(
+        k in ast.unparse(d) for d in fn.decorator_list for k in ("njit", "unowned",
+                                                                  "compiled_only"))
+
+
+def test_no_python_code_calls_a_compiled_only_kernel():
+    """The kernels without a Python entry point are called from compiled functions only
+    (a Python caller would get the TypeError above at run time)."""
+    trees = {p: ast.parse(p.read_text(encoding="utf-8")) for p in sorted(SRC.rglob("*.py"))}
+    names = set().union(*(_compiled_only_names(t) for t in trees.values()))
+    assert {"_stage", "_sample", "_loads", "_dob_rate", "_rotation_sums"} <= names
+    offenders = []
+
+    def visit(node, enclosing, path):
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.FunctionDef):
+                visit(child, child, path)
+                continue
+            if isinstance(child, ast.Call):
+                f = child.func
+                name = f.id if isinstance(f, ast.Name) else getattr(f, "attr", None)
+                if name in names and not _jitted(enclosing):
+                    offenders.append(f"{path.relative_to(SRC)}:{child.lineno} {name}")
+            visit(child, enclosing, path)
+
+    for path, tree in trees.items():
+        visit(tree, None, path)
+    assert not offenders, offenders

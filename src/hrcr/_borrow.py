@@ -29,11 +29,13 @@ counting, and a counted caller would later release a reference it never got).
 
 from __future__ import annotations
 
+import functools
+
 from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from ._jit import njit
+from ._jit import compiled_only, njit
 
 __all__ = ["borrowed", "keep_alive", "matrix_view", "unowned"]
 
@@ -64,10 +66,17 @@ def borrowed(typingctx, x):
     return x(x), codegen
 
 
-def unowned(fn):
+def unowned(fn=None, *, from_python: bool = True):
     """``@numba.njit(cache=True, nogil=True)`` without reference counting (see the module
-    docstring): for kernels that allocate nothing and return no array."""
-    return njit(cache=True, nogil=True, _nrt=False)(fn)
+    docstring): for kernels that allocate nothing and return no array. With
+    ``from_python=False`` (``@unowned(from_python=False)``) it is compiled without a Python
+    entry point, for the closed loop's stages that only compiled code calls
+    (:func:`hrcr._jit.compiled_only`)."""
+    if fn is None:
+        return functools.partial(unowned, from_python=from_python)
+    if from_python:
+        return njit(cache=True, nogil=True, _nrt=False)(fn)
+    return compiled_only(cache=True, nogil=True, _nrt=False)(fn)
 
 
 @njit(cache=True)

@@ -1,7 +1,23 @@
-"""numba's ``njit``, with three fixes to numba's compile speed applied first.
+"""numba's ``njit``, with three fixes to numba's compile speed applied first, and without
+the wrappers hrcr does not use.
 
-Every compiled function of hrcr is made by the ``njit`` imported from here (a test holds
-the package to that), so the fixes are in place before anything compiles.
+Every compiled function of hrcr is made by the ``njit`` (or :func:`compiled_only`)
+imported from here (a test holds the package to that), so the fixes are in place before
+anything compiles.
+
+**No wrappers nobody calls.** For every function it compiles numba also emits two entry
+points in LLVM IR: a C-callable wrapper (``cfunc``, used only when the function is passed
+as a first-class function value, which hrcr never does: its control laws are numba ``cfunc`` objects
+of their own) and a CPython wrapper that unboxes Python arguments (used only when the
+function is called from Python). For functions that take tuples of arrays these wrappers
+are large, a fifth of all the IR of a first ``simulate``, and LLVM optimises and emits
+them like the rest. :func:`njit` leaves the C-callable one out (``no_cfunc_wrapper``,
+unless asked for), and :func:`compiled_only` also the CPython one, for the closed loop's
+internal stages that only compiled code calls; calling such a function from Python
+raises ``TypeError`` (:class:`CompiledOnly`) instead of crashing. A first PID
+``simulate`` (one run each, in the process): 51,000 → 18,900 lines of wrappers in the IR
+LLVM optimises (167,000 → 134,500 in all), LLVM's time 34.1 → 25.8 s, the whole first
+``simulate`` 65.9 → 54.2 s.
 
 **Faster flag comparisons.** While numba types a call of an overloaded function (every
 ``getitem``, ``setitem``, ``len`` and arithmetic on arrays), it looks the implementation
@@ -52,11 +68,43 @@ import copy
 import gc
 import threading
 
-from numba import njit
+from numba import njit as _numba_njit
 from numba.core import event, targetconfig
 from numba.core import inline_closurecall as _icc
+from numba.core.registry import CPUDispatcher
 
-__all__ = ["COMPILE_GC_THRESHOLDS", "install", "install_inline", "installed", "njit"]
+__all__ = ["COMPILE_GC_THRESHOLDS", "CompiledOnly", "compiled_only", "install", "install_inline",
+           "installed", "njit"]
+
+
+def njit(*args, **kwargs):
+    """``numba.njit`` without the C-callable wrapper (``no_cfunc_wrapper=True`` unless
+    given): hrcr passes no jitted function as a first-class function value."""
+    kwargs.setdefault("no_cfunc_wrapper", True)
+    return _numba_njit(*args, **kwargs)
+
+
+class CompiledOnly(CPUDispatcher):
+    """A dispatcher compiled without a Python entry point (``no_cpython_wrapper``):
+    compiled code calls it as any other; a call from Python raises TypeError (numba
+    itself would jump to the missing wrapper and crash)."""
+
+    def __call__(self, *args, **kwargs):
+        raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is compiled "
+                        "for calls from compiled code only (no Python entry point)")
+
+
+def compiled_only(**options):
+    """Decorator: ``njit(**options)`` without the CPython wrapper (and without the
+    C-callable one), for functions only compiled code calls; see :class:`CompiledOnly`."""
+
+    def decorate(fn):
+        disp = njit(no_cpython_wrapper=True, **options)(fn)
+        if isinstance(disp, CPUDispatcher):  # not with NUMBA_DISABLE_JIT (a plain function)
+            disp.__class__ = CompiledOnly
+        return disp
+
+    return decorate
 
 #: the garbage collector's thresholds while numba compiles (CPython's: 700, 10, 10)
 COMPILE_GC_THRESHOLDS = (50_000, 20, 1_000)

@@ -53,7 +53,7 @@ import numba
 import numpy as np
 
 from ._borrow import unowned
-from ._jit import njit
+from ._jit import compiled_only, njit
 from .actuation import (
     Actuation,
     allocate_ws,
@@ -186,7 +186,7 @@ def _make_work(n: int, nc: int, C: int) -> Work:
                 z((nc, nc)), z(nc), z(nc), make_fast_workspace(nc), z(nc), z(nc), z(n))
 
 
-@unowned
+@unowned(from_python=False)
 def _project(P, q, qd, y, yd):
     """(y, ẏ) ← (P q, P q̇): the controller's coordinates of the plant's state."""
     for r in range(P.shape[0]):
@@ -202,7 +202,7 @@ def _project(P, q, qd, y, yd):
 # --- compiled stages -----------------------------------------------------------------
 
 
-@njit(cache=True)
+@compiled_only(cache=True)
 def _dob_estimate(DA, q, qd, z, W, tau):
     """Stage 3b, the disturbance observer (:mod:`hrcr.controllers.dob`): its estimate
     d̂ = K_o(M̂q̇ − ξ) into ``W.dob_r`` (M̂ at the measured q, in ``W.Mc``), fed forward:
@@ -217,7 +217,7 @@ def _dob_estimate(DA, q, qd, z, W, tau):
         tau[r] -= W.dob_r[r]
 
 
-@njit(cache=True)
+@compiled_only(cache=True)
 def _dob_rate(DA, Ac, q, qd, W, tau, zdot):
     """The observer's state rate ξ̇ = τ + V̂ᵀq̇ − Ĝ − D̂q̇ + d̂ (τ as applied), with
     V̂ᵀq̇ = Ṁ̂q̇ − V̂q̇ and Ṁ̂q̇ by a central difference of M̂ along q̇ (two model
@@ -244,7 +244,7 @@ def _dob_rate(DA, Ac, q, qd, W, tau, zdot):
                          + W.dob_r[r])
 
 
-@unowned
+@unowned(from_python=False)
 def _actuation(tau, lim):
     """Stage 4: clip τ to the limits in place; returns True if any element was clipped."""
     clipped = False
@@ -259,7 +259,7 @@ def _actuation(tau, lim):
     return clipped
 
 
-@njit(cache=True, _nrt=True)  # kinematics.chain allocates; called from unowned code
+@compiled_only(cache=True, _nrt=True)  # kinematics.chain allocates; called from unowned code
 def _loads(t, q, qd, Ap, LA, W, M, h, G):
     """Stage 5: the generalised external force Σ J_kᵀF_k(t) + τ_d(t) into ``W.fext``, and
     the tip payload's inertia, velocity and weight terms added to the plant's M, h, G.
@@ -331,7 +331,7 @@ def _reference_at(ref, ir, rq, rqd, rqdd):
         rqdd[j] = ref[2][ir, j]
 
 
-@unowned
+@unowned(from_python=False)
 def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim, W, qdd, zdot,
            tau, record=True, plant=True):
     """One evaluation of the closed loop at time t: τ (into ``tau``) and q̈, ż.
@@ -519,7 +519,7 @@ def _rk4_step(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, i0, d
     return st, changed
 
 
-@unowned
+@unowned(from_python=False)
 def _keep(W, tau, AA, sampled):
     """Keep the first stage's tensions and applied τ for the saved row."""
     f, f_save, tau_save = W.f, W.f_save, W.tau_save
@@ -553,7 +553,7 @@ def _check(q, qd, z, tau, lim):
     return 0, 0
 
 
-@unowned
+@unowned(from_python=False)
 def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample, hold, zdot, tau):
     """A controller sample (sampled mode): measure, pick the delayed measurement, τ from
     the law (held until the next sample), the states advanced by forward Euler over
@@ -596,7 +596,7 @@ def _sample(law, g, Ac, SA, AA, DA, t, q, qd, z, ref, ir, lim, W, ybuf, jsample,
     return use
 
 
-@unowned
+@unowned(from_python=False)
 def _save_row(si, q, qd, z, tau_save, f_save, ybuf, use, Q, QD, Z, TAU, QM, FT):
     """Write the saved row ``si`` (state, applied τ, tensions, measurement); returns si + 1."""
     n = q.shape[0]

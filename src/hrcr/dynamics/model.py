@@ -44,7 +44,7 @@ import numpy as np
 from numba import prange, types
 
 from .._borrow import borrowed, matrix_view, unowned
-from .._jit import njit
+from .._jit import compiled_only, njit
 from .._kernels import (
     CB_GRAD,
     CB_HESS,
@@ -381,7 +381,7 @@ def pack(params: RobotParams, coordinates: str = "angles") -> ModelArrays:
     )
 
 
-@njit(cache=True)
+@compiled_only(cache=True)
 def _accumulate(mass, J, Jd, qd, M, h, C, want_C, rows, ncols):
     """M += m JᵀJ, h += m Jᵀ(J̇q̇), C += m JᵀJ̇ over the first ``ncols`` columns."""
     for a in range(rows):
@@ -413,7 +413,7 @@ def make_workspace(n):
     )
 
 
-@njit(cache=True)
+@compiled_only(cache=True)
 def _rotation_exact(q, qd, i, ib, ia, R, Jw, Jwd, M, h, C, want_C, coords):
     """Exact rotational kinetic energy ½ ωᵀ I_w ω of one cross-section slice or disk of
     section i, I_w = ib·𝟙 + (ia − ib) t tᵀ (t the tangent, R's third column).
@@ -523,7 +523,7 @@ def eval_model_ws(q, qd, A, M, h, G, C, want_C, ws):
     return pe + _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out)
 
 
-@njit(cache=True)
+@compiled_only(cache=True)
 def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out):
     """Cables part 2 (eq. 19), the constant rotational terms, elasticity (eq. 24); makes M
     symmetric from its upper triangle. Returns the elastic potential energy.
@@ -589,7 +589,7 @@ def _cables_rotation_elastic(q, qd, A, M, h, G, C, want_C, out):
     return pe
 
 
-@njit(cache=True)
+@compiled_only(cache=True)
 def _cables_elastic_curvature(q, A, M, G):
     """Curvature coordinates: cables (constant Jacobian rows −α(cos β, sin β)), the
     elastic term k κ, symmetry of M. Returns the elastic potential energy."""
@@ -679,7 +679,7 @@ def _conversion_views(cv, n):
             cv[2 * nn + 3 * n:2 * nn + 4 * n])
 
 
-@unowned
+@unowned(from_python=False)
 def _to_curvature_ws(q, qd, J, k, kd, b):
     """Angles q, q̇ → curvature κ = θ(cos Φ, sin Φ), κ̇ = J q̇ and J = ∂κ/∂q, J̇q̇ (Φ_i =
     Σ_{k≤i} φ_k; the compiled form of :func:`hrcr.kinematics.to_curvature` and
@@ -721,7 +721,7 @@ def _transposed_product(J, v, out):
         out[c] = acc
 
 
-@unowned
+@unowned(from_python=False)
 def _to_angles_ws(M, h, G, J, b, T, v):
     """The same Lagrangian's terms in angles from those in curvature coordinates, in
     place: M ← JᵀMJ, h ← Jᵀ(h + M J̇q̇), G ← JᵀG (κ = κ(q), J = ∂κ/∂q)."""
@@ -827,7 +827,7 @@ def _curvature_moments(kx, ky, li, i, A, K, Kg, I, pt):
         _add_point_moments(md, pt, K, Kg)
 
 
-@unowned
+@unowned(from_python=False)
 def _rotation_sums(kx, ky, kxd, kyd, li, i, A, al0, al1, al2, w0, w1, w2, rs):
     """Curvature coordinates with the exact rotational energy: the rotational sums
     (layout RS_*) of section i's cross-sections and disks, in the section's untwisted
