@@ -269,9 +269,47 @@ def test_inlining_flag_is_cleared_after_a_failed_inline(monkeypatch):
 
     with pytest.raises(Exception, match="inline_ir failed"):
         _jit.njit(caller)(1.0)
-    assert not getattr(_jit._INLINE_COPY.fresh, "on", False)
+    assert not getattr(_jit._INLINE_COPY.fresh, "blocks", ())
     data = [[1.0]]
     assert icc.copy.deepcopy(data)[0] is not data[0]
+
+
+def test_only_the_fresh_blocks_go_uncopied():
+    """While a fresh IR is inlined, its own blocks are returned as they are; any other
+    block (IR cached elsewhere, which must be copied) is still deep-copied."""
+    from numba.core import inline_closurecall as icc
+    from numba.core import ir
+
+    loc = ir.Loc("f", 1)
+    scope = ir.Scope(None, loc)
+    mine, other = ir.Block(scope, loc), ir.Block(scope, loc)
+    fresh = _jit._INLINE_COPY.fresh
+    fresh.blocks = {id(mine)}
+    try:
+        assert icc.copy.deepcopy(mine) is mine
+        assert icc.copy.deepcopy(other) is not other
+    finally:
+        fresh.blocks = ()
+
+
+def test_a_worker_with_type_maps_takes_numbas_own_path(monkeypatch):
+    calls = []
+
+    def original(self, caller_ir, block, i, function, arg_typs=None):
+        calls.append(arg_typs)
+        return "numba's"
+
+    monkeypatch.setattr(_jit, "_INLINE_ORIGINAL", original)
+
+    class Typed:
+        _permit_update_type_and_call_maps = True
+
+    class Untyped:
+        _permit_update_type_and_call_maps = False
+
+    assert _jit._inline_function(Typed(), None, None, 0, None) == "numba's"
+    assert _jit._inline_function(Untyped(), None, None, 0, None, arg_typs=(1,)) == "numba's"
+    assert calls == [None, (1,)]
 
 
 def test_njit_leaves_out_the_c_callable_wrapper_unless_asked():

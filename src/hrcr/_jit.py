@@ -14,7 +14,10 @@ are large, a fifth of all the IR of a first ``simulate``, and LLVM optimises and
 them like the rest. :func:`njit` leaves the C-callable one out (``no_cfunc_wrapper``,
 unless asked for), and :func:`compiled_only` also the CPython one, for the closed loop's
 internal stages that only compiled code calls; calling such a function from Python
-raises ``TypeError`` (:class:`CompiledOnly`) instead of crashing. A first PID
+raises ``TypeError`` (:class:`CompiledOnly`) instead of crashing. (Only that call is
+guarded: the compiled entry point itself, ``overloads[sig].entry_point``, still has none,
+and another dispatcher of the same Python function with ``cache=True`` would share its
+cache file, whose entries lack the wrapper, so none is made.) A first PID
 ``simulate`` (one run each, in the process): 51,000 → 18,900 lines of wrappers in the IR
 LLVM optimises (167,000 → 134,500 in all), LLVM's time 34.1 → 25.8 s, the whole first
 ``simulate`` 65.9 → 54.2 s.
@@ -55,7 +58,8 @@ loop's own compile time under a profiler; without a profiler, a lone first PID
 ``simulate`` took 74.5 and 70.6 s before, 62.6 and 59.9 s after (alternating runs).
 :func:`_inline_function` runs numba's own
 ``inline_ir`` on the fresh IR with the two copies skipped (``copy.deepcopy`` inside
-``numba.core.inline_closurecall`` returns its argument while it runs, :class:`_InlineCopy`);
+``numba.core.inline_closurecall`` returns that IR's own blocks uncopied while it runs,
+:class:`_InlineCopy`; a worker that also updates type maps takes numba's own path);
 the IR inlined is the same, so is the machine code. numba removed a third, redundant
 copy here in 0.59 (numba PR #8990); numba-cuda PR #689 proposes skipping these two for
 fresh IR, as done here. The "original" ``inline_function`` returns is then the mutated IR;
@@ -202,8 +206,8 @@ install()
 
 class _InlineCopy:
     """``numba.core.inline_closurecall``'s ``copy`` module: the real one, except that
-    ``deepcopy`` returns its argument while :func:`_inline_function` inlines a fresh IR
-    (a flag per thread)."""
+    ``deepcopy`` returns the blocks of the fresh IR that :func:`_inline_function` is
+    inlining (their ids, per thread) uncopied; anything else is copied as before."""
 
     def __init__(self) -> None:
         self.fresh = threading.local()
@@ -212,7 +216,7 @@ class _InlineCopy:
         return getattr(copy, name)
 
     def deepcopy(self, x, memo=None):
-        if getattr(self.fresh, "on", False):
+        if id(x) in getattr(self.fresh, "blocks", ()):
             return x
         return copy.deepcopy(x, memo)
 
@@ -223,16 +227,20 @@ _INLINE_ORIGINAL = _icc.InlineWorker.inline_function
 
 def _inline_function(self, caller_ir, block, i, function, arg_typs=None):
     """``InlineWorker.inline_function`` without the defensive copies of the callee's IR,
-    which is built here for this call site alone (see the module docstring)."""
+    which is built here for this call site alone (see the module docstring). A worker that
+    also updates type maps (``arg_typs``; numba 0.68 has none calling this) takes numba's
+    own path: its type inference may inline IR that must be copied."""
+    if arg_typs is not None or getattr(self, "_permit_update_type_and_call_maps", True):
+        return _INLINE_ORIGINAL(self, caller_ir, block, i, function, arg_typs=arg_typs)
     callee_ir = self.run_untyped_passes(function)
     freevars = function.__code__.co_freevars
     fresh = _INLINE_COPY.fresh
-    before = getattr(fresh, "on", False)
-    fresh.on = True
+    before = getattr(fresh, "blocks", None)
+    fresh.blocks = {id(b) for b in callee_ir.blocks.values()}
     try:
         return self.inline_ir(caller_ir, block, i, callee_ir, freevars, arg_typs=arg_typs)
     finally:
-        fresh.on = before
+        fresh.blocks = before if before is not None else ()
 
 
 def install_inline() -> bool:

@@ -448,7 +448,7 @@ def _stage(law, g, Ac, Ap, same, LA, AA, DA, sampled, t, q, qd, z, ref, ir, lim,
 
 # the stage as the RK4 step runs it: inlined there (once, in the loop over the four stages,
 # itself inlined once in the loop over steps); a call elsewhere
-_stage_inlined = njit(cache=True, inline="always")(_stage.py_func)
+_stage_inlined = compiled_only(inline="always")(_stage.py_func)  # not cached: see _jit
 #: RK4: the stages' offsets (fractions of h) and weights
 _RK4_C = (0.0, 0.5, 0.5, 1.0)
 _RK4_W = (1.0, 2.0, 2.0, 1.0)
