@@ -110,6 +110,7 @@ def compiled_only(**options):
 
     return decorate
 
+
 #: the garbage collector's thresholds while numba compiles (CPython's: 700, 10, 10)
 COMPILE_GC_THRESHOLDS = (50_000, 20, 1_000)
 
@@ -233,14 +234,13 @@ def _inline_function(self, caller_ir, block, i, function, arg_typs=None):
     if arg_typs is not None or getattr(self, "_permit_update_type_and_call_maps", True):
         return _INLINE_ORIGINAL(self, caller_ir, block, i, function, arg_typs=arg_typs)
     callee_ir = self.run_untyped_passes(function)
-    freevars = function.__code__.co_freevars
     fresh = _INLINE_COPY.fresh
-    before = getattr(fresh, "blocks", None)
+    before = getattr(fresh, "blocks", ())
     fresh.blocks = {id(b) for b in callee_ir.blocks.values()}
     try:
-        return self.inline_ir(caller_ir, block, i, callee_ir, freevars, arg_typs=arg_typs)
+        return self.inline_ir(caller_ir, block, i, callee_ir, function.__code__.co_freevars)
     finally:
-        fresh.blocks = before if before is not None else ()
+        fresh.blocks = before
 
 
 def install_inline() -> bool:
